@@ -1,0 +1,1 @@
+"""Open-loop controllers: pure functions of (parameters, time) giving joint targets."""

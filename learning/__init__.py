@@ -1,0 +1,1 @@
+"""Learning algorithms: MAP-Elites, IT&E (M-BOA), TBR-Evolution, T-Resilience, Gaussian processes."""

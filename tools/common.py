@@ -1,0 +1,84 @@
+"""What every `adapt` command shares: the --json flag, results, and printing them."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+_COMMON = argparse.ArgumentParser(add_help=False)
+_COMMON.add_argument("--json", action="store_true", help="print one JSON document instead of text")
+
+
+@dataclass
+class Result:
+    """What a command returns: the JSON document, its text rendering, and the exit code."""
+
+    doc: dict[str, Any]
+    text: str | None = None
+    exit_code: int = 0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def add_command(sub: argparse._SubParsersAction, name: str, help: str, func: Callable[[argparse.Namespace], Any] | None = None,
+                description: str | None = None) -> argparse.ArgumentParser:
+    """Add a (sub)command that takes --json; ``func`` is called with the parsed arguments."""
+    parser = sub.add_parser(name, help=help, description=description or help, parents=[_COMMON],
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.set_defaults(func=func, parser=parser)
+    return parser
+
+
+def add_group(sub: argparse._SubParsersAction, name: str, help: str) -> argparse._SubParsersAction:
+    """Add a command group (``adapt servo ...``); running the group alone prints its help."""
+    parser = sub.add_parser(name, help=help, description=help)
+    parser.set_defaults(func=None, parser=parser)
+    return parser.add_subparsers(dest=f"{name}_command", metavar="COMMAND")
+
+
+def to_jsonable(value: Any) -> Any:
+    """numpy scalars and arrays, tuples and paths -> plain JSON values."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    if isinstance(value, (str, int, float, bool)) or value is None:
+        return value
+    return str(value)
+
+
+def emit(result: Result, as_json: bool) -> None:
+    if as_json:
+        json.dump(to_jsonable(result.doc), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    elif result.text is not None:
+        print(result.text)
+    elif result.doc:
+        print(json.dumps(to_jsonable(result.doc), indent=2))
+    sys.stdout.flush()
+
+
+def table(headers: list[str], rows: list[list[Any]]) -> str:
+    """A plain aligned text table."""
+    cells = [[str(h) for h in headers]] + [[_fmt(v) for v in row] for row in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, (float, np.floating)):
+        return f"{v:.4g}"
+    return str(v)
