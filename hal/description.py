@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from hal.errors import ConfigurationError
+from hal.errors import MISSING, ConfigurationError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -144,7 +144,7 @@ def load_description(path: str | Path) -> RobotDescription:
     path = Path(path)
     source = str(path)
     if not path.exists():
-        raise ConfigurationError(source, "file", "missing", "an existing TOML file")
+        raise ConfigurationError(source, "file", MISSING, "an existing TOML file")
     try:
         data = tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -251,7 +251,7 @@ class _Reader:
         if value is None and optional:
             return None
         if not isinstance(value, dict):
-            raise ConfigurationError(self.source, f"[{key}]", value, f"a [{key}] table")
+            raise ConfigurationError(self.source, f"[{key}]", MISSING if value is None else value, f"a [{key}] table")
         return value
 
     def get(self, t: dict[str, Any], key: str, kind: Any, default: Any = ..., optional: bool = False,
@@ -261,7 +261,7 @@ class _Reader:
             if optional:
                 return None
             if default is ...:
-                raise ConfigurationError(self.source, key, "nothing", f"a value of type {_kind_name(kind)}")
+                raise ConfigurationError(self.source, key, MISSING, f"a value of type {_kind_name(kind)}")
             return default
         value = t[name]
         kinds = kind if isinstance(kind, tuple) else (kind,)
@@ -278,7 +278,7 @@ class _Reader:
         name = key.rsplit(".", 1)[-1]
         if name not in t and default is not ...:
             return default
-        value = t.get(name, "nothing")
+        value = t.get(name, MISSING)
         if value not in options or isinstance(value, bool):
             raise ConfigurationError(self.source, key, value, "one of " + ", ".join(repr(o) for o in options))
         return value

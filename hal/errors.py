@@ -102,6 +102,9 @@ class PortPermissionDenied(PortError):
 # --- configuration ---------------------------------------------------------------------------------
 
 
+MISSING = object()  # "found" value of a key that is absent
+
+
 class ConfigurationError(AdaptError):
     """A description or data file is wrong; names the file, the key, what was found and what was expected."""
 
@@ -110,7 +113,8 @@ class ConfigurationError(AdaptError):
         self.key = key
         self.found = found
         self.expected = expected
-        super().__init__(f"{source}: {key}: expected {expected}, found {found!r}", hint)
+        shown = "nothing" if found is MISSING else repr(found)
+        super().__init__(f"{source}: {key}: expected {expected}, found {shown}", hint)
 
 
 # --- safety ---------------------------------------------------------------------------------------
