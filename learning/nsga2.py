@@ -1,0 +1,247 @@
+"""NSGA-II (Deb et al. 2002): fast non-dominated sort, crowding distance, selection and variation.
+
+Every objective is **maximised** (the thesis writes its objectives that way: novelty, -Qrank, -Trank);
+negate a column to minimise it. Populations are plain arrays, genotypes live in [lower, upper]^d.
+
+The thesis variant (novelty search with local competition, TBR-Evolution) replaces the crowding
+distance with an explicit genotypic-diversity objective: with ``diversity="genotype"`` the mean
+Euclidean distance of each genotype to the others is appended as one more objective, and ties inside a
+front are broken by that diversity instead of the crowding distance.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+DIVERSITY_MODES = ("crowding", "genotype")
+
+
+# --- sorting ---------------------------------------------------------------------------------------
+
+
+def dominates(a: np.ndarray, b: np.ndarray) -> bool:
+    """``a`` dominates ``b``: no worse on every objective and better on one (maximisation)."""
+    return bool(np.all(a >= b) and np.any(a > b))
+
+
+def domination_matrix(objectives: np.ndarray) -> np.ndarray:
+    """``D[i, j]`` is True when individual i dominates individual j (all pairs at once)."""
+    f = np.asarray(objectives, dtype=float)
+    ge = np.all(f[:, None, :] >= f[None, :, :], axis=2)
+    gt = np.any(f[:, None, :] > f[None, :, :], axis=2)
+    return ge & gt
+
+
+def fast_non_dominated_sort(objectives: np.ndarray) -> list[np.ndarray]:
+    """Fronts of non-domination, best first, as arrays of indices (Deb's O(M N^2) bookkeeping)."""
+    f = np.asarray(objectives, dtype=float)
+    if f.ndim != 2:
+        raise ValueError(f"objectives must be (N, M), got shape {f.shape}")
+    n = f.shape[0]
+    if n == 0:
+        return []
+    dom = domination_matrix(f)
+    counts = dom.sum(axis=0)  # how many individuals dominate each one
+    fronts: list[np.ndarray] = []
+    current = np.flatnonzero(counts == 0)
+    while current.size:
+        fronts.append(current)
+        counts = counts - dom[current].sum(axis=0)
+        counts[current] = -1  # never selected again
+        current = np.flatnonzero(counts == 0)
+    return fronts
+
+
+def front_ranks(objectives: np.ndarray) -> np.ndarray:
+    """Front number of each individual (0 = non-dominated)."""
+    ranks = np.empty(len(objectives), dtype=int)
+    for r, front in enumerate(fast_non_dominated_sort(objectives)):
+        ranks[front] = r
+    return ranks
+
+
+def crowding_distance(objectives: np.ndarray) -> np.ndarray:
+    """Crowding distance inside one front: boundary points get +inf, the others the normalised cuboid side sum."""
+    f = np.asarray(objectives, dtype=float)
+    n, m = f.shape
+    dist = np.zeros(n)
+    if n <= 2:
+        dist[:] = np.inf
+        return dist
+    for j in range(m):
+        order = np.argsort(f[:, j], kind="stable")
+        lo, hi = f[order[0], j], f[order[-1], j]
+        dist[order[0]] = dist[order[-1]] = np.inf
+        if hi == lo:
+            continue
+        dist[order[1:-1]] += (f[order[2:], j] - f[order[:-2], j]) / (hi - lo)
+    return dist
+
+
+def genotypic_diversity(genotypes: np.ndarray) -> np.ndarray:
+    """Mean Euclidean distance of each genotype to all the others (the diversity objective of NSLC)."""
+    g = np.asarray(genotypes, dtype=float)
+    n = len(g)
+    if n < 2:
+        return np.zeros(n)
+    d = np.sqrt(((g[:, None, :] - g[None, :, :]) ** 2).sum(axis=2))
+    return d.sum(axis=1) / (n - 1)
+
+
+@dataclass(frozen=True)
+class Ranking:
+    """Result of ranking a population: the front of each individual and the tie-break inside its front."""
+
+    rank: np.ndarray  # (N,) front number, 0 best
+    secondary: np.ndarray  # (N,) larger is better inside a front (crowding distance or diversity)
+
+    def order(self) -> np.ndarray:
+        """Indices from best to worst: by front, then by the secondary key (stable)."""
+        return np.lexsort((-self.secondary, self.rank))
+
+
+def rank_population(objectives: np.ndarray, genotypes: np.ndarray | None = None,
+                    diversity: str = "crowding") -> Ranking:
+    """Fronts and tie-break of a population; ``diversity="genotype"`` adds the diversity objective first."""
+    f = np.asarray(objectives, dtype=float)
+    if diversity not in DIVERSITY_MODES:
+        raise ValueError(f"diversity must be one of {DIVERSITY_MODES}, got {diversity!r}")
+    if diversity == "genotype":
+        if genotypes is None:
+            raise ValueError("diversity='genotype' needs the genotypes")
+        div = genotypic_diversity(genotypes)
+        f = np.column_stack([f, div])
+    fronts = fast_non_dominated_sort(f)
+    rank = np.empty(len(f), dtype=int)
+    secondary = np.empty(len(f))
+    for r, front in enumerate(fronts):
+        rank[front] = r
+        secondary[front] = div[front] if diversity == "genotype" else crowding_distance(f[front])
+    return Ranking(rank, secondary)
+
+
+def select_survivors(objectives: np.ndarray, n: int, genotypes: np.ndarray | None = None,
+                     diversity: str = "crowding") -> np.ndarray:
+    """Environmental selection: fill with whole fronts, truncate the last one by the tie-break key."""
+    return rank_population(objectives, genotypes, diversity).order()[:n]
+
+
+# --- variation ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Variation:
+    """SBX crossover and polynomial mutation (Deb's real-coded operators), clipped to the bounds.
+
+    Defaults are the usual real-coded NSGA-II settings (the thesis does not give its operator): a
+    child is a crossover of two tournament winners with probability ``crossover_rate``, then each gene
+    is mutated with probability ``mutation_rate``. Larger ``eta`` means children closer to parents.
+    """
+
+    crossover_rate: float = 0.5
+    eta_c: float = 10.0
+    mutation_rate: float = 0.1
+    eta_m: float = 15.0
+    lower: float = 0.0
+    upper: float = 1.0
+
+    def mutate(self, genotypes: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Polynomial mutation of each gene with probability ``mutation_rate``."""
+        x = np.array(genotypes, dtype=float, copy=True)
+        span = self.upper - self.lower
+        mask = rng.random(x.shape) < self.mutation_rate
+        u = rng.random(x.shape)
+        d1 = (x - self.lower) / span
+        d2 = (self.upper - x) / span
+        p = 1.0 / (self.eta_m + 1.0)
+        left = (2 * u + (1 - 2 * u) * (1 - d1) ** (self.eta_m + 1)) ** p - 1
+        right = 1 - (2 * (1 - u) + 2 * (u - 0.5) * (1 - d2) ** (self.eta_m + 1)) ** p
+        delta = np.where(u < 0.5, left, right)
+        x = np.where(mask, x + delta * span, x)
+        return np.clip(x, self.lower, self.upper)
+
+    def crossover(self, a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Simulated binary crossover of rows of ``a`` and ``b`` (pairs selected by ``crossover_rate``)."""
+        a = np.array(a, dtype=float, copy=True)
+        b = np.array(b, dtype=float, copy=True)
+        pairs = rng.random(len(a)) < self.crossover_rate
+        u = rng.random(a.shape)
+        beta = np.where(u <= 0.5, (2 * u) ** (1 / (self.eta_c + 1)), (1 / (2 * (1 - u))) ** (1 / (self.eta_c + 1)))
+        swap = rng.random(a.shape) < 0.5  # each gene crosses with probability 1/2, as in Deb's code
+        c1 = 0.5 * ((1 + beta) * a + (1 - beta) * b)
+        c2 = 0.5 * ((1 - beta) * a + (1 + beta) * b)
+        use = pairs[:, None] & swap
+        a = np.where(use, c1, a)
+        b = np.where(use, c2, b)
+        return np.clip(a, self.lower, self.upper), np.clip(b, self.lower, self.upper)
+
+    def random(self, n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
+        return rng.uniform(self.lower, self.upper, size=(n, dim))
+
+
+def tournament(ranking: Ranking, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Binary tournaments: lower front wins, then larger secondary key, then a coin flip."""
+    size = len(ranking.rank)
+    a = rng.integers(size, size=n)
+    b = rng.integers(size, size=n)
+    ra, rb = ranking.rank[a], ranking.rank[b]
+    sa, sb = ranking.secondary[a], ranking.secondary[b]
+    coin = rng.random(n) < 0.5
+    a_wins = (ra < rb) | ((ra == rb) & ((sa > sb) | ((sa == sb) & coin)))
+    return np.where(a_wins, a, b)
+
+
+def offspring(genotypes: np.ndarray, ranking: Ranking, n: int, variation: Variation,
+              rng: np.random.Generator) -> np.ndarray:
+    """``n`` children of a ranked population: tournament, SBX crossover, polynomial mutation."""
+    half = (n + 1) // 2
+    p1 = genotypes[tournament(ranking, half, rng)]
+    p2 = genotypes[tournament(ranking, half, rng)]
+    c1, c2 = variation.crossover(p1, p2, rng)
+    children = np.concatenate([c1, c2])[:n]
+    return variation.mutate(children, rng)
+
+
+# --- a plain NSGA-II loop ------------------------------------------------------------------------------
+
+
+@dataclass
+class NSGA2Result:
+    genotypes: np.ndarray  # final population
+    objectives: np.ndarray
+    evaluations: int
+
+    def pareto_front(self) -> np.ndarray:
+        """Indices of the non-dominated individuals of the final population."""
+        return fast_non_dominated_sort(self.objectives)[0]
+
+
+def optimize(evaluate: Callable[[np.ndarray], np.ndarray], dim: int, pop_size: int, generations: int,
+             rng: np.random.Generator, variation: Variation | None = None, diversity: str = "crowding",
+             init: np.ndarray | None = None,
+             on_generation: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> NSGA2Result:
+    """Elitist (mu + mu) NSGA-II for objectives that depend on each individual alone.
+
+    ``evaluate(genotypes (N, dim)) -> objectives (N, M)``, maximised. ``on_generation(g, genotypes,
+    objectives)`` sees every generation's survivors (for curves and per-generation archives).
+    """
+    variation = variation or Variation()
+    pop = variation.random(pop_size, dim, rng) if init is None else np.asarray(init, dtype=float)
+    obj = np.asarray(evaluate(pop), dtype=float)
+    evaluations = len(pop)
+    ranking = rank_population(obj, pop, diversity)
+    for g in range(generations):
+        children = offspring(pop, ranking, pop_size, variation, rng)
+        child_obj = np.asarray(evaluate(children), dtype=float)
+        evaluations += len(children)
+        merged = np.concatenate([pop, children])
+        merged_obj = np.concatenate([obj, child_obj])
+        keep = select_survivors(merged_obj, pop_size, merged, diversity)
+        pop, obj = merged[keep], merged_obj[keep]
+        ranking = rank_population(obj, pop, diversity)
+        if on_generation is not None:
+            on_generation(g, pop, obj)
+    return NSGA2Result(pop, obj, evaluations)
