@@ -1,0 +1,342 @@
+"""Intelligent Trial and Error on any ``hal.Robot``: trials, the recovery loop and its baselines.
+
+A **trial** runs one elite's controller on the robot for the task's episode length, measures the task's score
+from the robot's odometry (forward displacement for the hexapod; minus the end-effector distance to the target for
+the arm), then brings the robot back to its neutral pose and lets it settle. Because a trial only talks to the
+``Robot`` (bus, clock, odometry), the same code runs on the simulator, on the emulated serial robot and on
+hardware.
+
+The **recovery loop** (``recover``) is M-BOA (``learning.mboa``) with the map as prior, one trial per iteration,
+logging each trial (cell, predicted, measured, elapsed). The baselines it is compared with share the same
+``evaluate(cell) -> score`` shape: ``random_search`` over the map's elites, ``recover(..., prior="zero")`` (BO
+without the map), and ``oracle`` (every elite measured on the damaged robot).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from hal.robot import Robot
+from learning.mboa import DEFAULTS, MBOA, MBOAConfig, Step
+from learning.transferability import outcome_from_poses
+
+# --- maps and tasks -------------------------------------------------------------------------------
+
+
+class Repertoire(Protocol):
+    """What IT&E reads from a behaviour-performance map: one row per filled cell."""
+
+    descriptors: np.ndarray  # (N, d) continuous descriptors (the GP's inputs)
+    performance: np.ndarray  # (N,) performance measured when the map was built
+    params: np.ndarray  # (N, p) controller parameters
+
+
+@dataclass(frozen=True)
+class Elites:
+    """A repertoire as plain arrays (what a map file holds, less its grid)."""
+
+    descriptors: np.ndarray
+    performance: np.ndarray
+    params: np.ndarray
+
+    @classmethod
+    def of(cls, source: Any) -> Elites:
+        """The filled cells of a loaded map, an archive's ``elites()``, or anything with the three arrays."""
+        if hasattr(source, "elites") and callable(source.elites):
+            source = source.elites()
+        return cls(np.asarray(source.descriptors, dtype=float), np.asarray(source.performance, dtype=float),
+                   np.asarray(source.params, dtype=float))
+
+    def __len__(self) -> int:
+        return len(self.performance)
+
+
+class Task(ABC):
+    """How to run a behaviour and score it: the controller, the episode, the score and the prior."""
+
+    name: str = "task"
+    duration: float = 5.0
+    period: float = 0.03
+
+    @abstractmethod
+    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
+        """The open-loop controller of an elite."""
+
+    @abstractmethod
+    def score(self, poses: np.ndarray) -> float:
+        """Score of an episode from its odometry track ``(T, 3)``; NaN when nothing was measured."""
+
+    @abstractmethod
+    def prior(self, elites: Elites) -> np.ndarray:
+        """What the map predicts each elite scores on the intact robot (the M-BOA prior mean)."""
+
+    @property
+    def config(self) -> MBOAConfig:
+        """The thesis M-BOA values for this kind of robot."""
+        return DEFAULTS[self.name]
+
+
+class Walk(Task):
+    """Hexapod: forward displacement (m, along the start heading) after a 5-s episode of the 36-parameter gait."""
+
+    name = "hexapod"
+
+    def __init__(self, duration: float = 5.0, period: float = 0.03):
+        self.duration = duration
+        self.period = period
+
+    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
+        from controllers.hexapod import Hexapod36
+
+        return Hexapod36(params)
+
+    def score(self, poses: np.ndarray) -> float:
+        outcome = outcome_from_poses(np.asarray(poses, dtype=float), self.duration)
+        return outcome.forward if outcome.valid else math.nan
+
+    def prior(self, elites: Elites) -> np.ndarray:
+        return elites.performance
+
+
+class Reach(Task):
+    """Arm: minus the distance (m) from the end effector, as the odometry reports it, to ``target``.
+
+    The arm map's descriptor is the intact end-effector position, so the prior is ``-|descriptor - target|``.
+    """
+
+    name = "arm"
+
+    def __init__(self, target: Sequence[float], duration: float = 1.0, period: float = 0.03):
+        self.target = np.asarray(target, dtype=float)
+        self.duration = duration
+        self.period = period
+
+    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
+        from controllers.arm import ArmPosture
+
+        return ArmPosture(params)
+
+    def score(self, poses: np.ndarray) -> float:
+        poses = np.asarray(poses, dtype=float)
+        if len(poses) == 0 or not np.all(np.isfinite(poses[-1, :2])):
+            return math.nan
+        return -float(np.linalg.norm(poses[-1, :2] - self.target))
+
+    def prior(self, elites: Elites) -> np.ndarray:
+        return -np.linalg.norm(elites.descriptors[:, :2] - self.target, axis=1)
+
+
+# --- trials on a robot ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One trial: its score, the robot time it took (episode + return + settle) and the wall time."""
+
+    score: float
+    robot_seconds: float
+    wall_seconds: float
+
+
+Episode = Callable[[Robot, Callable[[float], np.ndarray], float, float], Any]
+
+
+def _default_episode() -> Episode:
+    from controllers import run_episode  # the HAL control loop lives with the controllers
+
+    return run_episode
+
+
+class RobotTrials:
+    """``evaluate(cell)`` on a ``Robot``: run the elite, read the odometry, go back to neutral and settle.
+
+    Odometry is reset at the start of each trial, so the score is measured in the robot's current frame.
+    ``neutral`` is the joint vector of the neutral pose (zeros: the calibrated neutral); ``settle`` is how long
+    (robot seconds) it holds there before the next trial. ``episode(robot, controller, duration, period)``
+    defaults to ``controllers.run_episode`` and must return an object with ``poses`` ``(T, 3)``.
+    """
+
+    def __init__(self, robot: Robot, elites: Elites, task: Task, settle: float = 1.0,
+                 neutral: np.ndarray | None = None, episode: Episode | None = None):
+        self.robot = robot
+        self.elites = elites
+        self.task = task
+        self.settle = settle
+        self.neutral = np.zeros(len(robot.joint_names)) if neutral is None else np.asarray(neutral, dtype=float)
+        self._episode = episode
+        self.results: list[TrialResult] = []
+
+    def __call__(self, cell: int) -> TrialResult:
+        episode = self._episode or _default_episode()
+        clock = self.robot.clock
+        start, wall = clock.now(), time.perf_counter()
+        if self.robot.odometry is not None:
+            self.robot.odometry.reset()
+        controller = self.task.controller(self.elites.params[cell])
+        traj = episode(self.robot, controller, self.task.duration, self.task.period)
+        score = self.task.score(np.asarray(traj.poses, dtype=float))
+        self.rest()
+        result = TrialResult(score, clock.now() - start, time.perf_counter() - wall)
+        self.results.append(result)
+        return result
+
+    def rest(self) -> None:
+        """Command the neutral pose and hold it for ``settle`` robot seconds."""
+        clock = self.robot.clock
+        end = clock.now() + self.settle
+        period = self.task.period
+        while True:
+            self.robot.write_positions(self.neutral)
+            now = clock.now()
+            if now >= end:
+                return
+            clock.sleep_until(min(end, now + period))
+
+
+# --- the recovery loop ----------------------------------------------------------------------------
+
+
+@dataclass
+class TrialRecord:
+    """One line of the recovery log."""
+
+    trial: int
+    cell: int
+    predicted: float
+    std: float
+    measured: float | None
+    elapsed: float  # robot seconds of this trial (episode + return to neutral + settle)
+    wall: float  # wall-clock seconds
+
+
+@dataclass
+class Recovery:
+    """What a recovery did: every trial, the behaviour it returns, and why it stopped."""
+
+    method: str
+    trials: list[TrialRecord] = field(default_factory=list)
+    best_cell: int | None = None
+    best: float = -math.inf
+    stopped: str = ""
+
+    @property
+    def count(self) -> int:
+        return len(self.trials)
+
+    @property
+    def robot_seconds(self) -> float:
+        return float(sum(t.elapsed for t in self.trials))
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON document of a run: ``trials`` is the count; the log is under ``log``."""
+        return {"method": self.method, "trials": self.count, "best": self.best, "best_cell": self.best_cell,
+                "stopped": self.stopped, "robot_seconds": self.robot_seconds,
+                "log": [asdict(t) for t in self.trials]}
+
+
+Evaluate = Callable[[int], "float | TrialResult"]
+OnTrial = Callable[[TrialRecord], None]
+
+
+def measure(evaluate: Evaluate, cell: int, episode_seconds: float | None = None) -> TrialResult:
+    """Run one trial; a plain score (a batched simulator, a table) is timed here and counted as
+    ``episode_seconds`` of robot time."""
+    wall = time.perf_counter()
+    value = evaluate(cell)
+    if isinstance(value, TrialResult):
+        return value
+    robot = math.nan if episode_seconds is None else episode_seconds
+    return TrialResult(float(value), robot, time.perf_counter() - wall)
+
+
+def _log(result: Recovery, step: Step, trial: TrialResult, on_trial: OnTrial | None) -> None:
+    record = TrialRecord(len(result.trials) + 1, step.cell, step.predicted, step.std, step.measured,
+                         trial.robot_seconds, trial.wall_seconds)
+    result.trials.append(record)
+    if on_trial is not None:
+        on_trial(record)
+
+
+def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config: MBOAConfig | None = None,
+            prior: str | np.ndarray = "map", seed: int = 0, on_trial: OnTrial | None = None,
+            episode_seconds: float | None = None) -> Recovery:
+    """IT&E: M-BOA over the map's elites until its stopping rule fires; returns the best tested behaviour.
+
+    ``prior`` is ``"map"`` (the task's prior from the map: IT&E), ``"zero"`` (plain BO, the baseline) or an
+    array of prior scores. ``config`` defaults to the task's thesis values. ``episode_seconds`` is the robot
+    time counted per trial when ``evaluate`` returns a bare score.
+    """
+    if config is None:
+        if task is None:
+            raise ValueError("recover needs a task or a config")
+        config = task.config
+    if isinstance(prior, str):
+        if prior not in ("map", "zero"):
+            raise ValueError(f"prior must be 'map', 'zero' or an array, got {prior!r}")
+        if prior == "map" and task is None:
+            raise ValueError("a map prior needs the task that scores the map")
+        values = None if prior == "zero" else task.prior(elites)  # type: ignore[union-attr]
+        method = "it&e" if prior == "map" else "bo-zero-prior"
+    else:
+        values, method = np.asarray(prior, dtype=float), "bo-custom-prior"
+    mboa = MBOA.from_config(config, elites.descriptors, values, seed=seed)
+    result = Recovery(method)
+    reason = None
+    while reason is None:
+        cell = mboa.ask()
+        trial = measure(evaluate, cell, episode_seconds)
+        _log(result, mboa.tell(cell, trial.score), trial, on_trial)
+        reason = mboa.stop_reason()
+    best = mboa.best
+    result.best_cell = None if best is None else best.cell
+    result.best = mboa.best_score
+    result.stopped = reason
+    return result
+
+
+def random_search(evaluate: Evaluate, elites: Elites, budget: int, seed: int = 0,
+                  on_trial: OnTrial | None = None, episode_seconds: float | None = None) -> Recovery:
+    """Baseline: ``budget`` elites drawn uniformly without replacement; returns the best measured one."""
+    rng = np.random.default_rng(seed)
+    result = Recovery("random")
+    for cell in rng.choice(len(elites), size=min(budget, len(elites)), replace=False):
+        trial = measure(evaluate, int(cell), episode_seconds)
+        measured = trial.score if math.isfinite(trial.score) else None
+        _log(result, Step(int(cell), math.nan, math.nan, math.nan, measured), trial, on_trial)
+        if measured is not None and measured > result.best:
+            result.best, result.best_cell = measured, int(cell)
+    result.stopped = f"budget: {result.count} trials"
+    return result
+
+
+@dataclass(frozen=True)
+class Oracle:
+    """Every elite measured on the damaged robot: the best the map could possibly offer."""
+
+    scores: np.ndarray  # (N,), NaN where the trial measured nothing
+
+    @property
+    def best_cell(self) -> int:
+        return int(np.nanargmax(self.scores))
+
+    @property
+    def best(self) -> float:
+        return float(np.nanmax(self.scores))
+
+
+def oracle(evaluate_all: Callable[[np.ndarray], np.ndarray] | Evaluate, elites: Elites,
+           batched: bool = False) -> Oracle:
+    """Measure every elite; ``batched`` when ``evaluate_all`` takes all cell indices at once (batch simulator)."""
+    cells = np.arange(len(elites))
+    if batched:
+        scores = np.asarray(evaluate_all(cells), dtype=float)  # type: ignore[arg-type]
+    else:
+        scores = np.array([measure(evaluate_all, int(c)).score for c in cells])  # type: ignore[arg-type]
+    return Oracle(scores)
