@@ -19,7 +19,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -30,25 +30,17 @@ from learning.transferability import outcome_from_poses
 # --- maps and tasks -------------------------------------------------------------------------------
 
 
-class Repertoire(Protocol):
+@dataclass(frozen=True)
+class Repertoire:
     """What IT&E reads from a behaviour-performance map: one row per filled cell."""
 
     descriptors: np.ndarray  # (N, d) continuous descriptors (the GP's inputs)
     performance: np.ndarray  # (N,) performance measured when the map was built
     params: np.ndarray  # (N, p) controller parameters
 
-
-@dataclass(frozen=True)
-class Elites:
-    """A repertoire as plain arrays (what a map file holds, less its grid)."""
-
-    descriptors: np.ndarray
-    performance: np.ndarray
-    params: np.ndarray
-
     @classmethod
-    def of(cls, source: Any) -> Elites:
-        """The filled cells of a loaded map, an archive's ``elites()``, or anything with the three arrays."""
+    def of(cls, source: Any) -> Repertoire:
+        """The filled cells of a loaded map file, an archive, or anything with the three arrays."""
         if hasattr(source, "elites") and callable(source.elites):
             source = source.elites()
         return cls(np.asarray(source.descriptors, dtype=float), np.asarray(source.performance, dtype=float),
@@ -56,6 +48,10 @@ class Elites:
 
     def __len__(self) -> int:
         return len(self.performance)
+
+    def subset(self, rows: np.ndarray) -> Repertoire:
+        """The elites at ``rows`` (a smaller map, e.g. for an exhaustive oracle on few cores)."""
+        return Repertoire(self.descriptors[rows], self.performance[rows], self.params[rows])
 
 
 class Task(ABC):
@@ -74,7 +70,7 @@ class Task(ABC):
         """Score of an episode from its odometry track ``(T, 3)``; NaN when nothing was measured."""
 
     @abstractmethod
-    def prior(self, elites: Elites) -> np.ndarray:
+    def prior(self, repertoire: Repertoire) -> np.ndarray:
         """What the map predicts each elite scores on the intact robot (the M-BOA prior mean)."""
 
     @property
@@ -101,8 +97,8 @@ class Walk(Task):
         outcome = outcome_from_poses(np.asarray(poses, dtype=float), self.duration)
         return outcome.forward if outcome.valid else math.nan
 
-    def prior(self, elites: Elites) -> np.ndarray:
-        return elites.performance
+    def prior(self, repertoire: Repertoire) -> np.ndarray:
+        return repertoire.performance
 
 
 class Reach(Task):
@@ -129,8 +125,8 @@ class Reach(Task):
             return math.nan
         return -float(np.linalg.norm(poses[-1, :2] - self.target))
 
-    def prior(self, elites: Elites) -> np.ndarray:
-        return -np.linalg.norm(elites.descriptors[:, :2] - self.target, axis=1)
+    def prior(self, repertoire: Repertoire) -> np.ndarray:
+        return -np.linalg.norm(repertoire.descriptors[:, :2] - self.target, axis=1)
 
 
 # --- trials on a robot ----------------------------------------------------------------------------
@@ -163,10 +159,10 @@ class RobotTrials:
     defaults to ``controllers.run_episode`` and must return an object with ``poses`` ``(T, 3)``.
     """
 
-    def __init__(self, robot: Robot, elites: Elites, task: Task, settle: float = 1.0,
+    def __init__(self, robot: Robot, repertoire: Repertoire, task: Task, settle: float = 1.0,
                  neutral: np.ndarray | None = None, episode: Episode | None = None):
         self.robot = robot
-        self.elites = elites
+        self.repertoire = repertoire
         self.task = task
         self.settle = settle
         self.neutral = np.zeros(len(robot.joint_names)) if neutral is None else np.asarray(neutral, dtype=float)
@@ -179,7 +175,7 @@ class RobotTrials:
         start, wall = clock.now(), time.perf_counter()
         if self.robot.odometry is not None:
             self.robot.odometry.reset()
-        controller = self.task.controller(self.elites.params[cell])
+        controller = self.task.controller(self.repertoire.params[cell])
         traj = episode(self.robot, controller, self.task.duration, self.task.period)
         score = self.task.score(np.asarray(traj.poses, dtype=float))
         self.rest()
@@ -264,7 +260,7 @@ def _log(result: Recovery, step: Step, trial: TrialResult, on_trial: OnTrial | N
         on_trial(record)
 
 
-def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config: MBOAConfig | None = None,
+def recover(evaluate: Evaluate, repertoire: Repertoire, task: Task | None = None, config: MBOAConfig | None = None,
             prior: str | np.ndarray = "map", seed: int = 0, on_trial: OnTrial | None = None,
             episode_seconds: float | None = None) -> Recovery:
     """IT&E: M-BOA over the map's elites until its stopping rule fires; returns the best tested behaviour.
@@ -282,11 +278,11 @@ def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config
             raise ValueError(f"prior must be 'map', 'zero' or an array, got {prior!r}")
         if prior == "map" and task is None:
             raise ValueError("a map prior needs the task that scores the map")
-        values = None if prior == "zero" else task.prior(elites)  # type: ignore[union-attr]
+        values = None if prior == "zero" else task.prior(repertoire)  # type: ignore[union-attr]
         method = "it&e" if prior == "map" else "bo-zero-prior"
     else:
         values, method = np.asarray(prior, dtype=float), "bo-custom-prior"
-    mboa = MBOA.from_config(config, elites.descriptors, values, seed=seed)
+    mboa = MBOA.from_config(config, repertoire.descriptors, values, seed=seed)
     result = Recovery(method)
     reason = None
     while reason is None:
@@ -301,12 +297,12 @@ def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config
     return result
 
 
-def random_search(evaluate: Evaluate, elites: Elites, budget: int, seed: int = 0,
+def random_search(evaluate: Evaluate, repertoire: Repertoire, budget: int, seed: int = 0,
                   on_trial: OnTrial | None = None, episode_seconds: float | None = None) -> Recovery:
     """Baseline: ``budget`` elites drawn uniformly without replacement; returns the best measured one."""
     rng = np.random.default_rng(seed)
     result = Recovery("random")
-    for cell in rng.choice(len(elites), size=min(budget, len(elites)), replace=False):
+    for cell in rng.choice(len(repertoire), size=min(budget, len(repertoire)), replace=False):
         trial = measure(evaluate, int(cell), episode_seconds)
         measured = trial.score if math.isfinite(trial.score) else None
         _log(result, Step(int(cell), math.nan, math.nan, math.nan, measured), trial, on_trial)
@@ -331,10 +327,10 @@ class Oracle:
         return float(np.nanmax(self.scores))
 
 
-def oracle(evaluate_all: Callable[[np.ndarray], np.ndarray] | Evaluate, elites: Elites,
+def oracle(evaluate_all: Callable[[np.ndarray], np.ndarray] | Evaluate, repertoire: Repertoire,
            batched: bool = False) -> Oracle:
     """Measure every elite; ``batched`` when ``evaluate_all`` takes all cell indices at once (batch simulator)."""
-    cells = np.arange(len(elites))
+    cells = np.arange(len(repertoire))
     if batched:
         scores = np.asarray(evaluate_all(cells), dtype=float)  # type: ignore[arg-type]
     else:

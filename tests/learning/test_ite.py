@@ -12,7 +12,7 @@ import pytest
 from hal.interfaces import Clock, Odometry, ServoBus
 from hal.robot import JointLimits, Robot
 from hal.types import JointState, Pose2D
-from learning.ite import Elites, Oracle, Reach, RobotTrials, Task, oracle, random_search, recover
+from learning.ite import Oracle, Reach, Repertoire, RobotTrials, Task, oracle, random_search, recover
 from learning.mboa import HEXAPOD
 from learning.transferability import outcome_from_poses
 
@@ -115,7 +115,7 @@ class Posture(Task):
     def score(self, poses: np.ndarray) -> float:
         return outcome_from_poses(poses, self.duration).forward
 
-    def prior(self, elites: Elites) -> np.ndarray:
+    def prior(self, elites: Repertoire) -> np.ndarray:
         return elites.performance
 
 
@@ -128,14 +128,14 @@ def broken(q: np.ndarray) -> float:
 
 
 @pytest.fixture
-def elites() -> Elites:
+def elites() -> Repertoire:
     rng = np.random.default_rng(0)
     params = rng.uniform(-1, 1, (200, 3))
     perf = np.array([Posture.duration * intact(q) for q in params])
-    return Elites(params.copy(), perf, params)
+    return Repertoire(params.copy(), perf, params)
 
 
-def test_trial_runs_the_elite_measures_and_returns_to_neutral(elites: Elites) -> None:
+def test_trial_runs_the_elite_measures_and_returns_to_neutral(elites: Repertoire) -> None:
     robot, world = make_robot(broken)
     trials = RobotTrials(robot, elites, Posture(), settle=0.5, episode=episode)
     first = trials(7)
@@ -146,7 +146,7 @@ def test_trial_runs_the_elite_measures_and_returns_to_neutral(elites: Elites) ->
     assert second.score == pytest.approx(first.score, rel=1e-9) and world.resets == 2
 
 
-def test_recovery_on_a_robot_takes_the_same_decisions_as_on_a_table(elites: Elites) -> None:
+def test_recovery_on_a_robot_takes_the_same_decisions_as_on_a_table(elites: Repertoire) -> None:
     robot, _ = make_robot(broken)
     on_robot = recover(RobotTrials(robot, elites, Posture(), settle=0.2, episode=episode), elites, Posture())
     table = np.array([Posture.duration * broken(q) for q in elites.params])
@@ -158,7 +158,7 @@ def test_recovery_on_a_robot_takes_the_same_decisions_as_on_a_table(elites: Elit
     assert on_robot.trials[0].cell == int(np.argmax(elites.performance))
 
 
-def test_recovery_log_and_summary(elites: Elites) -> None:
+def test_recovery_log_and_summary(elites: Repertoire) -> None:
     table = np.array([Posture.duration * broken(q) for q in elites.params])
     seen = []
     result = recover(lambda c: table[c], elites, Posture(), on_trial=seen.append)
@@ -168,7 +168,7 @@ def test_recovery_log_and_summary(elites: Elites) -> None:
     assert doc["stopped"].startswith(("alpha", "cap")) and len(doc["log"]) == result.count
 
 
-def test_failed_trial_is_blacklisted(elites: Elites) -> None:
+def test_failed_trial_is_blacklisted(elites: Repertoire) -> None:
     table = np.array([Posture.duration * broken(q) for q in elites.params])
     best = int(np.argmax(elites.performance))
     table[best] = math.nan
@@ -177,7 +177,7 @@ def test_failed_trial_is_blacklisted(elites: Elites) -> None:
     assert best not in [t.cell for t in result.trials[1:]]
 
 
-def test_baselines_same_budget(elites: Elites) -> None:
+def test_baselines_same_budget(elites: Repertoire) -> None:
     table = np.array([Posture.duration * broken(q) for q in elites.params])
     rnd = random_search(lambda c: table[c], elites, budget=6, seed=3)
     assert rnd.count == 6 and len({t.cell for t in rnd.trials}) == 6
@@ -195,6 +195,6 @@ def test_reach_task_scores_the_end_effector() -> None:
     task = Reach((0.3, 0.2))
     poses = np.array([[0.0, 0.0, 0.0], [0.33, 0.24, 0.0]])
     assert task.score(poses) == pytest.approx(-0.05)
-    elites = Elites(np.array([[0.3, 0.2], [0.0, 0.0]]), np.zeros(2), np.full((2, 8), 0.5))
+    elites = Repertoire(np.array([[0.3, 0.2], [0.0, 0.0]]), np.zeros(2), np.full((2, 8), 0.5))
     np.testing.assert_allclose(task.prior(elites), [0.0, -math.hypot(0.3, 0.2)])
     assert task.config.threshold == -0.05
