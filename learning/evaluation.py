@@ -1,0 +1,143 @@
+"""Evaluators: who runs a task on a batch. In-process, a local process pool, or a Dask cluster.
+
+All of them go through the ``concurrent.futures`` shape (``submit`` returning futures) and return the
+chunks of a batch in their original order, so the outcome depends only on the parameters, never on
+the number of workers or on which worker finished first. The randomness lives in the driver; workers
+only evaluate.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor, ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from learning.tasks import Evaluation, Task
+
+_WORKER_TASK: Task | None = None
+"""The task a pool worker received once at start-up (so batches do not re-send the simulator)."""
+
+
+def evaluate_timed(task: Task, params: np.ndarray) -> Evaluation:
+    """Evaluate and record the time it took where it ran."""
+    start = time.perf_counter()
+    result = task.evaluate(params)
+    result.seconds = time.perf_counter() - start
+    return result
+
+
+def _install(task: Task) -> None:
+    global _WORKER_TASK
+    _WORKER_TASK = task
+
+
+def _evaluate_installed(params: np.ndarray) -> Evaluation:
+    if _WORKER_TASK is None:
+        raise RuntimeError("worker started without a task")
+    return evaluate_timed(_WORKER_TASK, params)
+
+
+class Evaluator:
+    """Evaluates batches in the calling process; subclasses spread chunks over an executor."""
+
+    workers = 1
+
+    def __init__(self, task: Task):
+        self.task = task
+
+    def __call__(self, params: np.ndarray) -> Evaluation:
+        return evaluate_timed(self.task, params)
+
+    def describe(self) -> str:
+        return "in-process"
+
+    def close(self) -> None:
+        """Release workers and clusters this evaluator started."""
+
+    def __enter__(self) -> Evaluator:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class ExecutorEvaluator(Evaluator):
+    """Splits each batch into ``chunks`` contiguous pieces, submits them to a ``concurrent.futures``
+    executor, and joins the results in order. ``submit`` maps a chunk to a call: the default sends the
+    task with every chunk, which any executor accepts."""
+
+    def __init__(self, task: Task, executor: Executor, chunks: int,
+                 submit: Callable[[Executor, np.ndarray], Any] | None = None,
+                 owned: tuple[Any, ...] = (), label: str = "executor"):
+        super().__init__(task)
+        self.executor = executor
+        self.workers = max(1, int(chunks))
+        self._submit = submit or (lambda ex, chunk: ex.submit(evaluate_timed, task, chunk))
+        self._owned = owned
+        self._label = label
+
+    def __call__(self, params: np.ndarray) -> Evaluation:
+        params = np.asarray(params, dtype=float)
+        pieces = [p for p in np.array_split(params, min(self.workers, len(params))) if len(p)]
+        futures = [self._submit(self.executor, piece) for piece in pieces]
+        return Evaluation.concat([f.result() for f in futures])
+
+    def describe(self) -> str:
+        return self._label
+
+    def close(self) -> None:
+        self.executor.shutdown(wait=True)
+        for resource in self._owned:
+            resource.close()
+        self._owned = ()
+
+
+def local_pool(task: Task, workers: int) -> ExecutorEvaluator:
+    """``workers`` spawned processes, each holding one copy of the task."""
+    executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_install, initargs=(task,))
+    return ExecutorEvaluator(task, executor, workers,
+                             submit=lambda ex, chunk: ex.submit(_evaluate_installed, chunk),
+                             label=f"{workers} local processes")
+
+
+def dask_cluster(task: Task, address: str) -> ExecutorEvaluator:
+    """Evaluate on Dask: ``tcp://HOST:PORT`` joins a running scheduler, ``local:N`` starts a LocalCluster
+    of N single-threaded worker processes. The task is sent to every worker once."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:
+        from hal.errors import AdaptError
+
+        raise AdaptError("Dask is not installed", "pip install 'adapt-robotics[cluster]'") from exc
+    owned: list[Any] = []
+    if address.startswith("local:"):
+        import logging
+
+        n = int(address.split(":", 1)[1])
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.WARNING)
+        owned.append(cluster)
+        client = Client(cluster)
+    else:
+        client = Client(address)
+    owned.insert(0, client)
+    workers = max(1, sum(client.nthreads().values()))
+    remote_task = client.scatter(task, broadcast=True)
+    return ExecutorEvaluator(task, client.get_executor(),
+                             workers, submit=lambda ex, chunk: ex.submit(evaluate_timed, remote_task, chunk),
+                             owned=tuple(owned), label=f"dask {address} ({workers} workers)")
+
+
+def make_evaluator(task: Task, workers: int = 1, dask: str | None = None) -> Evaluator:
+    """The evaluator the command line asks for: Dask if an address is given, else ``workers`` local
+    processes (one worker evaluates in the calling process: no copying, no start-up)."""
+    if dask:
+        return dask_cluster(task, dask)
+    if workers <= 1:
+        return Evaluator(task)
+    return local_pool(task, workers)

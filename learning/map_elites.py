@@ -1,0 +1,178 @@
+"""The MAP-Elites driver (thesis Algorithm 2) with a batched ``ask()`` / ``tell()`` interface.
+
+``ask()`` returns the next batch of candidates: random ones until ``initial`` have been asked (or while
+the archive is empty), then mutated copies of elites drawn uniformly from the filled cells. ``tell()``
+inserts their evaluations. ``run()`` loops the two over an evaluator, with a progress bar, metric
+callbacks and checkpoints.
+
+The driver owns the only random generator. Evaluators and tasks draw no random numbers, so one seed
+gives one map whatever the number of workers, and the generator's state in a checkpoint makes a resumed
+run identical to an uninterrupted one.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from learning.archive import AddResult, Archive
+from learning.tasks import Evaluation
+from learning.variation import Variation, from_config
+
+
+@dataclass
+class Timing:
+    """Where a run's wall time went: ``evaluate`` (waiting for the evaluator), ``simulate`` (inside the
+    task, summed over workers), ``total`` (the whole loop). Overhead = total - evaluate + (evaluate -
+    simulate / workers): everything that is not simulation."""
+
+    total: float = 0.0
+    evaluate: float = 0.0
+    simulate: float = 0.0
+
+    def overhead_fraction(self, workers: int = 1) -> float:
+        """The share of wall time not spent simulating (with ``workers`` simulating in parallel)."""
+        if self.total <= 0:
+            return 0.0
+        return max(0.0, 1.0 - self.simulate / max(workers, 1) / self.total)
+
+
+Callback = Callable[["MapElites", AddResult], None]
+"""Called after each batch with the driver and the insertion result (for metrics, logs, plots)."""
+
+
+@dataclass
+class MapElites:
+    """MAP-Elites over ``archive`` with ``variation``.
+
+    ``initial`` random individuals first (thesis: 200 for the hexapod, 400 for the arm), then batches of
+    ``batch_size`` offspring (400).
+    """
+
+    archive: Archive
+    variation: Variation
+    seed: int = 0
+    batch_size: int = 400
+    initial: int = 400
+    evaluations: int = 0
+    batches: int = 0
+    invalid: int = 0
+    rng: np.random.Generator = field(init=False, repr=False)
+    timing: Timing = field(default_factory=Timing, repr=False)
+
+    def __post_init__(self) -> None:
+        self.rng = np.random.Generator(np.random.PCG64(self.seed))
+
+    @property
+    def param_dim(self) -> int:
+        return self.archive.param_dim
+
+    def next_size(self) -> int:
+        """The size of the batch ``ask()`` returns by default: the rest of the random phase, or a batch."""
+        if self.evaluations < self.initial:
+            return self.initial - self.evaluations
+        return self.batch_size
+
+    def ask(self, n: int | None = None) -> np.ndarray:
+        """The next ``n`` candidates (default :meth:`next_size`), shape (n, param_dim)."""
+        n = self.next_size() if n is None else int(n)
+        if self.evaluations < self.initial or self.archive.filled_count == 0:
+            batch = self.variation.sample(self.rng, n, self.param_dim)
+        else:
+            parents = self.archive.params[self.archive.sample(self.rng, n * self.variation.parents)]
+            batch = self.variation(self.rng, parents)
+        return batch
+
+    def tell(self, params: np.ndarray, evaluation: Evaluation) -> AddResult:
+        """Insert the evaluated candidates of the last ``ask()``."""
+        if len(params) != len(evaluation):
+            raise ValueError(f"{len(params)} candidates but {len(evaluation)} evaluations")
+        result = self.archive.add(params, evaluation.descriptors, evaluation.performance, evaluation.extras,
+                                  evaluation.valid)
+        self.evaluations += len(params)
+        self.batches += 1
+        self.invalid += int(np.count_nonzero(~np.asarray(evaluation.valid, dtype=bool)))
+        self.timing.simulate += evaluation.seconds
+        return result
+
+    def run(self, evaluations: int, evaluate: Callable[[np.ndarray], Evaluation], *,
+            callbacks: Iterable[Callback] = (), progress: bool | None = None, desc: str = "map") -> Archive:
+        """Ask, evaluate, tell until ``evaluations`` have been done in total (the last batch is cut to fit).
+
+        ``progress``: a tqdm bar on stderr; None shows it only when stderr is a terminal.
+        """
+        from tqdm import tqdm
+
+        callbacks = list(callbacks)
+        show = sys.stderr.isatty() if progress is None else progress
+        bar = tqdm(total=evaluations, initial=min(self.evaluations, evaluations), desc=desc, unit="eval",
+                   file=sys.stderr, disable=not show, dynamic_ncols=True)
+        try:
+            while self.evaluations < evaluations:
+                start = time.perf_counter()
+                n = min(self.next_size(), evaluations - self.evaluations)
+                params = self.ask(n)
+                before = time.perf_counter()
+                evaluation = evaluate(params)
+                self.timing.evaluate += time.perf_counter() - before
+                result = self.tell(params, evaluation)
+                for callback in callbacks:
+                    callback(self, result)
+                self.timing.total += time.perf_counter() - start
+                if show:
+                    bar.update(n)
+                    bar.set_postfix(filled=self.archive.filled_count, best=f"{self._best():.3g}", refresh=False)
+        finally:
+            bar.close()
+        return self.archive
+
+    def _best(self) -> float:
+        perf = self.archive.performance[self.archive.filled]
+        return float(perf.max()) if perf.size else float("nan")
+
+    # --- state, for checkpoints ---------------------------------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        """Everything but the archive that a resumed run needs (JSON-able)."""
+        return {"seed": self.seed, "batch_size": self.batch_size, "initial": self.initial,
+                "evaluations": self.evaluations, "batches": self.batches, "invalid": self.invalid,
+                "rng": self.rng.bit_generator.state, "variation": self.variation.config(),
+                "timing": {"total": self.timing.total, "evaluate": self.timing.evaluate,
+                           "simulate": self.timing.simulate}}
+
+    @classmethod
+    def from_state(cls, archive: Archive, state: dict[str, Any]) -> MapElites:
+        """The driver :meth:`state` described, over a restored archive."""
+        driver = cls(archive, from_config(state["variation"]), seed=int(state["seed"]),
+                     batch_size=int(state["batch_size"]), initial=int(state["initial"]),
+                     evaluations=int(state["evaluations"]), batches=int(state["batches"]),
+                     invalid=int(state.get("invalid", 0)), timing=Timing(**state.get("timing", {})))
+        driver.rng.bit_generator.state = state["rng"]
+        return driver
+
+
+class Checkpoint:
+    """A callback that saves the map and the driver state every ``every`` evaluations (atomically)."""
+
+    def __init__(self, path: Any, every: int, metadata: Callable[[MapElites], dict[str, Any]]):
+        self.path = path
+        self.every = max(1, int(every))
+        self.metadata = metadata
+        self._last: int | None = None
+
+    def __call__(self, driver: MapElites, result: AddResult | None = None) -> None:
+        if self._last is None:
+            self._last = driver.evaluations - len(result.status) if result is not None else driver.evaluations
+        if driver.evaluations // self.every > self._last // self.every:
+            self.save(driver)
+
+    def save(self, driver: MapElites) -> None:
+        from learning import mapfile
+
+        mapfile.save(self.path, driver.archive, self.metadata(driver), driver.state())
+        self._last = driver.evaluations

@@ -1,0 +1,144 @@
+"""Variation operators: how MAP-Elites makes offspring from elites.
+
+Every operator works on a batch (rows are individuals), draws all its random numbers from the generator
+it is handed (so the driver alone owns the randomness), and keeps parameters inside ``[low, high]``.
+``sample`` draws the random individuals that start a run from the same space the operator moves in.
+``parents`` says how many elites one offspring needs (the iso-line operator needs two).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+THESIS_VALUES = np.round(np.linspace(0.0, 1.0, 21), 2)
+"""The 21 values {0, 0.05, ..., 1} every gene of the original hexapod maps takes (spec 2.1)."""
+
+
+class Variation(ABC):
+    """An operator: ``sample`` for the first random individuals, ``__call__`` for offspring."""
+
+    parents: int = 1
+    low: float = 0.0
+    high: float = 1.0
+
+    def sample(self, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
+        """``n`` random individuals of ``dim`` parameters, uniform in ``[low, high]``."""
+        return rng.uniform(self.low, self.high, size=(n, dim))
+
+    @abstractmethod
+    def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
+        """Offspring (n, P) from parents (n * self.parents, P); for two-parent operators rows 0..n-1
+        are the first parents and rows n..2n-1 the second."""
+
+    def config(self) -> dict[str, Any]:
+        """What reproduces the operator, for a map's metadata."""
+        out: dict[str, Any] = {"operator": type(self).__name__}
+        for name, value in vars(self).items():
+            out[name] = value.tolist() if isinstance(value, np.ndarray) else value
+        return out
+
+
+@dataclass
+class DiscreteResample(Variation):
+    """Each gene is redrawn uniformly among ``values`` with probability ``rate`` (the thesis operator:
+    21 values, rate 0.05, no crossover). Initial individuals are drawn from ``values`` too."""
+
+    values: np.ndarray = field(default_factory=lambda: THESIS_VALUES.copy())
+    rate: float = 0.05
+
+    def __post_init__(self) -> None:
+        self.values = np.asarray(self.values, dtype=float)
+        self.low, self.high = float(self.values.min()), float(self.values.max())
+
+    def sample(self, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
+        return self.values[rng.integers(len(self.values), size=(n, dim))]
+
+    def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
+        out = np.array(parents, dtype=float)
+        redraw = rng.random(out.shape) < self.rate
+        out[redraw] = self.values[rng.integers(len(self.values), size=int(redraw.sum()))]
+        return out
+
+
+@dataclass
+class PolynomialMutation(Variation):
+    """Polynomial mutation (Deb): each gene with probability ``rate`` moves by
+    delta = (2u)^(1/(eta+1)) - 1 if u < 0.5 else 1 - (2(1-u))^(1/(eta+1)), scaled by the range and
+    clipped to it (the arm map's operator: eta 10, rate 1/8)."""
+
+    eta: float = 10.0
+    rate: float = 1.0 / 8.0
+    low: float = 0.0
+    high: float = 1.0
+
+    def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
+        out = np.array(parents, dtype=float)
+        mutate = rng.random(out.shape) < self.rate
+        u = rng.random(out.shape)
+        out += np.where(mutate, polynomial_delta(u, self.eta), 0.0) * (self.high - self.low)
+        return np.clip(out, self.low, self.high)
+
+
+def polynomial_delta(u: np.ndarray, eta: float) -> np.ndarray:
+    """The polynomial-mutation step for uniform draws ``u`` in [0, 1): in (-1, 1), concentrated near 0."""
+    u = np.asarray(u, dtype=float)
+    power = 1.0 / (eta + 1.0)
+    low = np.power(2.0 * np.minimum(u, 0.5), power) - 1.0
+    high = 1.0 - np.power(2.0 * (1.0 - np.maximum(u, 0.5)), power)
+    return np.where(u < 0.5, low, high)
+
+
+@dataclass
+class GaussianMutation(Variation):
+    """Adds N(0, sigma^2) to each gene with probability ``rate``, clipped to the range."""
+
+    sigma: float = 0.1
+    rate: float = 1.0
+    low: float = 0.0
+    high: float = 1.0
+
+    def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
+        out = np.array(parents, dtype=float)
+        mutate = rng.random(out.shape) < self.rate
+        out += np.where(mutate, rng.normal(0.0, self.sigma, size=out.shape), 0.0)
+        return np.clip(out, self.low, self.high)
+
+
+@dataclass
+class IsoLineDD(Variation):
+    """Iso+LineDD (Vassiliades & Mouret 2018): x + sigma_iso N(0, I) + sigma_line N(0, 1) (y - x),
+    for two elites x and y: it moves along the line joining elites, which are correlated in good
+    regions, plus isotropic noise."""
+
+    sigma_iso: float = 0.01
+    sigma_line: float = 0.2
+    low: float = 0.0
+    high: float = 1.0
+    parents: int = 2
+
+    def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
+        parents = np.asarray(parents, dtype=float)
+        n = len(parents) // 2
+        x, y = parents[:n], parents[n:2 * n]
+        iso = rng.normal(0.0, self.sigma_iso, size=x.shape)
+        line = rng.normal(0.0, self.sigma_line, size=(n, 1))
+        return np.clip(x + iso + line * (y - x), self.low, self.high)
+
+
+OPERATORS: dict[str, type[Variation]] = {cls.__name__: cls for cls in
+                                         (DiscreteResample, PolynomialMutation, GaussianMutation, IsoLineDD)}
+
+
+def from_config(config: dict[str, Any]) -> Variation:
+    """The operator :meth:`Variation.config` described."""
+    kwargs = dict(config)
+    cls = OPERATORS[kwargs.pop("operator")]
+    if cls is DiscreteResample:
+        kwargs.pop("low", None)
+        kwargs.pop("high", None)
+    return cls(**kwargs)
+
