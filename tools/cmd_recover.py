@@ -1,0 +1,159 @@
+"""``adapt recover``: Intelligent Trial and Error on a damaged robot, simulated, emulated or real.
+
+Each run loads the map, builds the robot of the chosen backend and runs M-BOA, one trial per line of a live
+table (cell, predicted, measured, elapsed robot seconds); a summary follows. With ``--json`` the output is one
+document with a list ``runs``, each with ``trials`` (the count), ``best`` (the measured performance of the
+returned behaviour) and ``stopped`` (why the search ended), plus the per-trial ``log``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from hal.errors import ConfigurationError
+from hal.robot import Robot
+from learning.experiments import format_spread, plot_recoveries, repeated_recoveries
+from learning.ite import Reach, Recovery, Repertoire, Task, TrialRecord, Walk
+from learning.mboa import DEFAULTS
+from tools.common import Result, add_command, table
+
+DEFAULT_TARGET = (0.35, 0.35)  # [choose] a point 0.49 m from the arm's base, inside its 0.62 m reach
+BACKENDS = ("sim", "emulated", "hardware")
+TRIAL_COLUMNS = ["run", "trial", "cell", "predicted", "measured", "elapsed_s"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = add_command(sub, "recover", "recover from damage with Intelligent Trial and Error (M-BOA over a map)",
+                    run, description=__doc__)
+    add_scenario_arguments(p)
+    p.add_argument("--map", required=True, help="behaviour-performance map file (.npz)")
+    p.add_argument("--backend", choices=BACKENDS, default="sim",
+                   help="sim: MuJoCo; emulated: servo emulator on a pty backed by MuJoCo; hardware: --config")
+    p.add_argument("--config", help="robot description (TOML) for --backend hardware")
+    p.add_argument("--port", help="serial port overriding the description's (hardware)")
+    p.add_argument("--runs", type=int, default=1, help="independent runs (run r uses seed S + r)")
+    p.add_argument("--plot", help="save a plot of the runs to this PNG file")
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
+    """Robot, damage, reality gap and M-BOA options shared by ``recover`` and ``demo``."""
+    p.add_argument("--robot", choices=tuple(DEFAULTS), default="hexapod")
+    p.add_argument("--damage", default=None,
+                   help="C1..C6 (hexapod, legs from --leg or C4:2), or an arm condition: stuck3, offset2+stuck5")
+    p.add_argument("--leg", type=int, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
+    p.add_argument("--target", type=float, nargs=2, default=DEFAULT_TARGET, metavar=("X", "Y"),
+                   help=f"arm target (m); default {DEFAULT_TARGET}")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--reality-gap", type=int, default=None, metavar="SEED",
+                   help="seed of the simulated reality gap (default: the run's seed)")
+    p.add_argument("--no-reality-gap", action="store_true", help="simulate the nominal model")
+    p.add_argument("--max-trials", type=int, default=None, help="trial cap (default: the thesis' 20)")
+    p.add_argument("--settle", type=float, default=1.0, help="seconds at the neutral pose between trials")
+
+
+# --- building blocks shared with `adapt demo` -----------------------------------------------------
+
+
+def load_repertoire(path: str | Path) -> tuple[Repertoire, dict[str, Any]]:
+    """The elites of a map file and its metadata."""
+    from learning.mapfile import load
+
+    loaded = load(path)
+    return Repertoire.of(loaded), dict(getattr(loaded, "metadata", {}) or {})
+
+
+def make_task(args: argparse.Namespace, metadata: dict[str, Any] | None = None) -> Task:
+    """The task of ``--robot``; checks the map was built for that robot and takes its episode length."""
+    metadata = metadata or {}
+    built_for = metadata.get("robot")
+    if built_for is not None and built_for != args.robot:
+        raise ConfigurationError(str(getattr(args, "map", "map")), "metadata.robot", built_for,
+                                 f"a map of the {args.robot}", "pass --robot to match the map")
+    if args.robot == "hexapod":
+        duration = metadata.get("duration")
+        return Walk(duration=float(duration)) if duration else Walk()
+    return Reach(args.target)
+
+
+def damage_of(args: argparse.Namespace) -> Any:
+    """The simulator's damage conditions named by ``--damage`` and ``--leg`` (None: undamaged)."""
+    if not args.damage:
+        return None
+    from sim.damage import parse
+
+    try:
+        return parse(args.damage, legs=args.leg)
+    except ValueError as exc:
+        raise ConfigurationError("--damage", "damage", args.damage, str(exc)) from None
+
+
+def robot_factory(args: argparse.Namespace, backend: str = "sim") -> Callable[[int], Robot]:
+    """``make(seed)`` for the chosen backend; in simulation the reality gap's seed is the run's unless given."""
+    if backend == "hardware":
+        if not args.config:
+            raise ConfigurationError("adapt recover", "--config", None, "a robot description for --backend hardware")
+        from hal.connect import open_robot
+
+        return lambda seed: open_robot(args.config, port=args.port)
+    damage = damage_of(args)
+
+    def gap(seed: int) -> int | None:
+        if args.no_reality_gap:
+            return None
+        return seed if args.reality_gap is None else args.reality_gap
+
+    if backend == "emulated":
+        from sim.emulated import make_emulated_robot
+
+        return lambda seed: make_emulated_robot(args.robot, damage=damage, reality_gap=gap(seed), seed=seed)
+    import sim
+
+    return lambda seed: sim.make_robot(args.robot, damage=damage, reality_gap=gap(seed), seed=seed)
+
+
+def trial_printer(stream: Any = None) -> Callable[[int, TrialRecord], None]:
+    """Print each trial as a row of the live table (header first)."""
+    out = stream or sys.stdout
+    print("  ".join(f"{c:>10}" for c in TRIAL_COLUMNS), file=out, flush=True)
+
+    def show(run: int, rec: TrialRecord) -> None:
+        measured = "no data" if rec.measured is None else f"{rec.measured:.4f}"
+        print(f"{run:>10}  {rec.trial:>10}  {rec.cell:>10}  {rec.predicted:>10.4f}  {measured:>10}  "
+              f"{rec.elapsed:>10.1f}", file=out, flush=True)
+
+    return show
+
+
+def summary_table(results: list[Recovery]) -> str:
+    rows = [[i, r.count, r.best, r.best_cell, r.robot_seconds, r.stopped] for i, r in enumerate(results)]
+    text = table(["run", "trials", "best", "cell", "robot_s", "stopped"], rows)
+    if len(results) > 1:
+        text += (f"\ntrials {format_spread([r.count for r in results])}, "
+                 f"best {format_spread([r.best for r in results], 3)}, "
+                 f"robot seconds {format_spread([r.robot_seconds for r in results])} (median [5th; 95th])")
+    return text
+
+
+def run(args: argparse.Namespace) -> Result:
+    repertoire, metadata = load_repertoire(args.map)
+    task = make_task(args, metadata)
+    config = task.config if args.max_trials is None else task.config.with_(max_trials=args.max_trials)
+    show = None if args.json else trial_printer()
+    results = repeated_recoveries(robot_factory(args, args.backend), repertoire, task, args.runs, seed=args.seed,
+                                  config=config, settle=args.settle, on_trial=show)
+    doc: dict[str, Any] = {
+        "map": str(args.map), "robot": args.robot, "damage": args.damage or "C1", "legs": args.leg,
+        "backend": args.backend, "seed": args.seed, "elites": len(repertoire),
+        "reality_gap": None if args.no_reality_gap else (args.reality_gap if args.reality_gap is not None else "seed"),
+        "config": vars(config), "runs": [r.summary() for r in results],
+    }
+    if args.robot == "arm":
+        doc["target"] = list(args.target)
+    if args.plot:
+        doc["plot"] = str(plot_recoveries(results, args.plot, title=f"{args.robot} {args.damage or 'C1'}"))
+    text = summary_table(results) + (f"\nplot: {doc['plot']}" if args.plot else "")
+    return Result(doc, text)
