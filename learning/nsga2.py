@@ -210,8 +210,8 @@ def offspring(genotypes: np.ndarray, ranking: Ranking, n: int, variation: Variat
 
 @dataclass
 class NSGA2Result:
-    genotypes: np.ndarray  # final population
-    objectives: np.ndarray
+    genotypes: np.ndarray  # final population (pop_size, dim)
+    objectives: np.ndarray  # (pop_size, M)
     evaluations: int
 
     def pareto_front(self) -> np.ndarray:
@@ -221,27 +221,46 @@ class NSGA2Result:
 
 def optimize(evaluate: Callable[[np.ndarray], np.ndarray], dim: int, pop_size: int, generations: int,
              rng: np.random.Generator, variation: Variation | None = None, diversity: str = "crowding",
-             init: np.ndarray | None = None,
              on_generation: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> NSGA2Result:
     """Elitist (mu + mu) NSGA-II for objectives that depend on each individual alone.
 
     ``evaluate(genotypes (N, dim)) -> objectives (N, M)``, maximised. ``on_generation(g, genotypes,
     objectives)`` sees every generation's survivors (for curves and per-generation archives).
     """
-    variation = variation or Variation()
-    pop = variation.random(pop_size, dim, rng) if init is None else np.asarray(init, dtype=float)
-    obj = np.asarray(evaluate(pop), dtype=float)
-    evaluations = len(pop)
-    ranking = rank_population(obj, pop, diversity)
-    for g in range(generations):
-        children = offspring(pop, ranking, pop_size, variation, rng)
-        child_obj = np.asarray(evaluate(children), dtype=float)
-        evaluations += len(children)
-        merged = np.concatenate([pop, children])
-        merged_obj = np.concatenate([obj, child_obj])
-        keep = select_survivors(merged_obj, pop_size, merged, diversity)
-        pop, obj = merged[keep], merged_obj[keep]
-        ranking = rank_population(obj, pop, diversity)
+    def one(g: np.ndarray) -> np.ndarray:
+        return np.asarray(evaluate(g[0]), dtype=float)[None]
+
+    def hook(g: int, pops: np.ndarray, objs: np.ndarray) -> None:
         if on_generation is not None:
-            on_generation(g, pop, obj)
-    return NSGA2Result(pop, obj, evaluations)
+            on_generation(g, pops[0], objs[0])
+
+    return optimize_many(one, 1, dim, pop_size, generations, rng, variation, diversity, hook)[0]
+
+
+def optimize_many(evaluate: Callable[[np.ndarray], np.ndarray], problems: int, dim: int, pop_size: int,
+                  generations: int, rng: np.random.Generator, variation: Variation | None = None,
+                  diversity: str = "crowding",
+                  on_generation: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> list[NSGA2Result]:
+    """Independent NSGA-II runs in lockstep, so that one call evaluates every run's offspring at once.
+
+    ``evaluate(genotypes (problems, N, dim)) -> objectives (problems, N, M)``: run ``i`` optimises its
+    own objectives (one target each, for the per-target controls of TBR-Evolution). The runs share the
+    random generator, so the whole set is reproducible from one seed.
+    """
+    variation = variation or Variation()
+    pops = np.stack([variation.random(pop_size, dim, rng) for _ in range(problems)])
+    objs = np.asarray(evaluate(pops), dtype=float)
+    evaluations = pops.shape[1]
+    for g in range(generations):
+        rankings = [rank_population(objs[i], pops[i], diversity) for i in range(problems)]
+        children = np.stack([offspring(pops[i], rankings[i], pop_size, variation, rng) for i in range(problems)])
+        child_objs = np.asarray(evaluate(children), dtype=float)
+        evaluations += pop_size
+        merged = np.concatenate([pops, children], axis=1)
+        merged_objs = np.concatenate([objs, child_objs], axis=1)
+        keep = [select_survivors(merged_objs[i], pop_size, merged[i], diversity) for i in range(problems)]
+        pops = np.stack([merged[i][keep[i]] for i in range(problems)])
+        objs = np.stack([merged_objs[i][keep[i]] for i in range(problems)])
+        if on_generation is not None:
+            on_generation(g, pops, objs)
+    return [NSGA2Result(pops[i], objs[i], evaluations) for i in range(problems)]

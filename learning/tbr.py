@@ -1,0 +1,702 @@
+"""TBR-Evolution (thesis 3.2, Algorithm 1) and the baselines it is compared with.
+
+A behavioural repertoire is a novelty archive of controllers, each reaching a different endpoint (the
+body's (dx, dy) after 3 s), with the best orientation found there and, when a robot other than the
+simulator is at hand, a good predicted transferability. One generation:
+
+1. the offspring of the population are simulated (one batch);
+2. every ``transfer_every`` generations one controller of population + archive, drawn uniformly, is run
+   on the robot; transferability = -|E_sim - E_real|; the regression T^ is refitted;
+3. each offspring updates the archive: added when its novelty exceeds ``rho``, otherwise it replaces the
+   archived controller nearest to its endpoint when (T^ > -tau and better quality) or (better T^);
+4. one NSGA-II selection over parents + offspring maximising (novelty, -Qrank, -Trank) plus the
+   genotypic-diversity objective that replaces the crowding distance (the NSLC variant).
+
+Baselines (same objectives machinery): novelty search (novelty only, archive add-only), NS with local
+competition (novelty and -Qrank, archive add-only), and the per-target NSGA-II controls "nearest" and
+"orientation" (``per_target_controls``). TBR without transferability is ``TBRConfig(transferability=False)``.
+
+The simulator is anything with ``evaluate(params (N, 24))`` returning a batch with ``endpoint`` (N, 2),
+``endpoint_yaw`` (N,), ``contacts`` (N, 6, T) and ``valid`` (N,): the tools layer hands in
+``sim.BatchSimulator(duration=3.0)``. The robot is a ``learning.transferability.RealRobot``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from hal.errors import ConfigurationError
+from learning import nsga2
+from learning.novelty import local_rank, neighbourhoods
+from learning.transferability import (
+    NuSVRModel,
+    RealRobot,
+    Transfer,
+    Transferability,
+    TransferabilityModel,
+    TransferSchedule,
+    contact_descriptor,
+    transferability_score,
+)
+
+REPERTOIRE_FORMAT = "adapt-repertoire"
+REPERTOIRE_VERSION = 1
+
+# --- endpoint task geometry (thesis 3.2.2.3, Fig. 3.3) ---------------------------------------------------
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def desired_heading(endpoints: np.ndarray) -> np.ndarray:
+    """beta: the body heading at the endpoint of the circle through the start centred on the lateral axis.
+
+    The circle is tangent to the x axis at the start, so the heading turns by twice the chord's angle,
+    forwards or backwards alike: beta = 2 atan2(dy, dx) (a straight line is the infinite-radius case).
+    """
+    e = np.atleast_2d(endpoints)
+    return _wrap(2.0 * np.arctan2(e[:, 1], e[:, 0]))
+
+
+def orientation_error(endpoints: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """theta = |alpha - beta| (rad, in [0, pi]): final heading against the desired one (thesis eq. 3.4)."""
+    return np.abs(_wrap(np.asarray(yaw, dtype=float) - desired_heading(endpoints)))
+
+
+def endpoint_quality(endpoints: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """quality(c) = -|alpha(c) - beta(c)| (rad), larger is better."""
+    return -orientation_error(endpoints, yaw)
+
+
+@dataclass(frozen=True)
+class RegionOfInterest:
+    """Where repertoires are measured (thesis Fig. 3.3C): within ``half_angle`` of the walking axis, in
+    front or behind, and at a curvilinear abscissa (length of the circular arc) below ``max_arc``."""
+
+    half_angle: float = math.radians(60.0)
+    max_arc: float = 0.6
+    min_arc: float = 0.0
+
+    def chord_angle(self, endpoints: np.ndarray) -> np.ndarray:
+        """Angle of the chord to the walking axis, front or back, in [0, pi/2]."""
+        e = np.atleast_2d(endpoints)
+        return np.arctan2(np.abs(e[:, 1]), np.abs(e[:, 0]))
+
+    def arc_length(self, endpoints: np.ndarray) -> np.ndarray:
+        """Length of the circle arc from the start to each endpoint: chord * phi / sin(phi)."""
+        e = np.atleast_2d(endpoints)
+        chord = np.hypot(e[:, 0], e[:, 1])
+        phi = self.chord_angle(e)
+        ratio = np.ones_like(phi)
+        nz = phi > 1e-12
+        ratio[nz] = phi[nz] / np.sin(phi[nz])
+        return chord * ratio
+
+    def contains(self, endpoints: np.ndarray) -> np.ndarray:
+        e = np.atleast_2d(endpoints)
+        arc = self.arc_length(e)
+        return (self.chord_angle(e) <= self.half_angle) & (arc < self.max_arc) & (arc >= self.min_arc)
+
+    def grid(self, step: float = 0.01) -> np.ndarray:
+        """The points of a ``step`` grid inside the region (the sparseness grid G of eq. 3.6)."""
+        r = self.max_arc
+        xs = np.arange(-r, r + step / 2, step)
+        gx, gy = np.meshgrid(xs, xs, indexing="ij")
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        return pts[self.contains(pts)]
+
+
+ROI = RegionOfInterest()
+
+
+def sparseness(endpoints: np.ndarray, grid: np.ndarray | None = None) -> float:
+    """Mean distance (m) from the ROI grid points to the nearest endpoint (thesis eq. 3.6); inf if empty."""
+    grid = ROI.grid() if grid is None else grid
+    e = np.atleast_2d(np.asarray(endpoints, dtype=float))
+    if e.size == 0 or len(grid) == 0:
+        return math.inf
+    d, _ = cKDTree(e).query(grid)
+    return float(d.mean())
+
+
+def mean_orientation_error(endpoints: np.ndarray, yaw: np.ndarray, roi: RegionOfInterest = ROI) -> float:
+    """Mean orientation error (degrees) of the controllers inside the ROI (thesis eq. 3.7); NaN if none."""
+    e = np.atleast_2d(np.asarray(endpoints, dtype=float))
+    if e.size == 0:
+        return math.nan
+    inside = roi.contains(e)
+    if not inside.any():
+        return math.nan
+    return float(np.degrees(orientation_error(e[inside], np.asarray(yaw)[inside])).mean())
+
+
+def kmeans_targets(n: int = 100, roi: RegionOfInterest = ROI, seed: int = 0, step: float = 0.01) -> np.ndarray:
+    """``n`` target endpoints spread over the ROI by k-means on its grid (the per-target controls)."""
+    from sklearn.cluster import KMeans
+
+    pts = roi.grid(step)
+    km = KMeans(n_clusters=n, n_init=3, random_state=seed).fit(pts)
+    return km.cluster_centers_
+
+
+# --- individuals ------------------------------------------------------------------------------------
+
+
+class EndpointSimulator(Protocol):
+    """What TBR-Evolution needs from a simulator (``sim.BatchSimulator`` with a 3 s duration fits)."""
+
+    def evaluate(self, params: np.ndarray) -> Any: ...
+
+
+@dataclass
+class Individuals:
+    """A set of simulated controllers as plain arrays (rows are individuals)."""
+
+    params: np.ndarray  # (N, P)
+    endpoint: np.ndarray  # (N, 2)
+    yaw: np.ndarray  # (N,)
+    contacts: np.ndarray  # (N, legs * T) bool, des(c)
+    valid: np.ndarray  # (N,) bool
+
+    @classmethod
+    def simulate(cls, simulator: EndpointSimulator, params: np.ndarray) -> Individuals:
+        batch = simulator.evaluate(params)
+        valid = np.asarray(batch.valid, dtype=bool) & np.all(np.isfinite(batch.endpoint), axis=1)
+        valid &= np.isfinite(np.asarray(batch.endpoint_yaw, dtype=float))
+        return cls(np.asarray(params, dtype=float), np.nan_to_num(np.asarray(batch.endpoint, dtype=float)),
+                   np.nan_to_num(np.asarray(batch.endpoint_yaw, dtype=float)),
+                   contact_descriptor(batch.contacts).astype(bool), valid)
+
+    @classmethod
+    def empty(cls, like: Individuals) -> Individuals:
+        return like.take(np.zeros(0, dtype=int))
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    @property
+    def quality(self) -> np.ndarray:
+        return endpoint_quality(self.endpoint, self.yaw)
+
+    def take(self, idx: np.ndarray) -> Individuals:
+        return Individuals(self.params[idx], self.endpoint[idx], self.yaw[idx], self.contacts[idx], self.valid[idx])
+
+    def concat(self, other: Individuals) -> Individuals:
+        return Individuals(*(np.concatenate([a, b]) for a, b in zip(
+            (self.params, self.endpoint, self.yaw, self.contacts, self.valid),
+            (other.params, other.endpoint, other.yaw, other.contacts, other.valid), strict=True)))
+
+    def put(self, i: int, other: Individuals, j: int) -> None:
+        """Overwrite row ``i`` with row ``j`` of ``other`` (archive replacement)."""
+        for mine, theirs in zip((self.params, self.endpoint, self.yaw, self.contacts, self.valid),
+                                (other.params, other.endpoint, other.yaw, other.contacts, other.valid), strict=True):
+            mine[i] = theirs[j]
+
+
+# --- configuration ---------------------------------------------------------------------------------------
+
+OBJECTIVES = ("novelty", "quality", "transferability")
+
+
+@dataclass(frozen=True)
+class TBRConfig:
+    """Parameters of TBR-Evolution and of the novelty-search baselines (same machinery).
+
+    Values the thesis does not give are marked [choose]; each is the default here and configurable.
+    """
+
+    pop_size: int = 100  # S [choose]: 1 M evaluations = 100 x 10,000 generations
+    generations: int = 10_000  # G [choose] (the physical run: 3,000)
+    k: int = 15  # neighbourhood size of novelty and local ranks [thesis]
+    rho: float = 0.05  # novelty threshold (m) for entering the archive [choose]: about the 4 cm cell
+    #   spacing of the MAP-Elites comparison map, so repertoires reach a similar density
+    tau: float = 0.10  # predicted sim-to-real distance (m) below which quality decides replacements
+    #   [choose], in the 10-15 cm range of the thesis (its reference runs accept T^ < 0.10 m)
+    transfer_every: int = 50  # generations between transfers [thesis]
+    transfers: int | None = None  # cap on transfers (None: every period until the end)
+    transferability: bool = True  # False: simulation only (no robot, no Trank, T^ = 0)
+    objectives: tuple[str, ...] = OBJECTIVES  # which of novelty, quality (Qrank), transferability (Trank)
+    archive_replacement: bool = True  # TBR's archive management; False: add-only (NS, NSLC)
+    diversity: str = "genotype"  # NSLC variant: genotypic diversity objective instead of crowding
+    variation: nsga2.Variation = field(default_factory=nsga2.Variation)  # [choose] SBX + polynomial
+    dim: int = 24  # 24-parameter hexapod controller
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        unknown = set(self.objectives) - set(OBJECTIVES)
+        if unknown or "novelty" not in self.objectives:
+            raise ValueError(f"objectives must include 'novelty' and be among {OBJECTIVES}, got {self.objectives}")
+        if self.pop_size < 2 or self.generations < 0 or self.k < 1:
+            raise ValueError("pop_size >= 2, generations >= 0 and k >= 1 are required")
+
+    @property
+    def active_objectives(self) -> tuple[str, ...]:
+        if self.transferability:
+            return self.objectives
+        return tuple(o for o in self.objectives if o != "transferability")
+
+    @property
+    def evaluations(self) -> int:
+        """Simulations of a whole run: the initial population plus one offspring batch per generation."""
+        return self.pop_size * (self.generations + 1)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["variation"] = asdict(self.variation)
+        d["objectives"] = list(self.objectives)
+        return d
+
+
+def novelty_search(**kw: Any) -> TBRConfig:
+    """Novelty search (Lehman and Stanley 2011): novelty alone, add-only archive, no robot."""
+    return TBRConfig(objectives=("novelty",), archive_replacement=False, transferability=False, **kw)
+
+
+def novelty_local_competition(**kw: Any) -> TBRConfig:
+    """NS with local competition: novelty and -Qrank, add-only archive, no robot."""
+    return TBRConfig(objectives=("novelty", "quality"), archive_replacement=False, transferability=False, **kw)
+
+
+VARIANTS: dict[str, Callable[..., TBRConfig]] = {
+    "tbr": TBRConfig,
+    "tbr-sim": lambda **kw: TBRConfig(transferability=False, **kw),
+    "ns": novelty_search,
+    "nslc": novelty_local_competition,
+}
+
+
+# --- repertoire file --------------------------------------------------------------------------------------
+
+
+@dataclass
+class Repertoire:
+    """The product of a run: controllers with their simulated endpoint, yaw, quality and predicted T^."""
+
+    params: np.ndarray  # (N, P)
+    endpoints: np.ndarray  # (N, 2) simulated, m
+    yaw: np.ndarray  # (N,) simulated final heading, rad
+    transferability: np.ndarray  # (N,) predicted T^ = -distance (m); 0 everywhere without a robot
+    transfers: dict[str, np.ndarray] = field(default_factory=dict)  # params, simulated, measured, score, generation
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.params)
+
+    @property
+    def quality(self) -> np.ndarray:
+        return endpoint_quality(self.endpoints, self.yaw)
+
+    @property
+    def orientation_error(self) -> np.ndarray:
+        return orientation_error(self.endpoints, self.yaw)
+
+    def save(self, path: str | Path) -> Path:
+        """Write an npz with a format name and version, the arrays, and the metadata as JSON (atomic)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {"params": self.params, "endpoints": self.endpoints, "yaw": self.yaw,
+                  "transferability": self.transferability}
+        arrays.update({f"transfers_{k}": v for k, v in self.transfers.items()})
+        header = {"format": REPERTOIRE_FORMAT, "version": REPERTOIRE_VERSION, "metadata": self.metadata}
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, header=np.array(json.dumps(header, default=_json_default)), **arrays)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Repertoire:
+        path = Path(path)
+        try:
+            data = np.load(path, allow_pickle=False)
+            header = json.loads(str(data["header"]))
+        except (OSError, KeyError, ValueError) as exc:
+            raise ConfigurationError(str(path), "header", type(exc).__name__,
+                                     f"a {REPERTOIRE_FORMAT} file written by `adapt tbr`") from exc
+        if header.get("format") != REPERTOIRE_FORMAT:
+            raise ConfigurationError(str(path), "format", header.get("format"), REPERTOIRE_FORMAT)
+        if int(header.get("version", 0)) > REPERTOIRE_VERSION:
+            raise ConfigurationError(str(path), "version", header.get("version"),
+                                     f"version <= {REPERTOIRE_VERSION}", "upgrade adapt-robotics")
+        transfers = {k[len("transfers_"):]: data[k] for k in data.files if k.startswith("transfers_")}
+        return cls(data["params"], data["endpoints"], data["yaw"], data["transferability"], transfers,
+                   header.get("metadata", {}))
+
+    def summary(self) -> dict[str, Any]:
+        """Counts and the thesis measures of a repertoire."""
+        n_transfers = len(self.transfers.get("score", []))
+        good = int(np.sum(self.transferability > -0.15)) if n_transfers else None
+        return {
+            "controllers": len(self),
+            "sparseness_cm": 100 * sparseness(self.endpoints),
+            "orientation_error_deg": mean_orientation_error(self.endpoints, self.yaw),
+            "transfers": n_transfers,
+            "predicted_within_15cm": good,
+            "transfers_per_controller": (n_transfers / good) if good else None,
+        }
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+# --- the algorithm -----------------------------------------------------------------------------------------
+
+
+@dataclass
+class Snapshot:
+    """Measures of the archive after a generation (for the curves of thesis Figs. 3.7 and 3.15)."""
+
+    generation: int
+    evaluations: int
+    controllers: int
+    sparseness_cm: float
+    orientation_error_deg: float
+    transfers: int
+    population_sparseness_cm: float
+    population_orientation_error_deg: float
+    seconds: float
+
+
+@dataclass
+class TBRResult:
+    repertoire: Repertoire
+    population: Individuals
+    archive: Individuals
+    history: list[Snapshot]
+    transferability: Transferability
+    evaluations: int
+
+
+ProgressFn = Callable[[int, dict[str, Any]], None]
+
+
+class TBREvolution:
+    """One run of TBR-Evolution (or of a novelty-search baseline, by configuration)."""
+
+    def __init__(self, simulator: EndpointSimulator, config: TBRConfig | None = None,
+                 robot: RealRobot | None = None, model: TransferabilityModel | None = None):
+        self.simulator = simulator
+        self.config = config or TBRConfig()
+        if self.config.transferability and robot is None:
+            raise ConfigurationError("tbr", "robot", None, "a robot to transfer to, or transferability=False",
+                                     "pass --no-transferability for a simulation-only run")
+        self.robot = robot
+        self.rng = np.random.default_rng(self.config.seed)
+        self.transfer = Transferability(model or NuSVRModel())
+        self.schedule = TransferSchedule(every=self.config.transfer_every, budget=self.config.transfers)
+        self.evaluations = 0
+
+    # -- pieces ---------------------------------------------------------------------------
+
+    def predicted(self, ind: Individuals) -> np.ndarray:
+        """T^(des(c)) for each individual (0 without a robot: nothing known, nothing preferred)."""
+        if not self.config.transferability or len(ind) == 0:
+            return np.zeros(len(ind))
+        return self.transfer.predict(ind.contacts.astype(float))
+
+    def _simulate(self, params: np.ndarray) -> Individuals:
+        self.evaluations += len(params)
+        return Individuals.simulate(self.simulator, params)
+
+    def transfer_one(self, pool: Individuals, generation: int) -> Transfer | None:
+        """TransferabilityUpdate: run a uniformly drawn valid controller on the robot and refit T^."""
+        candidates = np.flatnonzero(pool.valid)
+        if candidates.size == 0 or self.robot is None:
+            return None
+        i = int(self.rng.choice(candidates))
+        out = self.robot(pool.params[i])
+        measured = out.endpoint if out.valid else np.full(2, np.nan)
+        t = Transfer(pool.params[i].copy(), pool.contacts[i].astype(float), pool.endpoint[i].copy(),
+                     np.asarray(measured, dtype=float), transferability_score(pool.endpoint[i], measured),
+                     generation, out)
+        self.transfer.add(t)
+        return t
+
+    def manage_archive(self, archive: Individuals, archive_t: np.ndarray, merged: Individuals,
+                       candidates: np.ndarray, merged_t: np.ndarray) -> tuple[Individuals, np.ndarray]:
+        """ArchiveManagement for ``candidates`` (rows of ``merged``), in order; returns the new archive."""
+        cfg = self.config
+        tau = -cfg.tau
+        quality_m = merged.quality
+        for i in candidates:
+            if not merged.valid[i]:
+                continue
+            pool_e = np.concatenate([merged.endpoint[merged.valid], archive.endpoint])
+            self_row = int(np.searchsorted(np.flatnonzero(merged.valid), i))
+            _, dist = neighbourhoods(merged.endpoint[i:i + 1], pool_e, cfg.k, np.array([self_row]))
+            nov = math.inf if dist.shape[1] == 0 else float(dist.mean())
+            if nov > cfg.rho:
+                archive = archive.concat(merged.take(np.array([i])))
+                archive_t = np.append(archive_t, merged_t[i])
+                continue
+            if not cfg.archive_replacement or len(archive) == 0:
+                continue
+            n = int(np.argmin(((archive.endpoint - merged.endpoint[i]) ** 2).sum(axis=1)))
+            q_n = float(endpoint_quality(archive.endpoint[n:n + 1], archive.yaw[n:n + 1])[0])
+            if (merged_t[i] > tau and quality_m[i] > q_n) or merged_t[i] > archive_t[n]:
+                archive.put(n, merged, int(i))
+                archive_t[n] = merged_t[i]
+        return archive, archive_t
+
+    def objectives(self, merged: Individuals, merged_t: np.ndarray, archive: Individuals,
+                   archive_t: np.ndarray) -> np.ndarray:
+        """ObjectivesUpdate for every row of ``merged``: (novelty, -Qrank, -Trank) as configured, maximised."""
+        cfg = self.config
+        valid = np.flatnonzero(merged.valid)
+        pool_e = np.concatenate([merged.endpoint[valid], archive.endpoint])
+        pool_q = np.concatenate([merged.quality[valid], archive.quality])
+        pool_t = np.concatenate([merged_t[valid], archive_t])
+        cols = []
+        self_row = np.full(len(merged), -1)
+        self_row[valid] = np.arange(valid.size)
+        idx, dist = neighbourhoods(merged.endpoint, pool_e, cfg.k, self_row)
+        nov = dist.mean(axis=1) if dist.shape[1] else np.zeros(len(merged))
+        for name in cfg.active_objectives:
+            if name == "novelty":
+                cols.append(nov)
+            elif name == "quality":
+                cols.append(-local_rank(merged.quality, pool_q, idx).astype(float))
+            else:
+                cols.append(-local_rank(merged_t, pool_t, idx).astype(float))
+        f = np.column_stack(cols)
+        # invalid runs: worst on every objective, so selection drops them first
+        worst = np.array([0.0 if n == "novelty" else -float(cfg.k) - 1 for n in cfg.active_objectives])
+        f[~merged.valid] = worst
+        return f
+
+    def snapshot(self, generation: int, archive: Individuals, pop: Individuals, started: float) -> Snapshot:
+        return Snapshot(generation, self.evaluations, len(archive), 100 * sparseness(archive.endpoint),
+                        mean_orientation_error(archive.endpoint, archive.yaw), self.transfer.count,
+                        100 * sparseness(pop.endpoint[pop.valid]),
+                        mean_orientation_error(pop.endpoint[pop.valid], pop.yaw[pop.valid]),
+                        time.perf_counter() - started)
+
+    # -- the loop --------------------------------------------------------------------------
+
+    def run(self, progress: ProgressFn | None = None, record_every: int = 0) -> TBRResult:
+        """Run ``config.generations`` generations; ``record_every`` > 0 keeps a snapshot that often."""
+        cfg = self.config
+        started = time.perf_counter()
+        pop = self._simulate(cfg.variation.random(cfg.pop_size, cfg.dim, self.rng))
+        archive = Individuals.empty(pop)
+        archive_t = np.zeros(0)
+        pop_t = self.predicted(pop)
+        archive, archive_t = self.manage_archive(archive, archive_t, pop, np.arange(len(pop)), pop_t)
+        f = self.objectives(pop, pop_t, archive, archive_t)
+        history: list[Snapshot] = []
+        if record_every:
+            history.append(self.snapshot(0, archive, pop, started))
+        for g in range(cfg.generations):
+            ranking = nsga2.rank_population(f, pop.params, cfg.diversity)
+            children = self._simulate(nsga2.offspring(pop.params, ranking, cfg.pop_size, cfg.variation, self.rng))
+            merged = pop.concat(children)
+            if cfg.transferability and self.schedule.due(g, self.transfer.count):
+                self.transfer_one(merged.concat(archive), g)
+                archive_t = self.predicted(archive)
+            merged_t = self.predicted(merged)
+            archive, archive_t = self.manage_archive(archive, archive_t, merged,
+                                                     np.arange(len(pop), len(merged)), merged_t)
+            f_all = self.objectives(merged, merged_t, archive, archive_t)
+            keep = nsga2.select_survivors(f_all, cfg.pop_size, merged.params, cfg.diversity)
+            pop, f = merged.take(keep), f_all[keep]
+            if record_every and ((g + 1) % record_every == 0 or g + 1 == cfg.generations):
+                history.append(self.snapshot(g + 1, archive, pop, started))
+            if progress is not None:
+                progress(g + 1, {"archive": len(archive), "transfers": self.transfer.count,
+                                 "evaluations": self.evaluations})
+        archive_t = self.predicted(archive)
+        return TBRResult(self._repertoire(archive, archive_t, started), pop, archive, history,
+                         self.transfer, self.evaluations)
+
+    def _repertoire(self, archive: Individuals, archive_t: np.ndarray, started: float) -> Repertoire:
+        ts = self.transfer.transfers
+        transfers = {}
+        if ts:
+            transfers = {"params": np.array([t.params for t in ts]),
+                         "simulated": np.array([t.simulated for t in ts]),
+                         "measured": np.array([t.measured for t in ts]),
+                         "score": np.array([t.score for t in ts]),
+                         "generation": np.array([t.generation for t in ts])}
+        meta = {"algorithm": "tbr" if self.config.archive_replacement else "novelty-search",
+                "config": self.config.to_dict(), "evaluations": self.evaluations,
+                "model": type(self.transfer.model).__name__, "seconds": time.perf_counter() - started}
+        return Repertoire(archive.params.copy(), archive.endpoint.copy(), archive.yaw.copy(),
+                          np.asarray(archive_t, dtype=float).copy(), transfers, meta)
+
+
+def run_variant(name: str, simulator: EndpointSimulator, robot: RealRobot | None = None,
+                progress: ProgressFn | None = None, record_every: int = 0, **config: Any) -> TBRResult:
+    """Run TBR-Evolution (``tbr``, ``tbr-sim``) or a baseline (``ns``, ``nslc``) by name."""
+    try:
+        make = VARIANTS[name]
+    except KeyError:
+        raise ValueError(f"unknown variant {name!r}; choose one of {sorted(VARIANTS)}") from None
+    return TBREvolution(simulator, make(**config), robot).run(progress, record_every)
+
+
+# --- per-target controls ("nearest" and "orientation", thesis 3.2.2.5) -------------------------------------
+
+
+@dataclass
+class ControlResult:
+    """The two archives of the per-target controls, and their curves."""
+
+    targets: np.ndarray
+    nearest: Repertoire
+    orientation: Repertoire
+    history: dict[str, list[Snapshot]]
+    evaluations: int
+
+
+def per_target_controls(simulator: EndpointSimulator, targets: np.ndarray, evaluations: int,
+                        pop_size: int = 20, seed: int = 0, radius: float = 0.10,
+                        variation: nsga2.Variation | None = None, record_every: int = 0,
+                        progress: ProgressFn | None = None, dim: int = 24) -> ControlResult:
+    """One NSGA-II per target minimising (distance to the target, orientation error), all in lockstep.
+
+    ``evaluations`` is the total budget, split evenly over the targets. From each final population the
+    "nearest" archive keeps the Pareto-front controller closest to its target; the "orientation"
+    archive keeps the best-oriented controller within ``radius`` (10 cm, thesis) of it, when one exists.
+    ``pop_size`` per target is [choose]: small, so each target gets generations.
+    """
+    targets = np.atleast_2d(np.asarray(targets, dtype=float))
+    k = len(targets)
+    generations = max(0, evaluations // (k * pop_size) - 1)
+    rng = np.random.default_rng(seed)
+    started = time.perf_counter()
+    history: dict[str, list[Snapshot]] = {"nearest": [], "orientation": []}
+    spent = [0]
+    # simulated outcome of every living genotype (survivors are a mix of parents and children)
+    seen: dict[bytes, tuple[np.ndarray, float, bool]] = {}
+
+    def evaluate(genotypes: np.ndarray) -> np.ndarray:
+        flat = genotypes.reshape(-1, genotypes.shape[-1])
+        ind = Individuals.simulate(simulator, flat)
+        spent[0] += len(flat)
+        for row in range(len(flat)):
+            seen[flat[row].tobytes()] = (ind.endpoint[row], float(ind.yaw[row]), bool(ind.valid[row]))
+        d = np.linalg.norm(ind.endpoint.reshape(k, -1, 2) - targets[:, None, :], axis=2)
+        err = orientation_error(ind.endpoint, ind.yaw).reshape(k, -1)
+        big = 1e6  # invalid runs: dominated by every valid one
+        bad = ~ind.valid.reshape(k, -1)
+        d[bad], err[bad] = big, big
+        return np.stack([-d, -err], axis=2)
+
+    def extract(pops: np.ndarray, objs: np.ndarray) -> tuple[Individuals, Individuals]:
+        flat = pops.reshape(-1, pops.shape[-1])
+        rec = [seen[row.tobytes()] for row in flat]
+        ind = Individuals(flat, np.array([r[0] for r in rec]).reshape(-1, 2), np.array([r[1] for r in rec]),
+                          np.zeros((len(flat), 0), dtype=bool), np.array([r[2] for r in rec], dtype=bool))
+        n = pops.shape[1]
+        near, orient = [], []
+        for i in range(k):
+            rows = np.arange(i * n, (i + 1) * n)
+            front = rows[nsga2.fast_non_dominated_sort(objs[i])[0]]
+            front = front[ind.valid[front]]
+            if front.size:
+                near.append(front[np.argmin(np.linalg.norm(ind.endpoint[front] - targets[i], axis=1))])
+            close = rows[ind.valid[rows] & (np.linalg.norm(ind.endpoint[rows] - targets[i], axis=1) <= radius)]
+            if close.size:
+                orient.append(close[np.argmin(orientation_error(ind.endpoint[close], ind.yaw[close]))])
+        return ind.take(np.array(near, dtype=int)), ind.take(np.array(orient, dtype=int))
+
+    def on_generation(g: int, pops: np.ndarray, objs: np.ndarray) -> None:
+        alive = {row.tobytes() for row in pops.reshape(-1, pops.shape[-1])}
+        for key in [key for key in seen if key not in alive]:
+            del seen[key]
+        if progress is not None:
+            progress(g + 1, {"evaluations": spent[0]})
+        if record_every and ((g + 1) % record_every == 0 or g + 1 == generations):
+            near, orient = extract(pops, objs)
+            for key, arc in (("nearest", near), ("orientation", orient)):
+                history[key].append(Snapshot(g + 1, spent[0], len(arc), 100 * sparseness(arc.endpoint),
+                                             mean_orientation_error(arc.endpoint, arc.yaw), 0,
+                                             math.nan, math.nan, time.perf_counter() - started))
+
+    results = nsga2.optimize_many(evaluate, k, dim, pop_size, generations, rng, variation or nsga2.Variation(),
+                                  "crowding", on_generation)
+    pops = np.stack([r.genotypes for r in results])
+    objs = np.stack([r.objectives for r in results])
+    near, orient = extract(pops, objs)
+
+    def as_repertoire(arc: Individuals, kind: str) -> Repertoire:
+        meta = {"algorithm": f"per-target-{kind}", "targets": k, "pop_size": pop_size, "generations": generations,
+                "evaluations": spent[0], "seed": seed}
+        return Repertoire(arc.params, arc.endpoint, arc.yaw, np.zeros(len(arc)), {}, meta)
+
+    return ControlResult(targets, as_repertoire(near, "nearest"), as_repertoire(orient, "orientation"), history,
+                         spent[0])
+
+
+# --- testing a repertoire "for real" (thesis Fig. 3.10 right, 3.11) ------------------------------------------
+
+
+def evaluation_regions(endpoints: np.ndarray, roi: RegionOfInterest | None = None, angular: int = 5,
+                 radial: int = 3) -> np.ndarray:
+    """Region number of each endpoint among the 30 test areas of the thesis, or -1 outside them.
+
+    The area between the +-60 degree lines and arc lengths 0.2-0.6 m is split, in front and behind,
+    into ``angular`` x ``radial`` parts (5 x 3 = 15 each side is [choose]: the thesis gives only the count).
+    """
+    roi = roi or replace(ROI, min_arc=0.2)
+    e = np.atleast_2d(endpoints)
+    inside = roi.contains(e)
+    signed = np.arctan2(e[:, 1], np.abs(e[:, 0]))  # -60..60 degrees, front or back alike
+    a = np.clip(((signed + roi.half_angle) / (2 * roi.half_angle) * angular).astype(int), 0, angular - 1)
+    r = np.clip(((roi.arc_length(e) - roi.min_arc) / (roi.max_arc - roi.min_arc) * radial).astype(int), 0, radial - 1)
+    back = (e[:, 0] < 0).astype(int)
+    region = back * angular * radial + a * radial + r
+    return np.where(inside, region, -1)
+
+
+def select_for_test(repertoire: Repertoire, by: str = "transferability") -> np.ndarray:
+    """One controller per test region: the best predicted transferability (or best ``quality``) there."""
+    region = evaluation_regions(repertoire.endpoints)
+    key = repertoire.transferability if by == "transferability" else repertoire.quality
+    chosen = []
+    for r in np.unique(region[region >= 0]):
+        rows = np.flatnonzero(region == r)
+        chosen.append(rows[np.argmax(key[rows])])
+    return np.array(chosen, dtype=int)
+
+
+@dataclass
+class RealityCheck:
+    """Controllers of a repertoire run on the robot: simulated vs measured endpoints."""
+
+    indices: np.ndarray
+    simulated: np.ndarray
+    measured: np.ndarray
+    errors: np.ndarray  # m
+
+    @property
+    def median_error(self) -> float:
+        ok = self.errors[np.isfinite(self.errors)]
+        return float(np.median(ok)) if ok.size else math.nan
+
+
+def reality_check(repertoire: Repertoire, robot: RealRobot, by: str = "transferability") -> RealityCheck:
+    """Run the selected controllers on the robot and measure |E_sim - E_real| for each."""
+    idx = select_for_test(repertoire, by)
+    measured = []
+    for i in idx:
+        out = robot(repertoire.params[i])
+        measured.append(out.endpoint if out.valid else np.full(2, np.nan))
+    measured_a = np.array(measured).reshape(-1, 2)
+    sim = repertoire.endpoints[idx]
+    return RealityCheck(idx, sim, measured_a, np.linalg.norm(sim - measured_a, axis=1))

@@ -1,0 +1,224 @@
+"""TBR-Evolution, its geometry and its baselines, on the analytic simulator of test_tbr_fakes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hal.errors import ConfigurationError
+from learning.tbr import (
+    ROI,
+    Individuals,
+    RegionOfInterest,
+    Repertoire,
+    TBRConfig,
+    TBREvolution,
+    desired_heading,
+    evaluation_regions,
+    kmeans_targets,
+    mean_orientation_error,
+    orientation_error,
+    per_target_controls,
+    reality_check,
+    run_variant,
+    select_for_test,
+    sparseness,
+)
+from tests.learning.test_tbr_fakes import FakeEndpointSim, FakeGapRobot, arc
+
+# --- geometry --------------------------------------------------------------------------------------------
+
+
+def test_desired_heading_by_hand():
+    e = np.array([[0.3, 0.0], [-0.3, 0.0], [0.1, 0.1], [-0.1, 0.1], [0.0, 0.2]])
+    # straight ahead / behind: keep heading; quarter circles: +-90 degrees; pure lateral: half turn
+    assert np.allclose(desired_heading(e)[:4], [0, 0, math.pi / 2, -math.pi / 2])
+    assert abs(desired_heading(e)[4]) == pytest.approx(math.pi)
+
+
+def test_a_body_following_a_circle_has_no_orientation_error():
+    # independent reference: integrate constant speed and turn rate, forwards and backwards
+    speed = np.array([0.2, -0.15, 0.1, 0.05, -0.3])
+    turn = np.array([0.3, -0.4, 1e-12, -0.8, 0.2])
+    end = arc(speed, turn, 3.0)
+    assert np.allclose(orientation_error(end, turn * 3.0), 0.0, atol=1e-9)
+    assert np.allclose(orientation_error(end, turn * 3.0 + 0.2), 0.2)
+
+
+def test_region_of_interest():
+    roi = RegionOfInterest()
+    assert roi.arc_length(np.array([[0.4, 0.0]]))[0] == pytest.approx(0.4)
+    r = 0.2  # quarter circle of radius r ends at (r, r): arc pi r / 2
+    assert roi.arc_length(np.array([[r, r]]))[0] == pytest.approx(math.pi * r / 2)
+    inside = roi.contains(np.array([[0.3, 0.0], [0.0, 0.3], [-0.3, 0.1], [0.7, 0.0], [0.3, 0.3]]))
+    assert inside.tolist() == [True, False, True, False, True]
+    grid = roi.grid(0.05)
+    assert roi.contains(grid).all() and len(grid) > 50
+
+
+def test_sparseness_and_orientation_error_measures():
+    grid = np.array([[0.0, 0.0], [0.1, 0.0], [0.3, 0.0]])
+    assert sparseness(np.array([[0.1, 0.0]]), grid) == pytest.approx((0.1 + 0 + 0.2) / 3)
+    assert math.isinf(sparseness(np.zeros((0, 2)), grid))
+    end = np.array([[0.3, 0.0], [0.0, 0.3]])  # the second is outside the ROI
+    assert mean_orientation_error(end, np.array([math.radians(10), 1.0])) == pytest.approx(10.0)
+    assert math.isnan(mean_orientation_error(end[1:], np.zeros(1)))
+
+
+def test_thirty_test_regions_and_kmeans_targets():
+    ang = np.radians(np.linspace(-50, 50, 5))
+    arcs = np.array([0.27, 0.4, 0.53])
+    pts = []
+    for side in (1, -1):
+        for a in ang:
+            for s in arcs:  # points on straight-ish chords: chord = arc * sin(phi) / phi
+                phi = abs(a)
+                chord = s * (math.sin(phi) / phi if phi else 1.0)
+                pts.append([side * chord * math.cos(a), chord * math.sin(a)])
+    regions = evaluation_regions(np.array(pts))
+    assert sorted(regions.tolist()) == list(range(30))
+    assert evaluation_regions(np.array([[0.1, 0.0]]))[0] == -1  # closer than 0.2 m
+    t = kmeans_targets(12, seed=0)
+    assert t.shape == (12, 2) and ROI.contains(t).all()
+    assert (t[:, 0] > 0).any() and (t[:, 0] < 0).any()
+
+
+# --- archive management (hand cases) ----------------------------------------------------------------------
+
+
+def _ind(endpoints, yaw=None, valid=None) -> Individuals:
+    e = np.asarray(endpoints, dtype=float)
+    n = len(e)
+    return Individuals(np.arange(n * 24, dtype=float).reshape(n, 24), e,
+                       np.zeros(n) if yaw is None else np.asarray(yaw, dtype=float),
+                       np.zeros((n, 6), dtype=bool), np.ones(n, dtype=bool) if valid is None else np.asarray(valid))
+
+
+def _algo(**kw) -> TBREvolution:
+    return TBREvolution(FakeEndpointSim(), TBRConfig(k=2, rho=0.05, transferability=False, **kw))
+
+
+def test_novel_controllers_enter_the_archive_and_close_ones_replace_by_quality():
+    algo = _algo()
+    archive = _ind([[0.3, 0.0]], yaw=[0.3])  # poorly oriented
+    merged = _ind([[0.31, 0.0], [1.0, 0.0], [0.3, 0.01], [0.31, 0.0]], yaw=[0.0, 0.0, 0.5, 0.0],
+                  valid=[True, True, True, False])
+    new, t = algo.manage_archive(archive, np.zeros(1), merged, np.arange(4), np.zeros(4))
+    # row 0 is close (not novel) and better oriented: replaces the archived one; row 1 is far: added;
+    # row 2 is close but worse oriented than row 0 now archived: ignored; row 3 is invalid: ignored
+    assert len(new) == 2
+    assert np.allclose(new.endpoint, [[0.31, 0.0], [1.0, 0.0]])
+    assert np.array_equal(new.params[0], merged.params[0])
+    assert len(t) == 2
+
+
+def test_add_only_archive_never_replaces():
+    algo = _algo(archive_replacement=False)
+    archive = _ind([[0.3, 0.0]], yaw=[0.3])
+    merged = _ind([[0.31, 0.0], [0.3, 0.0]], yaw=[0.0, 0.0])
+    new, _ = algo.manage_archive(archive, np.zeros(1), merged, np.arange(2), np.zeros(2))
+    assert len(new) == 1 and new.yaw[0] == 0.3
+
+
+def test_transferability_takes_priority_below_tau():
+    algo = TBREvolution(FakeEndpointSim(), TBRConfig(k=2, rho=0.05, tau=0.10), FakeGapRobot())
+    archive = _ind([[0.3, 0.0]], yaw=[0.3])
+    # better quality but predicted 20 cm from reality (below tau) and less transferable: kept out
+    merged = _ind([[0.31, 0.0], [0.3, 0.0]], yaw=[0.0, 0.0])
+    new, t = algo.manage_archive(archive, np.array([-0.05]), merged, np.arange(1), np.array([-0.2, -0.2]))
+    assert new.yaw[0] == 0.3
+    # worse quality but more transferable than the archived one: replaces it
+    merged = _ind([[0.31, 0.0], [0.3, 0.0]], yaw=[0.6, 0.0])
+    new, t = algo.manage_archive(archive, np.array([-0.3]), merged, np.arange(1), np.array([-0.2, -0.2]))
+    assert new.yaw[0] == 0.6 and t[0] == -0.2
+
+
+def test_objectives_rank_by_neighbourhood():
+    algo = _algo(objectives=("novelty", "quality"))
+    merged = _ind([[0.0, 0.0], [0.01, 0.0], [0.5, 0.0]], yaw=[0.0, 0.2, 0.0], valid=[True, True, False])
+    f = algo.objectives(merged, np.zeros(3), _ind(np.zeros((0, 2))), np.zeros(0))
+    # two valid points: each one's only neighbour is the other (k = 2 shrinks to 1)
+    assert np.allclose(f[:2, 0], 0.01)
+    assert f[0, 1] == 0 and f[1, 1] == -1  # row 1 is worse oriented than its neighbour
+    assert f[2].tolist() == [0.0, -3.0]  # invalid: worst
+
+
+def test_transferability_needs_a_robot():
+    with pytest.raises(ConfigurationError):
+        TBREvolution(FakeEndpointSim(), TBRConfig())
+
+
+# --- whole runs -------------------------------------------------------------------------------------------
+
+
+def test_a_run_counts_evaluations_and_is_reproducible():
+    sim = FakeEndpointSim()
+    cfg = dict(pop_size=20, generations=10, seed=3)
+    a = run_variant("tbr-sim", sim, **cfg)
+    b = run_variant("tbr-sim", FakeEndpointSim(), **cfg)
+    assert a.evaluations == sim.evaluations == 20 * 11
+    assert np.array_equal(a.repertoire.params, b.repertoire.params)
+    assert len(a.repertoire) > 5
+
+
+def test_tbr_orients_better_than_novelty_search():
+    cfg = dict(pop_size=30, generations=60, seed=1, rho=0.04)
+    tbr = run_variant("tbr-sim", FakeEndpointSim(), **cfg).repertoire
+    ns = run_variant("ns", FakeEndpointSim(), **cfg).repertoire
+    assert np.degrees(tbr.orientation_error).mean() < 0.5 * np.degrees(ns.orientation_error).mean()
+
+
+def test_transfers_follow_the_schedule_and_teach_the_gap():
+    robot = FakeGapRobot()
+    algo = TBREvolution(FakeEndpointSim(), TBRConfig(pop_size=30, generations=60, transfer_every=5, seed=2),
+                        robot)
+    res = algo.run(record_every=20)
+    assert robot.runs == 12 == res.transferability.count == len(res.repertoire.transfers["score"])
+    assert [h.transfers for h in res.history] == [0, 4, 8, 12]
+    rep = res.repertoire
+    # the model has learned that contact of leg 0 costs transferability
+    true_gap = robot.error_of(rep.params)
+    assert np.corrcoef(rep.transferability, -true_gap)[0, 1] > 0.8
+    # tested "for real": the repertoire's chosen controllers reproduce better than a sim-only repertoire's
+    sim_only = run_variant("tbr-sim", FakeEndpointSim(), pop_size=30, generations=60, seed=2).repertoire
+    with_t = reality_check(rep, FakeGapRobot())
+    without = reality_check(sim_only, FakeGapRobot(), by="quality")
+    assert with_t.median_error < without.median_error
+
+
+def test_repertoire_file_round_trip(tmp_path):
+    res = TBREvolution(FakeEndpointSim(), TBRConfig(pop_size=10, generations=10, transfer_every=5),
+                       FakeGapRobot()).run()
+    path = res.repertoire.save(tmp_path / "rep.npz")
+    back = Repertoire.load(path)
+    assert np.array_equal(back.params, res.repertoire.params)
+    assert np.array_equal(back.transfers["measured"], res.repertoire.transfers["measured"])
+    assert back.metadata["config"]["pop_size"] == 10
+    assert back.summary()["controllers"] == len(res.repertoire)
+    np.savez(tmp_path / "other.npz", header=np.array('{"format": "map"}'))
+    with pytest.raises(ConfigurationError):
+        Repertoire.load(tmp_path / "other.npz")
+    with pytest.raises(ConfigurationError):
+        Repertoire.load(tmp_path / "missing.npz")
+
+
+def test_select_for_test_takes_the_best_per_region():
+    rep = Repertoire(np.zeros((3, 24)), np.array([[0.4, 0.0], [0.41, 0.0], [-0.4, 0.0]]), np.zeros(3),
+                     np.array([-0.2, -0.05, -0.1]))
+    assert select_for_test(rep).tolist() == [1, 2]
+
+
+def test_per_target_controls_reach_their_targets():
+    targets = np.array([[0.3, 0.0], [-0.3, 0.05], [0.25, 0.1]])
+    res = per_target_controls(FakeEndpointSim(), targets, evaluations=3 * 20 * 31, pop_size=20, seed=0,
+                              record_every=10)
+    assert res.evaluations == 3 * 20 * 31
+    assert len(res.nearest) == 3
+    d = np.linalg.norm(res.nearest.endpoints - targets, axis=1)
+    assert d.max() < 0.05
+    # "orientation" keeps, within 10 cm of each target, the best-oriented controller: never worse
+    assert len(res.orientation) <= 3
+    assert res.orientation.orientation_error.mean() <= res.nearest.orientation_error.mean() + 1e-12
+    assert len(res.history["nearest"]) == 3
