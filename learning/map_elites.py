@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from learning.archive import AddResult, Archive
-from learning.tasks import Evaluation
+from learning.tasks import Evaluation, Task
 from learning.variation import Variation, from_config
 
 
@@ -154,6 +154,22 @@ class MapElites:
                      invalid=int(state.get("invalid", 0)), timing=Timing(**state.get("timing", {})))
         driver.rng.bit_generator.state = state["rng"]
         return driver
+
+    @classmethod
+    def from_map(cls, saved: Any) -> MapElites:
+        """Resume from a loaded map file (:class:`learning.mapfile.Map`) that carries a driver state."""
+        if not saved.state:
+            raise ValueError("this map file holds no driver state to resume from")
+        return cls.from_state(saved.archive(), saved.state)
+
+
+def run_metadata(task: Task, driver: MapElites, target: int | None = None) -> dict[str, Any]:
+    """What a map file records about its run: the task's metadata plus the driver's counters."""
+    meta = task.metadata()
+    meta.update(evaluations=driver.evaluations, seed=driver.seed, batch_size=driver.batch_size,
+                initial=driver.initial, invalid=driver.invalid, variation=driver.variation.config(),
+                target_evaluations=target, complete=target is not None and driver.evaluations >= target)
+    return meta
 
 
 class Checkpoint:
