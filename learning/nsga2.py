@@ -12,9 +12,12 @@ front are broken by that diversity instead of the crowding distance.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
+
+from learning.variation import PolynomialMutation, Variation
 
 DIVERSITY_MODES = ("crowding", "genotype")
 
@@ -133,53 +136,50 @@ def select_survivors(objectives: np.ndarray, n: int, genotypes: np.ndarray | Non
 
 
 @dataclass(frozen=True)
-class Variation:
-    """SBX crossover and polynomial mutation (Deb's real-coded operators), clipped to the bounds.
+class SBX:
+    """Simulated binary crossover (Deb and Agrawal 1995) of pairs of rows, children clipped to the bounds.
 
-    Defaults are the usual real-coded NSGA-II settings (the thesis does not give its operator): a
-    child is a crossover of two tournament winners with probability ``crossover_rate``, then each gene
-    is mutated with probability ``mutation_rate``. Larger ``eta`` means children closer to parents.
+    A pair crosses with probability ``rate``; inside a crossing pair each gene does with probability 1/2,
+    as in Deb's code. Larger ``eta`` keeps children closer to their parents.
     """
 
-    crossover_rate: float = 0.5
-    eta_c: float = 10.0
-    mutation_rate: float = 0.1
-    eta_m: float = 15.0
-    lower: float = 0.0
-    upper: float = 1.0
+    rate: float = 0.5
+    eta: float = 10.0
+    low: float = 0.0
+    high: float = 1.0
 
-    def mutate(self, genotypes: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Polynomial mutation of each gene with probability ``mutation_rate``."""
-        x = np.array(genotypes, dtype=float, copy=True)
-        span = self.upper - self.lower
-        mask = rng.random(x.shape) < self.mutation_rate
-        u = rng.random(x.shape)
-        d1 = (x - self.lower) / span
-        d2 = (self.upper - x) / span
-        p = 1.0 / (self.eta_m + 1.0)
-        left = (2 * u + (1 - 2 * u) * (1 - d1) ** (self.eta_m + 1)) ** p - 1
-        right = 1 - (2 * (1 - u) + 2 * (u - 0.5) * (1 - d2) ** (self.eta_m + 1)) ** p
-        delta = np.where(u < 0.5, left, right)
-        x = np.where(mask, x + delta * span, x)
-        return np.clip(x, self.lower, self.upper)
-
-    def crossover(self, a: np.ndarray, b: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Simulated binary crossover of rows of ``a`` and ``b`` (pairs selected by ``crossover_rate``)."""
-        a = np.array(a, dtype=float, copy=True)
-        b = np.array(b, dtype=float, copy=True)
-        pairs = rng.random(len(a)) < self.crossover_rate
+    def __call__(self, rng: np.random.Generator, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        a = np.array(a, dtype=float)
+        b = np.array(b, dtype=float)
+        pairs = rng.random(len(a)) < self.rate
         u = rng.random(a.shape)
-        beta = np.where(u <= 0.5, (2 * u) ** (1 / (self.eta_c + 1)), (1 / (2 * (1 - u))) ** (1 / (self.eta_c + 1)))
-        swap = rng.random(a.shape) < 0.5  # each gene crosses with probability 1/2, as in Deb's code
-        c1 = 0.5 * ((1 + beta) * a + (1 - beta) * b)
-        c2 = 0.5 * ((1 - beta) * a + (1 + beta) * b)
-        use = pairs[:, None] & swap
-        a = np.where(use, c1, a)
-        b = np.where(use, c2, b)
-        return np.clip(a, self.lower, self.upper), np.clip(b, self.lower, self.upper)
+        p = 1.0 / (self.eta + 1.0)
+        beta = np.where(u <= 0.5, (2 * u) ** p, (1 / (2 * (1 - u))) ** p)
+        use = pairs[:, None] & (rng.random(a.shape) < 0.5)
+        c1 = np.where(use, 0.5 * ((1 + beta) * a + (1 - beta) * b), a)
+        c2 = np.where(use, 0.5 * ((1 - beta) * a + (1 + beta) * b), b)
+        return np.clip(c1, self.low, self.high), np.clip(c2, self.low, self.high)
+
+
+def _default_mutation() -> Variation:
+    return PolynomialMutation(eta=15.0, rate=0.1)
+
+
+@dataclass(frozen=True)
+class Breeding:
+    """How NSGA-II makes a child: SBX crossover of two tournament winners, then a mutation operator of
+    ``learning.variation`` (default polynomial, eta 15, each gene with probability 0.1: the usual
+    real-coded NSGA-II settings; the thesis does not give its operator)."""
+
+    crossover: SBX = field(default_factory=SBX)
+    mutation: Variation = field(default_factory=_default_mutation)
 
     def random(self, n: int, dim: int, rng: np.random.Generator) -> np.ndarray:
-        return rng.uniform(self.lower, self.upper, size=(n, dim))
+        """``n`` random genotypes from the space the mutation moves in."""
+        return self.mutation.sample(rng, n, dim)
+
+    def config(self) -> dict[str, Any]:
+        return {"crossover": asdict(self.crossover), "mutation": self.mutation.config()}
 
 
 def tournament(ranking: Ranking, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -194,15 +194,15 @@ def tournament(ranking: Ranking, n: int, rng: np.random.Generator) -> np.ndarray
     return np.where(a_wins, a, b)
 
 
-def offspring(genotypes: np.ndarray, ranking: Ranking, n: int, variation: Variation,
+def offspring(genotypes: np.ndarray, ranking: Ranking, n: int, breeding: Breeding,
               rng: np.random.Generator) -> np.ndarray:
-    """``n`` children of a ranked population: tournament, SBX crossover, polynomial mutation."""
+    """``n`` children of a ranked population: tournament, crossover, mutation."""
     half = (n + 1) // 2
     p1 = genotypes[tournament(ranking, half, rng)]
     p2 = genotypes[tournament(ranking, half, rng)]
-    c1, c2 = variation.crossover(p1, p2, rng)
+    c1, c2 = breeding.crossover(rng, p1, p2)
     children = np.concatenate([c1, c2])[:n]
-    return variation.mutate(children, rng)
+    return breeding.mutation(rng, children)
 
 
 # --- a plain NSGA-II loop ------------------------------------------------------------------------------
@@ -220,7 +220,7 @@ class NSGA2Result:
 
 
 def optimize(evaluate: Callable[[np.ndarray], np.ndarray], dim: int, pop_size: int, generations: int,
-             rng: np.random.Generator, variation: Variation | None = None, diversity: str = "crowding",
+             rng: np.random.Generator, breeding: Breeding | None = None, diversity: str = "crowding",
              on_generation: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> NSGA2Result:
     """Elitist (mu + mu) NSGA-II for objectives that depend on each individual alone.
 
@@ -234,11 +234,11 @@ def optimize(evaluate: Callable[[np.ndarray], np.ndarray], dim: int, pop_size: i
         if on_generation is not None:
             on_generation(g, pops[0], objs[0])
 
-    return optimize_many(one, 1, dim, pop_size, generations, rng, variation, diversity, hook)[0]
+    return optimize_many(one, 1, dim, pop_size, generations, rng, breeding, diversity, hook)[0]
 
 
 def optimize_many(evaluate: Callable[[np.ndarray], np.ndarray], problems: int, dim: int, pop_size: int,
-                  generations: int, rng: np.random.Generator, variation: Variation | None = None,
+                  generations: int, rng: np.random.Generator, breeding: Breeding | None = None,
                   diversity: str = "crowding",
                   on_generation: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> list[NSGA2Result]:
     """Independent NSGA-II runs in lockstep, so that one call evaluates every run's offspring at once.
@@ -247,13 +247,13 @@ def optimize_many(evaluate: Callable[[np.ndarray], np.ndarray], problems: int, d
     own objectives (one target each, for the per-target controls of TBR-Evolution). The runs share the
     random generator, so the whole set is reproducible from one seed.
     """
-    variation = variation or Variation()
-    pops = np.stack([variation.random(pop_size, dim, rng) for _ in range(problems)])
+    breeding = breeding or Breeding()
+    pops = np.stack([breeding.random(pop_size, dim, rng) for _ in range(problems)])
     objs = np.asarray(evaluate(pops), dtype=float)
     evaluations = pops.shape[1]
     for g in range(generations):
         rankings = [rank_population(objs[i], pops[i], diversity) for i in range(problems)]
-        children = np.stack([offspring(pops[i], rankings[i], pop_size, variation, rng) for i in range(problems)])
+        children = np.stack([offspring(pops[i], rankings[i], pop_size, breeding, rng) for i in range(problems)])
         child_objs = np.asarray(evaluate(children), dtype=float)
         evaluations += pop_size
         merged = np.concatenate([pops, children], axis=1)

@@ -23,20 +23,29 @@ The simulator is anything with ``evaluate(params (N, 24))`` returning a batch wi
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from hal.errors import ConfigurationError
-from learning import nsga2
+from learning import mapfile, nsga2
+from learning.archive import CVTArchive, Elites
+from learning.metrics import (
+    ROI_HALF_ANGLE,
+    ROI_MAX_ARC,
+    arc_length,
+    in_roi,
+    mean_orientation_error,
+    roi_grid,
+    sparseness,
+)
 from learning.novelty import local_rank, neighbourhoods
+from learning.tasks import endpoint_quality, orientation_error
 from learning.transferability import (
     NuSVRModel,
     RealRobot,
@@ -48,104 +57,18 @@ from learning.transferability import (
     transferability_score,
 )
 
-REPERTOIRE_FORMAT = "adapt-repertoire"
+REPERTOIRE_KIND = "repertoire"
 REPERTOIRE_VERSION = 1
+"""Version of the repertoire conventions inside the map-file format (metadata ``repertoire_version``)."""
 
-# --- endpoint task geometry (thesis 3.2.2.3, Fig. 3.3) ---------------------------------------------------
-
-
-def _wrap(angle: np.ndarray) -> np.ndarray:
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+# --- test areas and targets in the region of interest (thesis Figs. 3.3C and 3.10) -----------------------
 
 
-def desired_heading(endpoints: np.ndarray) -> np.ndarray:
-    """beta: the body heading at the endpoint of the circle through the start centred on the lateral axis.
-
-    The circle is tangent to the x axis at the start, so the heading turns by twice the chord's angle,
-    forwards or backwards alike: beta = 2 atan2(dy, dx) (a straight line is the infinite-radius case).
-    """
-    e = np.atleast_2d(endpoints)
-    return _wrap(2.0 * np.arctan2(e[:, 1], e[:, 0]))
-
-
-def orientation_error(endpoints: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """theta = |alpha - beta| (rad, in [0, pi]): final heading against the desired one (thesis eq. 3.4)."""
-    return np.abs(_wrap(np.asarray(yaw, dtype=float) - desired_heading(endpoints)))
-
-
-def endpoint_quality(endpoints: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """quality(c) = -|alpha(c) - beta(c)| (rad), larger is better."""
-    return -orientation_error(endpoints, yaw)
-
-
-@dataclass(frozen=True)
-class RegionOfInterest:
-    """Where repertoires are measured (thesis Fig. 3.3C): within ``half_angle`` of the walking axis, in
-    front or behind, and at a curvilinear abscissa (length of the circular arc) below ``max_arc``."""
-
-    half_angle: float = math.radians(60.0)
-    max_arc: float = 0.6
-    min_arc: float = 0.0
-
-    def chord_angle(self, endpoints: np.ndarray) -> np.ndarray:
-        """Angle of the chord to the walking axis, front or back, in [0, pi/2]."""
-        e = np.atleast_2d(endpoints)
-        return np.arctan2(np.abs(e[:, 1]), np.abs(e[:, 0]))
-
-    def arc_length(self, endpoints: np.ndarray) -> np.ndarray:
-        """Length of the circle arc from the start to each endpoint: chord * phi / sin(phi)."""
-        e = np.atleast_2d(endpoints)
-        chord = np.hypot(e[:, 0], e[:, 1])
-        phi = self.chord_angle(e)
-        ratio = np.ones_like(phi)
-        nz = phi > 1e-12
-        ratio[nz] = phi[nz] / np.sin(phi[nz])
-        return chord * ratio
-
-    def contains(self, endpoints: np.ndarray) -> np.ndarray:
-        e = np.atleast_2d(endpoints)
-        arc = self.arc_length(e)
-        return (self.chord_angle(e) <= self.half_angle) & (arc < self.max_arc) & (arc >= self.min_arc)
-
-    def grid(self, step: float = 0.01) -> np.ndarray:
-        """The points of a ``step`` grid inside the region (the sparseness grid G of eq. 3.6)."""
-        r = self.max_arc
-        xs = np.arange(-r, r + step / 2, step)
-        gx, gy = np.meshgrid(xs, xs, indexing="ij")
-        pts = np.column_stack([gx.ravel(), gy.ravel()])
-        return pts[self.contains(pts)]
-
-
-ROI = RegionOfInterest()
-
-
-def sparseness(endpoints: np.ndarray, grid: np.ndarray | None = None) -> float:
-    """Mean distance (m) from the ROI grid points to the nearest endpoint (thesis eq. 3.6); inf if empty."""
-    grid = ROI.grid() if grid is None else grid
-    e = np.atleast_2d(np.asarray(endpoints, dtype=float))
-    if e.size == 0 or len(grid) == 0:
-        return math.inf
-    d, _ = cKDTree(e).query(grid)
-    return float(d.mean())
-
-
-def mean_orientation_error(endpoints: np.ndarray, yaw: np.ndarray, roi: RegionOfInterest = ROI) -> float:
-    """Mean orientation error (degrees) of the controllers inside the ROI (thesis eq. 3.7); NaN if none."""
-    e = np.atleast_2d(np.asarray(endpoints, dtype=float))
-    if e.size == 0:
-        return math.nan
-    inside = roi.contains(e)
-    if not inside.any():
-        return math.nan
-    return float(np.degrees(orientation_error(e[inside], np.asarray(yaw)[inside])).mean())
-
-
-def kmeans_targets(n: int = 100, roi: RegionOfInterest = ROI, seed: int = 0, step: float = 0.01) -> np.ndarray:
+def kmeans_targets(n: int = 100, seed: int = 0, spacing: float = 0.01) -> np.ndarray:
     """``n`` target endpoints spread over the ROI by k-means on its grid (the per-target controls)."""
     from sklearn.cluster import KMeans
 
-    pts = roi.grid(step)
-    km = KMeans(n_clusters=n, n_init=3, random_state=seed).fit(pts)
+    km = KMeans(n_clusters=n, n_init=3, random_state=seed).fit(roi_grid(spacing))
     return km.cluster_centers_
 
 
@@ -228,7 +151,7 @@ class TBRConfig:
     objectives: tuple[str, ...] = OBJECTIVES  # which of novelty, quality (Qrank), transferability (Trank)
     archive_replacement: bool = True  # TBR's archive management; False: add-only (NS, NSLC)
     diversity: str = "genotype"  # NSLC variant: genotypic diversity objective instead of crowding
-    variation: nsga2.Variation = field(default_factory=nsga2.Variation)  # [choose] SBX + polynomial
+    breeding: nsga2.Breeding = field(default_factory=nsga2.Breeding)  # [choose] SBX + polynomial
     dim: int = 24  # 24-parameter hexapod controller
     seed: int = 0
 
@@ -251,8 +174,8 @@ class TBRConfig:
         return self.pop_size * (self.generations + 1)
 
     def to_dict(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["variation"] = asdict(self.variation)
+        d = {k: v for k, v in asdict(self).items() if k != "breeding"}
+        d["breeding"] = self.breeding.config()
         d["objectives"] = list(self.objectives)
         return d
 
@@ -301,36 +224,38 @@ class Repertoire:
         return orientation_error(self.endpoints, self.yaw)
 
     def save(self, path: str | Path) -> Path:
-        """Write an npz with a format name and version, the arrays, and the metadata as JSON (atomic)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {"params": self.params, "endpoints": self.endpoints, "yaw": self.yaw,
-                  "transferability": self.transferability}
-        arrays.update({f"transfers_{k}": v for k, v in self.transfers.items()})
-        header = {"format": REPERTOIRE_FORMAT, "version": REPERTOIRE_VERSION, "metadata": self.metadata}
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, header=np.array(json.dumps(header, default=_json_default)), **arrays)
-        tmp.replace(path)
-        return path
+        """Write a map file (``learning.mapfile``, atomic): one Voronoi cell per controller, centred on
+        its endpoint; extras ``yaw`` and ``transferability``; the transfers in the metadata."""
+        n = len(self)
+        centroids = self.endpoints if n else np.zeros((1, 2))
+        archive = CVTArchive(centroids, self.params.shape[1] if self.params.ndim == 2 else 24,
+                             extra_fields={"yaw": ((), np.float64), "transferability": ((), np.float64)})
+        archive.restore(Elites(np.arange(n), self.params, self.endpoints, self.quality,
+                               {"yaw": self.yaw, "transferability": self.transferability}))
+        meta = {**self.metadata, "kind": REPERTOIRE_KIND, "repertoire_version": REPERTOIRE_VERSION,
+                "task": "hexapod-endpoint", "descriptor_names": ["x", "y"],
+                "transfers": {k: np.asarray(v).tolist() for k, v in self.transfers.items()}}
+        return mapfile.save(path, archive, meta)
 
     @classmethod
     def load(cls, path: str | Path) -> Repertoire:
-        path = Path(path)
-        try:
-            data = np.load(path, allow_pickle=False)
-            header = json.loads(str(data["header"]))
-        except (OSError, KeyError, ValueError) as exc:
-            raise ConfigurationError(str(path), "header", type(exc).__name__,
-                                     f"a {REPERTOIRE_FORMAT} file written by `adapt tbr`") from exc
-        if header.get("format") != REPERTOIRE_FORMAT:
-            raise ConfigurationError(str(path), "format", header.get("format"), REPERTOIRE_FORMAT)
-        if int(header.get("version", 0)) > REPERTOIRE_VERSION:
-            raise ConfigurationError(str(path), "version", header.get("version"),
+        """Read a repertoire, or any endpoint map with a ``yaw`` extra (a MAP-Elites endpoint map)."""
+        m = mapfile.load(path)
+        return cls.from_map(m, str(path))
+
+    @classmethod
+    def from_map(cls, m: mapfile.Map, source: str = "map") -> Repertoire:
+        if m.descriptors.shape[1:] != (2,) or "yaw" not in m.extras:
+            raise ConfigurationError(source, "descriptors", m.grid.get("kind"),
+                                     "a repertoire or an endpoint map (2-D descriptors with a yaw extra)",
+                                     "build one with `adapt tbr` or the hexapod-endpoint map task")
+        meta = dict(m.metadata)
+        if int(meta.get("repertoire_version", 0)) > REPERTOIRE_VERSION:
+            raise ConfigurationError(source, "repertoire_version", meta.get("repertoire_version"),
                                      f"version <= {REPERTOIRE_VERSION}", "upgrade adapt-robotics")
-        transfers = {k[len("transfers_"):]: data[k] for k in data.files if k.startswith("transfers_")}
-        return cls(data["params"], data["endpoints"], data["yaw"], data["transferability"], transfers,
-                   header.get("metadata", {}))
+        transfers = {k: np.asarray(v) for k, v in (meta.pop("transfers", None) or {}).items()}
+        t = m.extras.get("transferability", np.zeros(len(m)))
+        return cls(m.params, m.descriptors, m.extras["yaw"], t, transfers, meta)
 
     def summary(self) -> dict[str, Any]:
         """Counts and the thesis measures of a repertoire."""
@@ -344,14 +269,6 @@ class Repertoire:
             "predicted_within_15cm": good,
             "transfers_per_controller": (n_transfers / good) if good else None,
         }
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return str(value)
 
 
 # --- the algorithm -----------------------------------------------------------------------------------------
@@ -492,7 +409,7 @@ class TBREvolution:
         """Run ``config.generations`` generations; ``record_every`` > 0 keeps a snapshot that often."""
         cfg = self.config
         started = time.perf_counter()
-        pop = self._simulate(cfg.variation.random(cfg.pop_size, cfg.dim, self.rng))
+        pop = self._simulate(cfg.breeding.random(cfg.pop_size, cfg.dim, self.rng))
         archive = Individuals.empty(pop)
         archive_t = np.zeros(0)
         pop_t = self.predicted(pop)
@@ -503,7 +420,7 @@ class TBREvolution:
             history.append(self.snapshot(0, archive, pop, started))
         for g in range(cfg.generations):
             ranking = nsga2.rank_population(f, pop.params, cfg.diversity)
-            children = self._simulate(nsga2.offspring(pop.params, ranking, cfg.pop_size, cfg.variation, self.rng))
+            children = self._simulate(nsga2.offspring(pop.params, ranking, cfg.pop_size, cfg.breeding, self.rng))
             merged = pop.concat(children)
             if cfg.transferability and self.schedule.due(g, self.transfer.count):
                 self.transfer_one(merged.concat(archive), g)
@@ -565,7 +482,7 @@ class ControlResult:
 
 def per_target_controls(simulator: EndpointSimulator, targets: np.ndarray, evaluations: int,
                         pop_size: int = 20, seed: int = 0, radius: float = 0.10,
-                        variation: nsga2.Variation | None = None, record_every: int = 0,
+                        breeding: nsga2.Breeding | None = None, record_every: int = 0,
                         progress: ProgressFn | None = None, dim: int = 24) -> ControlResult:
     """One NSGA-II per target minimising (distance to the target, orientation error), all in lockstep.
 
@@ -628,7 +545,7 @@ def per_target_controls(simulator: EndpointSimulator, targets: np.ndarray, evalu
                                              mean_orientation_error(arc.endpoint, arc.yaw), 0,
                                              math.nan, math.nan, time.perf_counter() - started))
 
-    results = nsga2.optimize_many(evaluate, k, dim, pop_size, generations, rng, variation or nsga2.Variation(),
+    results = nsga2.optimize_many(evaluate, k, dim, pop_size, generations, rng, breeding or nsga2.Breeding(),
                                   "crowding", on_generation)
     pops = np.stack([r.genotypes for r in results])
     objs = np.stack([r.objectives for r in results])
@@ -646,22 +563,21 @@ def per_target_controls(simulator: EndpointSimulator, targets: np.ndarray, evalu
 # --- testing a repertoire "for real" (thesis Fig. 3.10 right, 3.11) ------------------------------------------
 
 
-def evaluation_regions(endpoints: np.ndarray, roi: RegionOfInterest | None = None, angular: int = 5,
-                 radial: int = 3) -> np.ndarray:
+def evaluation_regions(endpoints: np.ndarray, angular: int = 5, radial: int = 3, min_arc: float = 0.2,
+                       max_arc: float = ROI_MAX_ARC, half_angle: float = ROI_HALF_ANGLE) -> np.ndarray:
     """Region number of each endpoint among the 30 test areas of the thesis, or -1 outside them.
 
     The area between the +-60 degree lines and arc lengths 0.2-0.6 m is split, in front and behind,
     into ``angular`` x ``radial`` parts (5 x 3 = 15 each side is [choose]: the thesis gives only the count).
     """
-    roi = roi or replace(ROI, min_arc=0.2)
-    e = np.atleast_2d(endpoints)
-    inside = roi.contains(e)
+    e = np.atleast_2d(np.asarray(endpoints, dtype=float))
+    arc = arc_length(e)
+    inside = in_roi(e, half_angle, max_arc) & (arc >= min_arc)
     signed = np.arctan2(e[:, 1], np.abs(e[:, 0]))  # -60..60 degrees, front or back alike
-    a = np.clip(((signed + roi.half_angle) / (2 * roi.half_angle) * angular).astype(int), 0, angular - 1)
-    r = np.clip(((roi.arc_length(e) - roi.min_arc) / (roi.max_arc - roi.min_arc) * radial).astype(int), 0, radial - 1)
+    a = np.clip(((signed + half_angle) / (2 * half_angle) * angular).astype(int), 0, angular - 1)
+    r = np.clip(((arc - min_arc) / (max_arc - min_arc) * radial).astype(int), 0, radial - 1)
     back = (e[:, 0] < 0).astype(int)
-    region = back * angular * radial + a * radial + r
-    return np.where(inside, region, -1)
+    return np.where(inside, back * angular * radial + a * radial + r, -1)
 
 
 def select_for_test(repertoire: Repertoire, by: str = "transferability") -> np.ndarray:

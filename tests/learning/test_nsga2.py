@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from learning.nsga2 import (
-    Variation,
+    SBX,
+    Breeding,
     crowding_distance,
     dominates,
     fast_non_dominated_sort,
@@ -91,18 +92,19 @@ def test_tournament_prefers_lower_front():
     assert abs(np.mean(winners == 1) - 0.25) < 0.05
 
 
-def test_variation_stays_in_bounds_and_moves_genes():
-    v = Variation(mutation_rate=1.0)
+def test_sbx_children_are_symmetric_around_their_parents():
     rng = np.random.default_rng(1)
-    x = np.full((200, 5), 0.5)
-    y = v.mutate(x, rng)
-    assert y.min() >= 0 and y.max() <= 1 and np.all(y != 0.5)
-    # polynomial mutation is symmetric around the parent in the middle of the range
-    assert abs(np.mean(y - 0.5)) < 0.01
-    a, b = v.crossover(np.zeros((50, 3)), np.ones((50, 3)), rng)
+    a, b = SBX(rate=1.0)(rng, np.full((500, 3), 0.3), np.full((500, 3), 0.7))
     assert (a >= 0).all() and (b <= 1).all()
-    # SBX children are symmetric around the parents' mean
-    assert np.allclose(a + b, 1.0)
+    assert np.allclose(a + b, 1.0)  # inside the bounds, children keep the parents' mean
+    assert 0 < np.mean(a != 0.3) < 1  # half the genes cross, on average
+    same, _ = SBX(rate=0.0)(rng, np.zeros((5, 2)), np.ones((5, 2)))
+    assert np.array_equal(same, np.zeros((5, 2)))
+
+
+def test_breeding_config_names_its_operators():
+    cfg = Breeding().config()
+    assert cfg["crossover"]["eta"] == 10.0 and cfg["mutation"]["operator"] == "PolynomialMutation"
 
 
 def zdt1(x: np.ndarray) -> np.ndarray:
@@ -114,7 +116,7 @@ def zdt1(x: np.ndarray) -> np.ndarray:
 
 def test_zdt1_converges_near_its_front():
     rng = np.random.default_rng(42)
-    res = optimize(zdt1, dim=10, pop_size=60, generations=120, rng=rng, variation=Variation(mutation_rate=0.1))
+    res = optimize(zdt1, dim=10, pop_size=60, generations=120, rng=rng)
     f = -res.objectives[res.pareto_front()]
     # the true front is f2 = 1 - sqrt(f1) on f1 in [0, 1]
     gap = f[:, 1] - (1 - np.sqrt(f[:, 0]))

@@ -8,63 +8,34 @@ import numpy as np
 import pytest
 
 from hal.errors import ConfigurationError
+from learning import mapfile
+from learning.metrics import in_roi
+from learning.tasks import orientation_error
 from learning.tbr import (
-    ROI,
     Individuals,
-    RegionOfInterest,
     Repertoire,
     TBRConfig,
     TBREvolution,
-    desired_heading,
     evaluation_regions,
     kmeans_targets,
-    mean_orientation_error,
-    orientation_error,
     per_target_controls,
     reality_check,
     run_variant,
     select_for_test,
-    sparseness,
 )
 from tests.learning.test_tbr_fakes import FakeEndpointSim, FakeGapRobot, arc
 
 # --- geometry --------------------------------------------------------------------------------------------
 
 
-def test_desired_heading_by_hand():
-    e = np.array([[0.3, 0.0], [-0.3, 0.0], [0.1, 0.1], [-0.1, 0.1], [0.0, 0.2]])
-    # straight ahead / behind: keep heading; quarter circles: +-90 degrees; pure lateral: half turn
-    assert np.allclose(desired_heading(e)[:4], [0, 0, math.pi / 2, -math.pi / 2])
-    assert abs(desired_heading(e)[4]) == pytest.approx(math.pi)
-
-
 def test_a_body_following_a_circle_has_no_orientation_error():
-    # independent reference: integrate constant speed and turn rate, forwards and backwards
+    # the quality TBR optimises, against an independent reference: integrate constant speed and turn
+    # rate, forwards and backwards; the final yaw is then exactly the desired one
     speed = np.array([0.2, -0.15, 0.1, 0.05, -0.3])
     turn = np.array([0.3, -0.4, 1e-12, -0.8, 0.2])
     end = arc(speed, turn, 3.0)
     assert np.allclose(orientation_error(end, turn * 3.0), 0.0, atol=1e-9)
     assert np.allclose(orientation_error(end, turn * 3.0 + 0.2), 0.2)
-
-
-def test_region_of_interest():
-    roi = RegionOfInterest()
-    assert roi.arc_length(np.array([[0.4, 0.0]]))[0] == pytest.approx(0.4)
-    r = 0.2  # quarter circle of radius r ends at (r, r): arc pi r / 2
-    assert roi.arc_length(np.array([[r, r]]))[0] == pytest.approx(math.pi * r / 2)
-    inside = roi.contains(np.array([[0.3, 0.0], [0.0, 0.3], [-0.3, 0.1], [0.7, 0.0], [0.3, 0.3]]))
-    assert inside.tolist() == [True, False, True, False, True]
-    grid = roi.grid(0.05)
-    assert roi.contains(grid).all() and len(grid) > 50
-
-
-def test_sparseness_and_orientation_error_measures():
-    grid = np.array([[0.0, 0.0], [0.1, 0.0], [0.3, 0.0]])
-    assert sparseness(np.array([[0.1, 0.0]]), grid) == pytest.approx((0.1 + 0 + 0.2) / 3)
-    assert math.isinf(sparseness(np.zeros((0, 2)), grid))
-    end = np.array([[0.3, 0.0], [0.0, 0.3]])  # the second is outside the ROI
-    assert mean_orientation_error(end, np.array([math.radians(10), 1.0])) == pytest.approx(10.0)
-    assert math.isnan(mean_orientation_error(end[1:], np.zeros(1)))
 
 
 def test_thirty_test_regions_and_kmeans_targets():
@@ -81,7 +52,7 @@ def test_thirty_test_regions_and_kmeans_targets():
     assert sorted(regions.tolist()) == list(range(30))
     assert evaluation_regions(np.array([[0.1, 0.0]]))[0] == -1  # closer than 0.2 m
     t = kmeans_targets(12, seed=0)
-    assert t.shape == (12, 2) and ROI.contains(t).all()
+    assert t.shape == (12, 2) and in_roi(t).all()
     assert (t[:, 0] > 0).any() and (t[:, 0] < 0).any()
 
 
@@ -197,10 +168,12 @@ def test_repertoire_file_round_trip(tmp_path):
     assert np.array_equal(back.transfers["measured"], res.repertoire.transfers["measured"])
     assert back.metadata["config"]["pop_size"] == 10
     assert back.summary()["controllers"] == len(res.repertoire)
-    np.savez(tmp_path / "other.npz", header=np.array('{"format": "map"}'))
-    with pytest.raises(ConfigurationError):
-        Repertoire.load(tmp_path / "other.npz")
-    with pytest.raises(ConfigurationError):
+    # it is a map file: the map tools read it, and an empty repertoire still writes
+    m = mapfile.load(path)
+    assert m.metadata["kind"] == "repertoire" and np.allclose(m.descriptors, res.repertoire.endpoints)
+    Repertoire(np.zeros((0, 24)), np.zeros((0, 2)), np.zeros(0), np.zeros(0)).save(tmp_path / "empty.npz")
+    assert len(Repertoire.load(tmp_path / "empty.npz")) == 0
+    with pytest.raises(mapfile.MapFileError):
         Repertoire.load(tmp_path / "missing.npz")
 
 
