@@ -1,1 +1,20 @@
-"""MuJoCo backend: robot models, damage, reality gap, the HAL on MuJoCo, batched episodes."""
+"""MuJoCo backend: robot models, damage, reality gap, the HAL on MuJoCo, batched episodes.
+
+``make_robot`` gives a ``hal.Robot`` in a simulated world (``robot.world``), ``BatchSimulator``
+evaluates many hexapod controllers at once, ``ArmKinematics`` evaluates arm postures without physics.
+"""
+
+from sim import damage
+from sim.arm import ArmEvaluation, ArmKinematics, forward_kinematics
+from sim.backend import SimCamera, SimClock, SimOdometry, SimRobot, SimServoBus, make_robot
+from sim.batch import CONTROLLERS, BatchSimulator, EpisodeBatch
+from sim.model import SimModel, build
+from sim.physics import FAST, REFERENCE, PhysicsSettings
+from sim.reality_gap import RealityGap
+from sim.world import SimWorld
+
+__all__ = [
+    "CONTROLLERS", "FAST", "REFERENCE", "ArmEvaluation", "ArmKinematics", "BatchSimulator", "EpisodeBatch",
+    "PhysicsSettings", "RealityGap", "SimCamera", "SimClock", "SimModel", "SimOdometry", "SimRobot",
+    "SimServoBus", "SimWorld", "build", "damage", "forward_kinematics", "make_robot",
+]

@@ -1,0 +1,77 @@
+"""Run any controller on any ``hal.Robot``: the control loop that is the same on hardware and in MuJoCo."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hal.robot import Robot
+
+DEFAULT_PERIOD = 0.03  # s between commands, as on the original robot
+_EPS = 1e-9
+
+
+def tick_schedule(duration: float, period: float = DEFAULT_PERIOD) -> tuple[np.ndarray, np.ndarray]:
+    """(command times, sample times): command k is sent at k * period and the robot is sampled at the
+    end of its tick, min((k + 1) period, duration). The batched simulator uses the same schedule."""
+    if duration <= 0 or period <= 0:
+        raise ValueError("duration and period must be positive")
+    n = math.ceil(duration / period - _EPS)
+    k = np.arange(n)
+    return k * period, np.minimum((k + 1) * period, duration)
+
+
+@dataclass
+class Trajectory:
+    """What an episode recorded, one row per control tick (at the end of the tick).
+
+    ``poses`` are (x, y, yaw) relative to the pose at the start (odometry reset there), NaN without
+    odometry. ``sensed`` holds, stacked over ticks, what robots with a ``sense()`` method report
+    (simulated robots: foot contacts, attitude, validity flags).
+    """
+
+    timestamps: np.ndarray
+    poses: np.ndarray
+    joint_positions: np.ndarray
+    commands: np.ndarray
+    sensed: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def final_pose(self) -> np.ndarray:
+        return self.poses[-1]
+
+
+def run_episode(robot: Robot, controller: Callable[[float], np.ndarray], duration: float,
+                period: float = DEFAULT_PERIOD) -> Trajectory:
+    """Send ``controller(t)`` every ``period`` s for ``duration`` s through the robot's safety layer.
+
+    The controller sees time from the episode's start and is evaluated at the scheduled tick times (not
+    at the clock's jittery readings), so the same parameters give the same commands in every world.
+    """
+    starts, ends = tick_schedule(duration, period)
+    clock = robot.clock
+    t0 = clock.now()
+    if robot.odometry is not None:
+        robot.odometry.reset()
+    sense = getattr(robot, "sense", None)
+    n = len(robot.joint_names)
+    times = np.empty(len(starts))
+    poses = np.full((len(starts), 3), np.nan)
+    positions = np.empty((len(starts), n))
+    commands = np.empty((len(starts), n))
+    sensed: list[dict] = []
+    for k, (start, end) in enumerate(zip(starts, ends, strict=True)):
+        commands[k] = robot.write_positions(controller(float(start)))
+        clock.sleep_until(t0 + end)
+        times[k] = clock.now() - t0
+        positions[k] = robot.read_positions()
+        if robot.odometry is not None:
+            p = robot.pose()
+            poses[k] = (p.x, p.y, p.yaw)
+        if callable(sense):
+            sensed.append(sense())
+    stacked = {key: np.array([s[key] for s in sensed]) for key in (sensed[0] if sensed else {})}
+    return Trajectory(times, poses, positions, commands, stacked)

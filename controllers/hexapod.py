@@ -1,0 +1,156 @@
+"""The two periodic open-loop hexapod controllers of the original work (spec 2.1 and 2.2).
+
+Both are pure functions of (parameters, time): ``ctrl(t)`` gives the 18 joint targets (rad, in
+``hal.layouts.HEXAPOD_JOINTS`` order) and ``trajectory(times)`` the whole target array at once, which
+the batched simulator precomputes. Joint 2 (knee) positive presses the foot down; joint 3 (ankle) is
+driven with the opposite sign so that the tibia keeps its attitude (see ``sim.hexapod``).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Iterable
+
+import numpy as np
+
+from hal.layouts import HEXAPOD_LEGS
+
+HIP_AMPLITUDE = math.pi / 8
+LEG_AMPLITUDE = math.pi / 4
+SAMPLES_PER_PERIOD = 100  # 10 ms resolution over the 1 s period
+_SMOOTH_HALF_WIDTH = 10
+_SMOOTH_SIGMA = 3.0
+# floor(100 t) is taken on 100 t + _EPS so that t = k * 0.03 computed in floating point lands on the
+# sample it names (0.29 * 100 = 28.999999999999996 would otherwise give sample 28).
+_EPS = 1e-9
+
+# Reference "handmade" tripod gait, per leg (a0, p0, d0, a1, p1, d1): legs {0, 2, 4} and {1, 3, 5}
+# alternate; left and right hips run in antiphase because their yaw axes point the same way (+z).
+TRIPOD_PARAMS = np.array([
+    1, 0, 0.5, 0.25, 0.25, 0.5,
+    1, 0.5, 0.5, 0.25, 0.75, 0.5,
+    1, 0, 0.5, 0.25, 0.25, 0.5,
+    1, 0, 0.5, 0.25, 0.75, 0.5,
+    1, 0.5, 0.5, 0.25, 0.25, 0.5,
+    1, 0, 0.5, 0.25, 0.75, 0.5,
+], dtype=float)
+
+
+def _gaussian_kernel() -> np.ndarray:
+    j = np.arange(-_SMOOTH_HALF_WIDTH, _SMOOTH_HALF_WIDTH + 1)
+    w = np.exp(-(j**2) / (2 * _SMOOTH_SIGMA**2))
+    return w / w.sum()
+
+
+_KERNEL = _gaussian_kernel()
+
+
+def periodic_signal(amplitude: np.ndarray, phase: np.ndarray, duty: np.ndarray) -> np.ndarray:
+    """Spec 2.1 signals for arrays of (a, p, d): a smoothed, phase-shifted square wave per row.
+
+    Returns an array of shape ``amplitude.shape + (100,)`` (one sample per 10 ms of the period).
+    """
+    a = np.asarray(amplitude, dtype=float)[..., None]
+    p = np.asarray(phase, dtype=float)
+    d = np.asarray(duty, dtype=float)[..., None]
+    i = np.arange(SAMPLES_PER_PERIOD)
+    square = np.where(i < np.floor(SAMPLES_PER_PERIOD * d), a, -a)
+    # Circular convolution: smoothed[k] = sum_j w_j square[k - j], j = -10..10 (kernel is symmetric).
+    smoothed = np.zeros_like(square)
+    for w, j in zip(_KERNEL, range(-_SMOOTH_HALF_WIDTH, _SMOOTH_HALF_WIDTH + 1), strict=True):
+        smoothed += w * np.roll(square, j, axis=-1)
+    shift = np.floor(SAMPLES_PER_PERIOD * p).astype(int)
+    index = (i + shift[..., None]) % SAMPLES_PER_PERIOD
+    return np.take_along_axis(smoothed, index, axis=-1)
+
+
+def sample_index(times: np.ndarray | float) -> np.ndarray:
+    """Sample of the 100-sample period that time ``t`` (s) reads: floor(100 t) mod 100."""
+    t = np.asarray(times, dtype=float)
+    return np.floor(SAMPLES_PER_PERIOD * t + _EPS).astype(int) % SAMPLES_PER_PERIOD
+
+
+def _check_params(params: np.ndarray | Iterable[float], size: int, name: str) -> np.ndarray:
+    p = np.asarray(params, dtype=float).reshape(-1)
+    if p.size != size:
+        raise ValueError(f"{name} takes {size} parameters, got {p.size}")
+    if not np.all(np.isfinite(p)) or p.min() < 0 or p.max() > 1:
+        raise ValueError(f"{name} parameters must lie in [0, 1]")
+    return p
+
+
+def _legs_mask(missing_legs: Iterable[int]) -> np.ndarray:
+    present = np.ones(HEXAPOD_LEGS, dtype=bool)
+    for leg in missing_legs:
+        if not 0 <= leg < HEXAPOD_LEGS:
+            raise ValueError(f"leg must be 0..{HEXAPOD_LEGS - 1}, got {leg}")
+        present[leg] = False
+    return present
+
+
+class HexapodController(ABC):
+    """Shared behaviour: 18 targets per time, legs listed in ``missing_legs`` held at 0 (not driven)."""
+
+    n_params: int = 0
+    n_joints = 3 * HEXAPOD_LEGS
+    period = 1.0
+
+    def __init__(self, params: np.ndarray | Iterable[float], missing_legs: Iterable[int] = ()):
+        self.params = _check_params(params, self.n_params, type(self).__name__)
+        self.missing_legs = tuple(sorted(set(missing_legs)))
+        self.present = _legs_mask(self.missing_legs)
+
+    @abstractmethod
+    def _leg_targets(self, times: np.ndarray) -> np.ndarray:
+        """(T, 6, 2): hip and knee target per leg (the ankle is minus the knee)."""
+
+    def trajectory(self, times: np.ndarray | Iterable[float]) -> np.ndarray:
+        """Joint targets (T, 18) at the given times (s)."""
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        hk = self._leg_targets(t)
+        out = np.empty((t.size, HEXAPOD_LEGS, 3))
+        out[:, :, 0] = hk[:, :, 0]
+        out[:, :, 1] = hk[:, :, 1]
+        out[:, :, 2] = -hk[:, :, 1]
+        out[:, ~self.present, :] = 0.0
+        return out.reshape(t.size, self.n_joints)
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.trajectory([t])[0]
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({np.array2string(self.params, precision=3, separator=', ')})"
+
+
+class Hexapod36(HexapodController):
+    """Spec 2.1: per leg (a0, p0, d0) for the hip and (a1, p1, d1) for knee and ankle, 100-sample signals."""
+
+    n_params = 36
+
+    def __init__(self, params: np.ndarray | Iterable[float], missing_legs: Iterable[int] = ()):
+        super().__init__(params, missing_legs)
+        p = self.params.reshape(HEXAPOD_LEGS, 2, 3)
+        # (6, 2, 100): the period's samples for the hip and knee signal of each leg, computed once.
+        self.samples = periodic_signal(p[..., 0], p[..., 1], p[..., 2])
+        self.samples[:, 0] *= HIP_AMPLITUDE
+        self.samples[:, 1] *= LEG_AMPLITUDE
+
+    def _leg_targets(self, times: np.ndarray) -> np.ndarray:
+        return np.moveaxis(self.samples[:, :, sample_index(times)], -1, 0)
+
+
+class Hexapod24(HexapodController):
+    """Spec 2.2: per leg (alpha1, phi1, alpha2, phi2); gamma = alpha tanh(4 sin(2 pi (t + phi)))."""
+
+    n_params = 24
+
+    def _leg_targets(self, times: np.ndarray) -> np.ndarray:
+        p = self.params.reshape(HEXAPOD_LEGS, 2, 2)
+        gamma = p[None, :, :, 0] * np.tanh(4 * np.sin(2 * np.pi * (times[:, None, None] + p[None, :, :, 1])))
+        return gamma * np.array([HIP_AMPLITUDE, LEG_AMPLITUDE])
+
+
+def tripod() -> Hexapod36:
+    """The reference tripod gait."""
+    return Hexapod36(TRIPOD_PARAMS)

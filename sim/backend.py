@@ -1,0 +1,147 @@
+"""The HAL on MuJoCo: bus, clock, odometry and camera over one ``SimWorld``, and ``make_robot``."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from hal.description import shipped
+from hal.interfaces import Camera, Clock, Odometry, ServoBus
+from hal.robot import Robot
+from hal.types import CameraIntrinsics, Frame, JointState, Pose2D
+from sim import arm, hexapod
+from sim.damage import DamageLike
+from sim.model import build
+from sim.physics import FAST, PhysicsSettings
+from sim.reality_gap import RealityGap
+from sim.world import SimWorld
+
+
+class SimServoBus(ServoBus):
+    """Servo bus whose joints are the world's actuators."""
+
+    def __init__(self, world: SimWorld):
+        self.world = world
+        missing = ~world.sim.present
+        self._errors = tuple(("missing",) if m else () for m in missing)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.world.joint_names
+
+    def read_state(self) -> JointState:
+        w = self.world
+        return JointState(timestamp=w.time, position=w.positions(), velocity=w.velocities(), effort=w.efforts(),
+                          errors=self._errors)
+
+    def read_positions(self) -> np.ndarray:
+        return self.world.positions()
+
+    def write_positions(self, goals: np.ndarray) -> None:
+        self.world.set_targets(np.asarray(goals, dtype=float))
+
+    def set_torque(self, enabled: bool, joints: Sequence[str] | None = None) -> None:
+        self.world.set_torque(enabled, joints)
+
+    def close(self) -> None:
+        self.world.set_torque(False)
+
+
+class SimClock(Clock):
+    """Simulated time: ``sleep_until`` advances the physics."""
+
+    def __init__(self, world: SimWorld):
+        self.world = world
+
+    def now(self) -> float:
+        return self.world.time
+
+    def sleep_until(self, t: float) -> None:
+        self.world.step_to(t)
+
+
+class SimOdometry(Odometry):
+    """Ground-truth planar pose, plus white Gaussian noise when sigmas are given."""
+
+    def __init__(self, world: SimWorld, position_sigma: float = 0.0, yaw_sigma: float = 0.0, seed: int = 0):
+        self.world = world
+        self.position_sigma = position_sigma
+        self.yaw_sigma = yaw_sigma
+        self._rng = np.random.default_rng(seed)
+        self._origin = np.zeros(3)
+        self.reset()
+
+    def reset(self) -> None:
+        self._origin = self.world.planar_pose()
+
+    def pose(self) -> Pose2D:
+        x, y, yaw = self.world.planar_pose()
+        ox, oy, oyaw = self._origin
+        c, s = np.cos(oyaw), np.sin(oyaw)
+        dx, dy = x - ox, y - oy
+        rel = np.array([c * dx + s * dy, -s * dx + c * dy, np.angle(np.exp(1j * (yaw - oyaw)))])
+        sig = np.array([self.position_sigma, self.position_sigma, self.yaw_sigma])
+        if sig.any():
+            rel = rel + self._rng.normal(0.0, 1.0, 3) * sig
+        return Pose2D(float(rel[0]), float(rel[1]), float(rel[2]), self.world.time, np.diag(sig**2))
+
+
+class SimCamera(Camera):
+    """Offscreen MuJoCo rendering from a named model camera (needs an OpenGL backend, e.g. MUJOCO_GL=egl)."""
+
+    def __init__(self, world: SimWorld, camera: str, width: int = 640, height: int = 480):
+        self.world = world
+        self.camera = camera
+        self.width = width
+        self.height = height
+        cam_id = world.model.camera(camera).id
+        fovy = np.deg2rad(world.model.cam_fovy[cam_id])
+        f = 0.5 * height / np.tan(fovy / 2)
+        self._intrinsics = CameraIntrinsics(width, height, f, f, width / 2, height / 2)
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return self._intrinsics
+
+    def read(self) -> Frame:
+        image = self.world.render(self.camera, self.width, self.height)
+        return Frame(image=image, timestamp=self.world.time, intrinsics=self._intrinsics)
+
+
+class SimRobot(Robot):
+    """A ``Robot`` living in a ``SimWorld``; adds ``world``, ``sense()`` and ``reset()``."""
+
+    world: SimWorld
+
+    def sense(self) -> dict[str, np.ndarray | float | bool]:
+        """Simulation-only readings (foot contacts, attitude, validity); see ``SimWorld.sense``."""
+        return self.world.sense()
+
+    def reset(self) -> None:
+        """Back to the settled start pose at time 0, commands accepted, odometry re-zeroed."""
+        self.world.reset()
+        self.enable()
+        if self.odometry is not None:
+            self.odometry.reset()
+
+
+def make_robot(robot: str = "hexapod", damage: DamageLike = None, reality_gap: int | RealityGap | None = None,
+               seed: int = 0, camera: str | None = None, physics: PhysicsSettings = FAST) -> SimRobot:
+    """A simulated robot behind the HAL: bus, clock, odometry and camera share one MuJoCo world.
+
+    ``reality_gap`` (a seed) turns it into the "real robot" stand-in, odometry noise included; ``seed``
+    seeds that noise. The camera defaults to the overhead view (which sees the robot's marker).
+    """
+    sim = build(robot, damage, reality_gap, physics)
+    world = SimWorld(sim)
+    gap = sim.gap
+    odometry = None
+    if robot == "hexapod":
+        odometry = SimOdometry(world, gap.odometry_position_sigma if gap else 0.0,
+                               gap.odometry_yaw_sigma if gap else 0.0, seed)
+    cam = SimCamera(world, camera or (hexapod.OVERHEAD_CAMERA if robot == "hexapod" else arm.OVERHEAD_CAMERA))
+    bus = SimServoBus(world)
+    sim_robot = SimRobot.from_description(shipped(robot), bus, SimClock(world), odometry, cam)
+    sim_robot.world = world
+    return sim_robot

@@ -1,0 +1,284 @@
+"""Damage conditions, applied to a model by editing its ``MjSpec`` (no model file is touched).
+
+Conditions compose: pass a sequence (``[C4(2), C3(0)]``) wherever one is accepted. Hexapod conditions
+follow the thesis (Fig. 4.9), arm conditions the Nature paper (spec 1.3). Parse command-line strings
+with ``parse`` (``"C4"`` with ``legs=[2]``, ``"C3:1+C4:2"``, ``"stuck2+offset5"``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hal.layouts import ARM_JOINT_COUNT, ARM_JOINTS, HEXAPOD_JOINTS, HEXAPOD_LEGS
+from sim import hexapod
+
+ARM_FAULT_ANGLE = math.pi / 4
+
+
+@dataclass(frozen=True)
+class Damage:
+    """Base of every condition: a no-op on the model (C1, the undamaged robot)."""
+
+    robot = "hexapod"
+
+    @property
+    def name(self) -> str:
+        return type(self).__name__
+
+    @property
+    def missing_legs(self) -> tuple[int, ...]:
+        return ()
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        """Change the robot's model; called before contacts and sensors are added."""
+
+    def joint_angles(self, commanded: np.ndarray) -> np.ndarray:
+        """Arm: the physical joint angles that result from commanded angles (..., 8)."""
+        return commanded
+
+    def reading_offsets(self) -> dict[str, float]:
+        """Joint name -> what the servo's reading lacks of the physical angle (rad)."""
+        return {}
+
+
+def _check_leg(leg: int) -> None:
+    if not 0 <= leg < HEXAPOD_LEGS:
+        raise ValueError(f"leg must be 0..{HEXAPOD_LEGS - 1}, got {leg}")
+
+
+@dataclass(frozen=True)
+class C1(Damage):
+    """Undamaged robot."""
+
+
+@dataclass(frozen=True)
+class LegDamage(Damage):
+    leg: int = 0
+
+    def __post_init__(self) -> None:
+        _check_leg(self.leg)
+
+    @property
+    def name(self) -> str:
+        return f"{type(self).__name__}:{self.leg}"
+
+
+@dataclass(frozen=True)
+class C2(LegDamage):
+    """One leg shortened by half: the tibia (foot segment) of ``leg`` is 0.0475 m instead of 0.095 m,
+    with half its mass. The body tilts towards that leg, whose foot touches the ground less often."""
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        geom = spec.geom(hexapod.tibia_geom(self.leg))
+        geom.fromto = [0, 0, 0, 0, 0, -hexapod.TIBIA_LENGTH / 2]
+        geom.mass = hexapod.TIBIA_MASS / 2
+
+
+@dataclass(frozen=True)
+class C3(LegDamage):
+    """One leg unpowered: the three servos of ``leg`` produce no torque (kp = 0). The gearboxes still
+    resist motion (joint damping and rotor inertia stay), so the leg hangs limp and drags."""
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        for name in HEXAPOD_JOINTS[3 * self.leg: 3 * self.leg + 3]:
+            act = spec.actuator(name)
+            act.gainprm[0] = 0.0
+            act.biasprm[1] = 0.0
+            act.biasprm[2] = 0.0
+
+
+@dataclass(frozen=True)
+class C4(LegDamage):
+    """One leg missing: the whole leg of ``leg`` (coxa, femur, tibia, its servos) is removed at the hip.
+    Its joints stay on the robot's bus, report 0 and ignore commands; its duty factor is 0."""
+
+    @property
+    def missing_legs(self) -> tuple[int, ...]:
+        return (self.leg,)
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        spec.delete(spec.body(hexapod.body_name(self.leg, "coxa")))
+
+
+@dataclass(frozen=True)
+class C5(Damage):
+    """Two legs missing: ``legs`` are removed as in C4."""
+
+    legs: tuple[int, int] = (0, 1)
+
+    def __post_init__(self) -> None:
+        if len(set(self.legs)) != 2:
+            raise ValueError(f"C5 removes two different legs, got {self.legs}")
+        for leg in self.legs:
+            _check_leg(leg)
+
+    @property
+    def name(self) -> str:
+        return f"C5:{self.legs[0]},{self.legs[1]}"
+
+    @property
+    def missing_legs(self) -> tuple[int, ...]:
+        return tuple(sorted(self.legs))
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        for leg in self.legs:
+            C4(leg).edit_spec(spec)
+
+
+@dataclass(frozen=True)
+class C6(LegDamage):
+    """Makeshift repair of one leg's tip: the broken rubber foot of ``leg`` is replaced by a taped cap,
+    2 cm shorter (0.075 m tibia), fatter (radius 0.015 m) and slippery (friction 0.4 instead of 1)."""
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        geom = spec.geom(hexapod.tibia_geom(self.leg))
+        geom.fromto = [0, 0, 0, 0, 0, -(hexapod.TIBIA_LENGTH - 0.02)]
+        geom.size = [0.015, 0, 0]
+        geom.friction = [0.4, 0.005, 0.0001]
+
+
+def _check_joint(joint: int) -> None:
+    if not 0 <= joint < ARM_JOINT_COUNT:
+        raise ValueError(f"arm joint must be 0..{ARM_JOINT_COUNT - 1}, got {joint}")
+
+
+@dataclass(frozen=True)
+class Stuck(Damage):
+    """Arm joint ``joint`` seized at ``angle`` (rad, default 45 degrees): an equality constraint holds
+    it there and its servo has no effect; its reading is the stuck angle."""
+
+    robot = "arm"
+    joint: int = 0
+    angle: float = ARM_FAULT_ANGLE
+
+    def __post_init__(self) -> None:
+        _check_joint(self.joint)
+
+    @property
+    def name(self) -> str:
+        return f"stuck{self.joint}"
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        name = ARM_JOINTS[self.joint]
+        spec.add_equality(name=f"{name}_stuck", type=mujoco.mjtEq.mjEQ_JOINT, name1=name,
+                          objtype=mujoco.mjtObj.mjOBJ_JOINT, data=[self.angle] + [0.0] * 11)
+        act = spec.actuator(name)
+        act.gainprm[0] = 0.0
+        act.biasprm[1] = 0.0
+
+    def joint_angles(self, commanded: np.ndarray) -> np.ndarray:
+        out = np.array(commanded, dtype=float, copy=True)
+        out[..., self.joint] = self.angle
+        return out
+
+
+@dataclass(frozen=True)
+class Offset(Damage):
+    """Arm joint ``joint`` with a permanent offset of ``angle`` (rad, default 45 degrees), as a horn
+    remounted one spline off: the link sits at the commanded angle plus the offset, while the servo
+    still reads the commanded angle (its range moves with it)."""
+
+    robot = "arm"
+    joint: int = 0
+    angle: float = ARM_FAULT_ANGLE
+
+    def __post_init__(self) -> None:
+        _check_joint(self.joint)
+
+    @property
+    def name(self) -> str:
+        return f"offset{self.joint}"
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        name = ARM_JOINTS[self.joint]
+        joint = spec.joint(name)
+        joint.range = [joint.range[0] + self.angle, joint.range[1] + self.angle]
+        act = spec.actuator(name)
+        act.biasprm[0] = act.gainprm[0] * self.angle  # force = kp (ctrl + angle - q)
+
+    def joint_angles(self, commanded: np.ndarray) -> np.ndarray:
+        out = np.array(commanded, dtype=float, copy=True)
+        out[..., self.joint] += self.angle
+        return out
+
+    def reading_offsets(self) -> dict[str, float]:
+        return {ARM_JOINTS[self.joint]: self.angle}
+
+
+def _arm_conditions() -> dict[str, tuple[Damage, ...]]:
+    conditions: dict[str, tuple[Damage, ...]] = {}
+    for j in (5, 4, 3, 2):
+        conditions[f"stuck{j}"] = (Stuck(j),)
+    for j in (5, 4, 3, 2):
+        conditions[f"offset{j}"] = (Offset(j),)
+    for j in (5, 4, 3):
+        conditions[f"stuck2+offset{j}"] = (Stuck(2), Offset(j))
+    for j in (5, 4, 3):
+        conditions[f"offset2+stuck{j}"] = (Offset(2), Stuck(j))
+    return conditions
+
+
+# The 14 arm conditions of spec 1.3, by name, in the spec's order.
+ARM_CONDITIONS: dict[str, tuple[Damage, ...]] = _arm_conditions()
+HEXAPOD_CONDITIONS = ("C1", "C2", "C3", "C4", "C5", "C6")
+_LEG_CLASSES = {"C2": C2, "C3": C3, "C4": C4, "C6": C6}
+
+DamageLike = Damage | Sequence[Damage] | str | None
+
+
+def parse(text: str, legs: Iterable[int] = ()) -> tuple[Damage, ...]:
+    """Conditions from a string: ``C1``..``C6`` (legs from ``legs`` or ``C4:2``, ``C5:1,4``), arm faults
+    (``stuck3``, ``offset2``, ``stuck2+offset5``), several joined with ``+``."""
+    legs = list(legs)
+    out: list[Damage] = []
+    for part in (p.strip() for p in text.split("+") if p.strip()):
+        head, _, arg = part.partition(":")
+        head_u = head.upper()
+        part_legs = [int(x) for x in arg.split(",")] if arg else legs
+        if head_u == "C1":
+            out.append(C1())
+        elif head_u in _LEG_CLASSES:
+            if len(part_legs) != 1:
+                raise ValueError(f"{head_u} needs one leg (e.g. --leg 2 or {head_u}:2), got {part_legs}")
+            out.append(_LEG_CLASSES[head_u](part_legs[0]))
+        elif head_u == "C5":
+            if len(part_legs) != 2:
+                raise ValueError(f"C5 needs two legs (e.g. --leg 1 --leg 4 or C5:1,4), got {part_legs}")
+            out.append(C5((part_legs[0], part_legs[1])))
+        elif head.lower().startswith("stuck") and head[5:].isdigit():
+            out.append(Stuck(int(head[5:])))
+        elif head.lower().startswith("offset") and head[6:].isdigit():
+            out.append(Offset(int(head[6:])))
+        else:
+            raise ValueError(f"unknown damage {part!r}: use C1..C6, stuckJ or offsetJ (J = arm joint 0..7)")
+    return tuple(out)
+
+
+def as_conditions(damage: DamageLike, robot: str) -> tuple[Damage, ...]:
+    """Normalise ``damage`` (None, one condition, a sequence, or a string) and check it fits ``robot``."""
+    if damage is None:
+        conditions: tuple[Damage, ...] = ()
+    elif isinstance(damage, str):
+        conditions = parse(damage)
+    elif isinstance(damage, Damage):
+        conditions = (damage,)
+    else:
+        conditions = tuple(damage)
+    for c in conditions:
+        if not isinstance(c, C1) and c.robot != robot:
+            raise ValueError(f"damage {c.name} is for the {c.robot}, not the {robot}")
+    return tuple(c for c in conditions if not isinstance(c, C1))
+
+
+def missing_legs(conditions: Iterable[Damage]) -> tuple[int, ...]:
+    return tuple(sorted({leg for c in conditions for leg in c.missing_legs}))
+
+
+def describe(conditions: Iterable[Damage]) -> str:
+    names = [c.name for c in conditions]
+    return "+".join(names) if names else "C1"

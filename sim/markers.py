@@ -1,0 +1,35 @@
+"""ArUco-style fiducial textures, so that camera-based odometry can track the simulated robots."""
+
+from __future__ import annotations
+
+import cv2
+import mujoco
+import numpy as np
+
+MARKER_DICTIONARY = cv2.aruco.DICT_4X4_50
+HEXAPOD_MARKER_ID = 0
+ARM_MARKER_ID = 1
+_MARKER_PIXELS = 96
+_BORDER_PIXELS = 16  # white quiet zone around the black border, as on a printed marker
+
+
+def marker_image(marker_id: int) -> np.ndarray:
+    """RGB image (H x W x 3, uint8) of a 4x4 ArUco marker with a white margin."""
+    dictionary = cv2.aruco.getPredefinedDictionary(MARKER_DICTIONARY)
+    gray = cv2.aruco.generateImageMarker(dictionary, marker_id, _MARKER_PIXELS)
+    gray = np.pad(gray, _BORDER_PIXELS, constant_values=255)
+    return np.repeat(gray[:, :, None], 3, axis=2)
+
+
+def add_marker_material(spec: mujoco.MjSpec, name: str, marker_id: int) -> str:
+    """Add a texture and a material showing the marker; returns the material's name."""
+    image = marker_image(marker_id)
+    # Flip rows: MuJoCo's 2-D texture origin is the bottom-left corner, images start at the top.
+    image = np.ascontiguousarray(image[::-1])
+    spec.add_texture(
+        name=f"{name}_tex", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1],
+        height=image.shape[0], nchannel=3, data=image.reshape(-1),
+    )
+    material = spec.add_material(name=f"{name}_mat")
+    material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = f"{name}_tex"
+    return f"{name}_mat"

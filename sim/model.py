@@ -1,0 +1,160 @@
+"""One compiled robot: the MjModel with damage and reality gap applied, its settled start state,
+and the index maps that the HAL backend and the batched simulator share (so both run one physics)."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from hal.layouts import ARM_JOINTS, HEXAPOD_JOINTS, HEXAPOD_LEGS
+from sim import arm, hexapod
+from sim.damage import Damage, DamageLike, as_conditions, describe, missing_legs
+from sim.physics import FAST, PhysicsSettings
+from sim.reality_gap import RealityGap, as_gap, backlash_joint
+
+ROBOTS = ("hexapod", "arm")
+SETTLE_TIME = {"hexapod": 0.5, "arm": 2.0}  # s at zero targets before an episode starts
+_BUILD_VERSION = "1"  # bump when the model builders change what they build
+
+
+@dataclass
+class SimModel:
+    """A compiled robot and everything needed to index into its MuJoCo arrays."""
+
+    robot: str
+    model: mujoco.MjModel
+    damage: tuple[Damage, ...]
+    gap: RealityGap | None
+    physics: PhysicsSettings
+    joint_names: tuple[str, ...]  # every joint of the robot's layout, present or not
+    present: np.ndarray  # (n_joints,) bool
+    qpos_adr: np.ndarray  # (n_joints,) int, -1 where missing
+    dof_adr: np.ndarray
+    actuator_id: np.ndarray
+    backlash_qpos_adr: np.ndarray  # -1 where no backlash joint
+    backlash_dof_adr: np.ndarray
+    reading_offset: np.ndarray  # (n_joints,) rad: reading = physical angle - offset
+    latency_steps: int
+    foot_sensor_adr: np.ndarray  # (6,) int, -1 for a missing leg (hexapod only)
+    torso_sensor_adr: int
+    init_state: np.ndarray  # mjSTATE_FULLPHYSICS after settling, time 0
+    init_warmstart: np.ndarray
+    model_hash: str
+
+    @property
+    def timestep(self) -> float:
+        return float(self.model.opt.timestep)
+
+    @property
+    def missing_legs(self) -> tuple[int, ...]:
+        return missing_legs(self.damage)
+
+    @property
+    def damage_name(self) -> str:
+        return describe(self.damage)
+
+
+def build(robot: str = "hexapod", damage: DamageLike = None, reality_gap: int | RealityGap | None = None,
+          physics: PhysicsSettings = FAST) -> SimModel:
+    """Build, damage, perturb, compile and settle a robot model."""
+    if robot not in ROBOTS:
+        raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
+    conditions = as_conditions(damage, robot)
+    gap = as_gap(reality_gap)
+    if robot == "hexapod":
+        spec = hexapod.hexapod_spec()
+        joints = HEXAPOD_JOINTS
+        bodies = (hexapod.TORSO,) + tuple(
+            hexapod.body_name(leg, seg) for leg in range(HEXAPOD_LEGS) for seg in ("coxa", "femur", "tibia"))
+    else:
+        spec = arm.arm_spec()
+        joints = ARM_JOINTS
+        bodies = tuple(arm.link_body(i) for i in range(len(ARM_JOINTS)))
+    for condition in conditions:
+        condition.edit_spec(spec)
+    if gap is not None:
+        gap.edit_spec(spec, bodies, joints)
+    if robot == "hexapod":
+        friction = hexapod.FLOOR_FRICTION * (gap.friction_scale if gap else 1.0)
+        hexapod.add_contacts_and_sensors(spec, friction)
+    physics.apply(spec)
+    # A diverging episode must stay visibly diverged (NaN) instead of silently restarting.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET
+    model = spec.compile()
+    return _index(robot, model, conditions, gap, physics, joints)
+
+
+def _index(robot: str, model: mujoco.MjModel, conditions: tuple[Damage, ...], gap: RealityGap | None,
+           physics: PhysicsSettings, joints: tuple[str, ...]) -> SimModel:
+    n = len(joints)
+    qpos_adr = np.full(n, -1)
+    dof_adr = np.full(n, -1)
+    act_id = np.full(n, -1)
+    bq = np.full(n, -1)
+    bd = np.full(n, -1)
+    for i, name in enumerate(joints):
+        jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if jid < 0:
+            continue
+        qpos_adr[i], dof_adr[i] = model.jnt_qposadr[jid], model.jnt_dofadr[jid]
+        act_id[i] = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, backlash_joint(name))
+        if bid >= 0:
+            bq[i], bd[i] = model.jnt_qposadr[bid], model.jnt_dofadr[bid]
+    offsets = np.zeros(n)
+    for condition in conditions:
+        for name, value in condition.reading_offsets().items():
+            offsets[joints.index(name)] += value
+    foot = np.full(HEXAPOD_LEGS, -1)
+    torso = -1
+    if robot == "hexapod":
+        for leg in range(HEXAPOD_LEGS):
+            sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, f"contact_leg{leg}")
+            if sid >= 0:
+                foot[leg] = model.sensor_adr[sid]
+        torso = int(model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "contact_torso")])
+    latency = gap.latency_steps(model.opt.timestep) if gap else 0
+    state, warm = _settle(model, SETTLE_TIME[robot])
+    return SimModel(
+        robot=robot, model=model, damage=conditions, gap=gap, physics=physics, joint_names=joints,
+        present=qpos_adr >= 0, qpos_adr=qpos_adr, dof_adr=dof_adr, actuator_id=act_id, backlash_qpos_adr=bq,
+        backlash_dof_adr=bd, reading_offset=offsets, latency_steps=latency, foot_sensor_adr=foot,
+        torso_sensor_adr=torso, init_state=state, init_warmstart=warm,
+        model_hash=_hash(model, robot, conditions, gap),
+    )
+
+
+def _settle(model: mujoco.MjModel, duration: float) -> tuple[np.ndarray, np.ndarray]:
+    """Let the robot come to rest under zero targets; the result (time reset to 0) starts every episode."""
+    data = mujoco.MjData(model)
+    for _ in range(int(round(duration / model.opt.timestep))):
+        mujoco.mj_step(model, data)
+    data.time = 0.0
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.empty(mujoco.mj_stateSize(model, spec))
+    mujoco.mj_getState(model, data, state, spec)
+    return state, data.qacc_warmstart.copy()
+
+
+def _hash(model: mujoco.MjModel, robot: str, conditions: tuple[Damage, ...], gap: RealityGap | None) -> str:
+    buffer = np.zeros(mujoco.mj_sizeModel(model), dtype=np.uint8)
+    mujoco.mj_saveModel(model, None, buffer)
+    h = hashlib.sha256(buffer.tobytes())
+    h.update(f"{_BUILD_VERSION}|{robot}|{describe(conditions)}|{gap!r}".encode())
+    return h.hexdigest()[:12]
+
+
+def new_data(sim: SimModel) -> mujoco.MjData:
+    """An MjData at the settled start state."""
+    data = mujoco.MjData(sim.model)
+    reset_data(sim, data)
+    return data
+
+
+def reset_data(sim: SimModel, data: mujoco.MjData) -> None:
+    mujoco.mj_resetData(sim.model, data)
+    mujoco.mj_setState(sim.model, data, sim.init_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    data.qacc_warmstart[:] = sim.init_warmstart

@@ -1,0 +1,236 @@
+"""``SimWorld``: one simulated robot that the MuJoCo HAL (bus, clock, odometry, camera) and any
+emulated servo chain share. Joints are addressed by the robot's layout names (``hal.layouts``).
+
+The world keeps time as a whole number of physics steps (``time = steps * dt``), applies servo
+targets after the reality gap's control latency, and reads servos as their encoders would (backlash
+included, damaged-joint offsets subtracted). Joints of a removed leg read 0 and ignore targets.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections import deque
+from collections.abc import Mapping, Sequence
+
+import mujoco
+import numpy as np
+
+from sim import hexapod
+from sim.descriptors import quat_relative, quat_to_rpy
+from sim.model import SimModel, reset_data
+
+_STEP_EPS = 1e-9
+
+
+class SimWorld:
+    """A MuJoCo model and its data, stepped in whole physics steps."""
+
+    def __init__(self, sim: SimModel):
+        self.sim = sim
+        # A private copy: torque off edits the actuator gains of this world only.
+        self.model: mujoco.MjModel = copy.copy(sim.model)
+        self.data = mujoco.MjData(self.model)
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self.reset()
+
+    # --- identity --------------------------------------------------------------------------------
+
+    @property
+    def robot(self) -> str:
+        return self.sim.robot
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Every joint of the robot's layout (including those of removed legs)."""
+        return self.sim.joint_names
+
+    @property
+    def present_joints(self) -> tuple[str, ...]:
+        return tuple(n for n, p in zip(self.sim.joint_names, self.sim.present, strict=True) if p)
+
+    @property
+    def timestep(self) -> float:
+        return self.sim.timestep
+
+    @property
+    def time(self) -> float:
+        return self._steps * self.timestep
+
+    @property
+    def steps(self) -> int:
+        return self._steps
+
+    def _indices(self, names: Sequence[str] | None) -> np.ndarray:
+        if names is None:
+            return np.arange(len(self.sim.joint_names))
+        try:
+            return np.array([self.sim.joint_names.index(n) for n in names], dtype=int)
+        except ValueError:
+            unknown = [n for n in names if n not in self.sim.joint_names]
+            raise KeyError(f"unknown joints {unknown}; joints are {', '.join(self.sim.joint_names)}") from None
+
+    # --- lifecycle -------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Back to the settled start state at time 0, torque on, targets at zero."""
+        self.model.actuator_gainprm[:] = self.sim.model.actuator_gainprm
+        self.model.actuator_biasprm[:] = self.sim.model.actuator_biasprm
+        reset_data(self.sim, self.data)
+        mujoco.mj_forward(self.model, self.data)
+        self.data.qacc_warmstart[:] = self.sim.init_warmstart
+        self._steps = 0
+        self._pending: deque[tuple[int, np.ndarray]] = deque()
+        self._torso_touched = False
+        self._start_pos = self.data.qpos[:3].copy() if self.robot == "hexapod" else np.zeros(3)
+        self._start_quat = self.data.qpos[3:7].copy() if self.robot == "hexapod" else np.array([1.0, 0, 0, 0])
+
+    def close(self) -> None:
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
+
+    # --- servos ----------------------------------------------------------------------------------
+
+    def positions(self, names: Sequence[str] | None = None) -> np.ndarray:
+        """Joint readings (rad) as the servos' encoders give them."""
+        idx = self._indices(names)
+        out = np.zeros(idx.size)
+        for k, i in enumerate(idx):
+            adr = self.sim.qpos_adr[i]
+            if adr < 0:
+                continue
+            value = self.data.qpos[adr]
+            if self.sim.backlash_qpos_adr[i] >= 0:
+                value += self.data.qpos[self.sim.backlash_qpos_adr[i]]
+            out[k] = value - self.sim.reading_offset[i]
+        return out
+
+    def velocities(self, names: Sequence[str] | None = None) -> np.ndarray:
+        idx = self._indices(names)
+        out = np.zeros(idx.size)
+        for k, i in enumerate(idx):
+            adr = self.sim.dof_adr[i]
+            if adr < 0:
+                continue
+            value = self.data.qvel[adr]
+            if self.sim.backlash_dof_adr[i] >= 0:
+                value += self.data.qvel[self.sim.backlash_dof_adr[i]]
+            out[k] = value
+        return out
+
+    def efforts(self, names: Sequence[str] | None = None) -> np.ndarray:
+        """Servo torques (N m)."""
+        idx = self._indices(names)
+        act = self.sim.actuator_id[idx]
+        out = np.zeros(idx.size)
+        out[act >= 0] = self.data.actuator_force[act[act >= 0]]
+        return out
+
+    def targets(self) -> np.ndarray:
+        """The targets the servos act on now (after latency), in joint order; 0 for missing joints."""
+        out = np.zeros(len(self.sim.joint_names))
+        ok = self.sim.actuator_id >= 0
+        out[ok] = self.data.ctrl[self.sim.actuator_id[ok]]
+        return out
+
+    def set_targets(self, values: np.ndarray | Mapping[str, float], names: Sequence[str] | None = None) -> None:
+        """Goal positions (rad) in joint order, for ``names``, or as a {name: value} mapping. They reach
+        the servos after the control latency; joints of removed legs ignore them."""
+        if isinstance(values, Mapping):
+            names, values = list(values.keys()), list(values.values())
+        idx = self._indices(names)
+        ctrl = (self._pending[-1][1] if self._pending else self.data.ctrl).copy()
+        act = self.sim.actuator_id[idx]
+        vals = np.asarray(values, dtype=float).reshape(-1)
+        ctrl[act[act >= 0]] = vals[act >= 0]
+        self._pending.append((self._steps + self.sim.latency_steps, ctrl))
+        self._apply_due()
+
+    def set_torque(self, enabled: bool, names: Sequence[str] | None = None) -> None:
+        """Torque off makes the servos limp (no stiffness), as on hardware; on restores them."""
+        act = self.sim.actuator_id[self._indices(names)]
+        act = act[act >= 0]
+        if enabled:
+            self.model.actuator_gainprm[act] = self.sim.model.actuator_gainprm[act]
+            self.model.actuator_biasprm[act] = self.sim.model.actuator_biasprm[act]
+        else:
+            self.model.actuator_gainprm[act, 0] = 0.0
+            self.model.actuator_biasprm[act, :3] = 0.0
+
+    def _apply_due(self) -> None:
+        while self._pending and self._pending[0][0] <= self._steps:
+            self.data.ctrl[:] = self._pending.popleft()[1]
+
+    # --- time ------------------------------------------------------------------------------------
+
+    def step(self, n: int = 1) -> None:
+        torso = self.sim.torso_sensor_adr
+        for _ in range(n):
+            self._apply_due()
+            mujoco.mj_step(self.model, self.data)
+            self._steps += 1
+            if torso >= 0 and self.data.sensordata[torso] > 0:
+                self._torso_touched = True
+
+    def step_to(self, t: float) -> None:
+        """Advance the physics until ``time >= t`` (whole steps)."""
+        target = math.ceil(t / self.timestep - _STEP_EPS)
+        if target > self._steps:
+            self.step(target - self._steps)
+
+    # --- ground truth ----------------------------------------------------------------------------
+
+    def body_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Hexapod body position (3,) and quaternion (4, w x y z) in the world frame."""
+        return self.data.qpos[:3].copy(), self.data.qpos[3:7].copy()
+
+    def planar_pose(self) -> np.ndarray:
+        """(x, y, yaw) of the body relative to its start, x along the start heading."""
+        rpy = self.attitude()
+        yaw0 = quat_to_rpy(self._start_quat)[2]
+        d = self.data.qpos[:2] - self._start_pos[:2]
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], rpy[2]])
+
+    def attitude(self) -> np.ndarray:
+        """Roll, pitch, yaw of the body relative to its start attitude."""
+        return quat_to_rpy(quat_relative(self._start_quat, self.data.qpos[3:7][None])[0])
+
+    def foot_contacts(self) -> np.ndarray:
+        """(6,) bool: which feet touch the floor (False for missing legs)."""
+        adr = self.sim.foot_sensor_adr
+        out = np.zeros(adr.size, dtype=bool)
+        out[adr >= 0] = self.data.sensordata[adr[adr >= 0]] > 0
+        return out
+
+    def end_effector(self) -> np.ndarray:
+        """Arm end-effector position (3,) in the world frame."""
+        return self.data.site(0).xpos.copy()
+
+    def sense(self) -> dict[str, np.ndarray | float | bool]:
+        """What a simulated robot can report beyond the HAL: foot contacts, body attitude, height, and
+        whether the episode is still valid (spec 3.1) since the last reset."""
+        if self.robot != "hexapod":
+            return {"end_effector": self.end_effector()}
+        finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+        return {
+            "contacts": self.foot_contacts(),
+            "attitude": self.attitude(),
+            "height": float(self.data.qpos[2]),
+            "speed": float(np.max(np.abs(self.data.qvel))) if finite else math.inf,
+            "torso_touched": self._torso_touched,
+            "finite": finite,
+        }
+
+    # --- rendering -------------------------------------------------------------------------------
+
+    def render(self, camera: str | int = hexapod.TRACKING_CAMERA, width: int = 640, height: int = 480) -> np.ndarray:
+        """RGB image (H x W x 3, uint8) from one of the model's cameras (offscreen)."""
+        key = (width, height)
+        if key not in self._renderers:
+            self._renderers[key] = mujoco.Renderer(self.model, height=height, width=width)
+        renderer = self._renderers[key]
+        renderer.update_scene(self.data, camera=camera)
+        return renderer.render().copy()
+
