@@ -63,6 +63,8 @@ class MapElites:
     batches: int = 0
     invalid: int = 0
     rng: np.random.Generator = field(init=False, repr=False)
+    consistent: bool = field(init=False, default=True, repr=False)
+    """False only while :meth:`tell` is updating the archive and counters (do not save then)."""
     timing: Timing = field(default_factory=Timing, repr=False)
 
     def __post_init__(self) -> None:
@@ -92,12 +94,14 @@ class MapElites:
         """Insert the evaluated candidates of the last ``ask()``."""
         if len(params) != len(evaluation):
             raise ValueError(f"{len(params)} candidates but {len(evaluation)} evaluations")
+        self.consistent = False
         result = self.archive.add(params, evaluation.descriptors, evaluation.performance, evaluation.extras,
                                   evaluation.valid)
         self.evaluations += len(params)
         self.batches += 1
         self.invalid += int(np.count_nonzero(~np.asarray(evaluation.valid, dtype=bool)))
         self.timing.simulate += evaluation.seconds
+        self.consistent = True
         return result
 
     def run(self, evaluations: int, evaluate: Callable[[np.ndarray], Evaluation], *,

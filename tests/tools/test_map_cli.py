@@ -1,0 +1,121 @@
+"""`adapt map new|info|plot|compare` on fake simulators (fast), plus the real arm end to end."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from learning import mapfile
+from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask
+from tests.learning.test_tasks import FakeArm, FakeHexapod
+from tools import cli, cmd_map
+
+FAKES = {
+    "arm": lambda: ArmTask(FakeArm(), bins=30),
+    "hexapod-duty": lambda: HexapodDutyTask(FakeHexapod("36")),
+    "hexapod-endpoint": lambda: HexapodEndpointTask(FakeHexapod("24"), contact_steps=FakeHexapod.steps),
+}
+
+
+@pytest.fixture
+def fake_sim(monkeypatch):
+    monkeypatch.setattr(cmd_map, "build_task", lambda name: FAKES[name]())
+
+
+def _run(capsys, *argv: str) -> tuple[int, dict | str, str]:
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    doc = json.loads(out) if "--json" in argv and out.strip() else out
+    return code, doc, err
+
+
+def _new(capsys, path, task="arm", evals=1200, *extra: str) -> dict:
+    code, doc, err = _run(capsys, "map", "new", "--task", task, "--evals", str(evals), "--out", str(path),
+                          "--workers", "1", "--seed", "3", "--json", *extra)
+    assert code == 0, err
+    return doc
+
+
+def test_new_then_info_report_the_required_keys(fake_sim, capsys, tmp_path):
+    path = tmp_path / "arm.npz"
+    doc = _new(capsys, path)
+    assert doc["evaluations"] == 1200 and doc["complete"] is True and doc["cells"] == 900
+    code, info, _ = _run(capsys, "map", "info", str(path), "--json")
+    assert code == 0
+    for key in ("cells", "filled", "coverage", "qd_score", "best", "evaluations"):
+        assert key in info
+    assert info["filled"] == len(mapfile.load(path)) and info["coverage"] == info["filled"] / 900
+    code, text, _ = _run(capsys, "map", "info", str(path))
+    assert "coverage" in text and "qd_score" in text
+
+
+def test_an_existing_map_is_not_overwritten_and_resume_extends_it(fake_sim, capsys, tmp_path):
+    path = tmp_path / "arm.npz"
+    _new(capsys, path, "arm", 1200)
+    code, _, err = _run(capsys, "map", "new", "--task", "arm", "--evals", "2000", "--out", str(path))
+    assert code == 2 and "--resume" in err and err.count("\n") == 1
+    _new(capsys, path, "arm", 2000, "--resume")
+    direct = tmp_path / "direct.npz"
+    _new(capsys, direct, "arm", 2000)
+    a, b = mapfile.load(path), mapfile.load(direct)
+    assert np.array_equal(a.cells, b.cells) and np.array_equal(a.params, b.params)
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "2400", "--out", str(path),
+                        "--resume")
+    assert code == 2 and "task" in err
+
+
+def test_a_corrupt_map_gives_one_error_line(capsys, tmp_path):
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"PK\x03\x04 truncated")
+    code, _, err = _run(capsys, "map", "info", str(bad))
+    assert code == 2
+    assert err.startswith("error: ") and err.count("\n") == 1 and "corrupt or truncated" in err
+
+
+def test_plots_for_the_three_layouts(fake_sim, capsys, tmp_path):
+    for task, layout in (("arm", "heat map"), ("hexapod-endpoint", "heat map"), ("hexapod-duty", "nested grids")):
+        path = tmp_path / f"{task}.npz"
+        _new(capsys, path, task, 1000)
+        png = tmp_path / f"{task}.png"
+        code, doc, _ = _run(capsys, "map", "plot", str(path), "--out", str(png), "--json")
+        assert code == 0 and doc["layout"] == layout
+        assert png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_endpoint_info_has_the_thesis_measures(fake_sim, capsys, tmp_path):
+    path = tmp_path / "endpoint.npz"
+    doc = _new(capsys, path, "hexapod-endpoint", 1000)
+    assert doc["sparseness_cm"] > 0 and 0 <= doc["orientation_error_deg"] <= 180
+    assert mapfile.load(path).extras["contacts"].shape[1:] == (6, FakeHexapod.steps)
+
+
+def test_compare_counts_shared_cells_and_refuses_other_grids(fake_sim, capsys, tmp_path):
+    a, b, other = tmp_path / "a.npz", tmp_path / "b.npz", tmp_path / "duty.npz"
+    _new(capsys, a, "arm", 800)
+    _new(capsys, b, "arm", 2000)
+    code, doc, _ = _run(capsys, "map", "compare", str(a), str(b), "--json")
+    assert code == 0
+    ma, mb = mapfile.load(a), mapfile.load(b)
+    assert doc["common_cells"] == len(np.intersect1d(ma.cells, mb.cells))
+    assert doc["only_a"] + doc["common_cells"] == len(ma)
+    assert doc["a_better"] == 0  # b continues a's run: an elite never gets worse
+    _new(capsys, other, "hexapod-duty", 400)
+    code, _, err = _run(capsys, "map", "compare", str(a), str(other))
+    assert code == 2 and "different grids" in err
+
+
+@pytest.mark.slow
+def test_real_arm_map_end_to_end(tmp_path):
+    path = tmp_path / "arm.npz"
+    cmd = [sys.executable, "-m", "tools.cli", "map", "new", "--task", "arm", "--evals", "4000", "--out", str(path),
+           "--workers", "2", "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    assert doc["evaluations"] == 4000 and doc["filled"] > 500
+    reach = np.hypot(*mapfile.load(path).descriptors.T)
+    assert reach.max() <= 0.62 + 1e-9

@@ -1,0 +1,296 @@
+"""``adapt map``: build, inspect, plot and compare behaviour-performance maps (MAP-Elites).
+
+``new`` runs MAP-Elites on a task and writes the map to --out, checkpointing into the same file every
+--checkpoint-every evaluations (atomically: a killed run leaves the last checkpoint intact). ``--resume``
+continues from that file with the same random state, so a resumed run ends with exactly the map an
+uninterrupted one gives; with a larger --evals it extends a finished map. Evaluation runs in the calling
+process (--workers 1), in K local processes, or on Dask (--dask tcp://HOST:PORT joins a scheduler,
+--dask local:N starts a local cluster of N workers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hal.errors import AdaptError, ConfigurationError
+from learning import mapfile
+from learning.evaluation import make_evaluator
+from learning.map_elites import Checkpoint, MapElites, run_metadata
+from learning.metrics import mean_orientation_error, sparseness, summary
+from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask, HexapodOrientationTask, Task
+from tools.common import Result, add_command, add_group, table
+
+TASKS = ("hexapod-duty", "hexapod-orientation", "hexapod-endpoint", "arm")
+ENDPOINT_SECONDS = 3.0
+"""The endpoint map reads the displacement after 3 s, so its episodes stop there (spec 3.3)."""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    group = add_group(sub, "map", "build, inspect, plot and compare behaviour-performance maps (MAP-Elites)")
+
+    p = add_command(group, "new", "build a map with MAP-Elites (checkpointed, resumable)", cmd_new,
+                    description=__doc__)
+    p.add_argument("--task", choices=TASKS, required=True)
+    p.add_argument("--evals", type=int, required=True, metavar="N", help="total evaluations of the run")
+    p.add_argument("--out", required=True, metavar="FILE", help="map file (.npz), also the checkpoint")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="K",
+                       help="local evaluation processes (default: the CPU count; 1 evaluates in-process)")
+    where.add_argument("--dask", metavar="ADDR", help="tcp://HOST:PORT of a Dask scheduler, or local:N")
+    p.add_argument("--batch", type=int, default=None, metavar="B", help="offspring per batch (default 400)")
+    p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default 0)")
+    p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
+    p.add_argument("--checkpoint-every", type=int, default=10_000, metavar="K",
+                   help="evaluations between checkpoints (default 10000)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off when stderr is not a tty)")
+
+    p = add_command(group, "info", "summarise a map file", cmd_info)
+    p.add_argument("file")
+
+    p = add_command(group, "plot", "draw a map as a heat map (nested 2-D grids for more dimensions)", cmd_plot)
+    p.add_argument("file")
+    p.add_argument("--out", required=True, metavar="PNG")
+
+    p = add_command(group, "compare", "compare two maps of the same grid", cmd_compare)
+    p.add_argument("a")
+    p.add_argument("b")
+
+
+# --- new ------------------------------------------------------------------------------------------
+
+
+def build_task(name: str) -> Task:
+    """The task ``name`` on the simulator (imported here: the learning code never imports ``sim``)."""
+    try:
+        import sim
+    except ImportError as exc:  # pragma: no cover - the simulator ships with the package
+        raise AdaptError(f"the simulator cannot be imported ({exc})", "reinstall adapt-robotics") from exc
+    if name == "arm":
+        return ArmTask(sim.ArmKinematics())
+    if name == "hexapod-endpoint":
+        simulator = sim.BatchSimulator(robot="hexapod", controller="24", duration=ENDPOINT_SECONDS)
+        return HexapodEndpointTask(simulator)
+    simulator = sim.BatchSimulator(robot="hexapod", controller="36", duration=5.0)
+    return HexapodDutyTask(simulator) if name == "hexapod-duty" else HexapodOrientationTask(simulator)
+
+
+def cmd_new(args: argparse.Namespace) -> Result:
+    task = build_task(args.task)
+    out = Path(args.out)
+    if args.resume and out.exists():
+        driver = _resume(out, task, args)
+    elif out.exists() and not args.force:
+        raise AdaptError(f"{out} exists", "pass --resume to continue its run, or --force to start over")
+    else:
+        driver = MapElites(task.archive(), task.variation(), seed=0 if args.seed is None else args.seed,
+                           batch_size=args.batch or task.batch_size, initial=task.initial_batch)
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    checkpoint = Checkpoint(out, args.checkpoint_every, lambda d: run_metadata(task, d, args.evals))
+    with make_evaluator(task, workers=workers, dask=args.dask) as evaluator:
+        try:
+            driver.run(args.evals, evaluator, callbacks=[checkpoint],
+                       progress=False if args.no_progress else None, desc=args.task)
+        except KeyboardInterrupt:
+            if driver.consistent:
+                checkpoint.save(driver)
+                print(f"saved {driver.evaluations} evaluations to {out}; --resume continues", file=sys.stderr)
+            raise
+        where = evaluator.describe()
+    checkpoint.save(driver)
+    doc = {"file": str(out), "task": task.name, "evaluated_on": where, **_summary(mapfile.load(out))}
+    doc["timing"] = {"total_s": driver.timing.total, "simulate_s": driver.timing.simulate,
+                     "overhead_fraction": driver.timing.overhead_fraction(evaluator.workers)}
+    return Result(doc, _summary_text(doc))
+
+
+def _resume(out: Path, task: Task, args: argparse.Namespace) -> MapElites:
+    saved = mapfile.load(out)
+    meta = saved.metadata
+    if meta.get("task") != task.name:
+        raise ConfigurationError(str(out), "task", meta.get("task"), task.name, "choose the map's --task")
+    current = task.metadata().get("model_hash")
+    if meta.get("model_hash") and current and meta["model_hash"] != current:
+        raise ConfigurationError(str(out), "model_hash", meta["model_hash"], current,
+                                 "the robot model changed since this map was started: start a new map")
+    if not saved.state:
+        raise ConfigurationError(str(out), "state", None, "a driver state (a checkpoint)", "start a new map")
+    if args.seed is not None and args.seed != saved.state["seed"]:
+        raise ConfigurationError(str(out), "seed", args.seed, str(saved.state["seed"]), "drop --seed to resume")
+    if args.batch is not None and args.batch != saved.state["batch_size"]:
+        raise ConfigurationError(str(out), "batch_size", args.batch, str(saved.state["batch_size"]),
+                                 "drop --batch to resume")
+    return MapElites.from_map(saved)
+
+
+# --- info -----------------------------------------------------------------------------------------
+
+
+def _summary(m: mapfile.Map) -> dict[str, Any]:
+    meta = m.metadata
+    doc = summary(m.performance, m.cell_count, float(meta.get("qd_offset", 0.0) or 0.0))
+    doc.update(evaluations=m.evaluations, complete=bool(meta.get("complete", False)),
+               target_evaluations=meta.get("target_evaluations"), seed=meta.get("seed"),
+               controller=meta.get("controller"), model_hash=meta.get("model_hash"),
+               performance_name=meta.get("performance"), grid=_grid_text(m.grid),
+               package_version=meta.get("package_version"), resumable=m.state is not None)
+    if _is_endpoint_map(m):
+        doc["sparseness_cm"] = 100.0 * sparseness(m.descriptors)
+        doc["orientation_error_deg"] = mean_orientation_error(m.descriptors, m.extras["yaw"])
+    return doc
+
+
+def _is_endpoint_map(m: mapfile.Map) -> bool:
+    return m.descriptors.shape[1] == 2 and "yaw" in m.extras
+
+
+def _grid_text(grid: dict[str, Any]) -> str:
+    if grid["kind"] == "grid":
+        return " x ".join(str(b) for b in grid["bins"])
+    return f"{grid['kind']} {grid['cells']} cells"
+
+
+def _summary_text(doc: dict[str, Any]) -> str:
+    keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
+            "sparseness_cm", "orientation_error_deg", "grid", "controller", "seed", "complete", "evaluated_on"]
+    rows = [[k, _fmt(doc[k])] for k in keys if k in doc]
+    if "timing" in doc:
+        rows.append(["overhead", f"{100 * doc['timing']['overhead_fraction']:.1f}% of {doc['timing']['total_s']:.1f} s"])
+    return table(["", "value"], rows)
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return "-" if value is None else str(value)
+
+
+def cmd_info(args: argparse.Namespace) -> Result:
+    m = mapfile.load(args.file)
+    doc = {"file": args.file, "task": m.metadata.get("task"), **_summary(m)}
+    return Result(doc, _summary_text(doc))
+
+
+# --- compare --------------------------------------------------------------------------------------
+
+
+def cmd_compare(args: argparse.Namespace) -> Result:
+    a, b = mapfile.load(args.a), mapfile.load(args.b)
+    if not _same_grid(a, b):
+        raise AdaptError(f"{args.a} and {args.b} have different grids ({_grid_text(a.grid)} vs "
+                         f"{_grid_text(b.grid)})", "compare maps of the same task")
+    common, ia, ib = np.intersect1d(a.cells, b.cells, return_indices=True)
+    diff = b.performance[ib] - a.performance[ia]
+    sa, sb = _summary(a), _summary(b)
+    doc = {"a": {"file": args.a, **sa}, "b": {"file": args.b, **sb}, "common_cells": int(len(common)),
+           "only_a": int(len(a) - len(common)), "only_b": int(len(b) - len(common)),
+           "b_better": int(np.count_nonzero(diff > 0)), "a_better": int(np.count_nonzero(diff < 0)),
+           "mean_difference_b_minus_a": float(diff.mean()) if len(diff) else None}
+    keys = ["evaluations", "filled", "coverage", "qd_score", "best", "mean", "sparseness_cm", "orientation_error_deg"]
+    rows = [[k, _fmt(sa.get(k)), _fmt(sb.get(k))] for k in keys if k in sa]
+    text = table(["", "A", "B"], rows) + (
+        f"\ncells in both {doc['common_cells']}, only in A {doc['only_a']}, only in B {doc['only_b']}; "
+        f"in common cells B is better in {doc['b_better']}, A in {doc['a_better']}, "
+        f"mean B - A {_fmt(doc['mean_difference_b_minus_a'])}")
+    return Result(doc, text)
+
+
+def _same_grid(a: mapfile.Map, b: mapfile.Map) -> bool:
+    keys = ("kind", "cells", "bins", "low", "high", "descriptor_dim")
+    if any(a.grid.get(k) != b.grid.get(k) for k in keys):
+        return False
+    return all(k in b.grid_arrays and np.array_equal(v, b.grid_arrays[k]) for k, v in a.grid_arrays.items())
+
+
+# --- plot -----------------------------------------------------------------------------------------
+
+
+def cmd_plot(args: argparse.Namespace) -> Result:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    m = mapfile.load(args.file)
+    fig, ax = plt.subplots(figsize=(8, 7))
+    names = list(m.metadata.get("descriptors") or [f"d{i}" for i in range(m.descriptors.shape[1])])
+    if m.grid["kind"] != "grid":
+        points = ax.scatter(m.descriptors[:, 0], m.descriptors[:, 1], c=m.performance, s=6, cmap="viridis")
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1] if len(names) > 1 else "")
+        layout = "scatter"
+    elif len(m.grid["bins"]) <= 2:
+        points = _heat_map(ax, m, names)
+        layout = "heat map"
+    else:
+        points = _nested(ax, m, names)
+        layout = "nested grids"
+    fig.colorbar(points, ax=ax, label=m.metadata.get("performance") or "performance")
+    s = summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
+    ax.set_title(f"{m.metadata.get('task', 'map')}: {s['filled']} / {s['cells']} cells, "
+                 f"{m.evaluations} evaluations")
+    fig.tight_layout()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    plt.close(fig)
+    return Result({"file": args.file, "out": args.out, "layout": layout}, f"wrote {args.out} ({layout})")
+
+
+def _image(m: mapfile.Map, bins: list[int]) -> np.ndarray:
+    image = np.full(int(np.prod(bins)), np.nan)
+    image[m.cells] = m.performance
+    return image.reshape(bins)
+
+
+def _heat_map(ax: Any, m: mapfile.Map, names: list[str]) -> Any:
+    bins, low, high = list(m.grid["bins"]), list(m.grid["low"]), list(m.grid["high"])
+    if len(bins) == 1:
+        bins, low, high, names = bins + [1], low + [0.0], high + [1.0], names + [""]
+    image = _image(m, bins)
+    shown = ax.imshow(image.T, origin="lower", extent=(low[0], high[0], low[1], high[1]), cmap="viridis",
+                      aspect="equal", interpolation="nearest")
+    if _is_endpoint_map(m):
+        # final orientation of each elite (solid) at its endpoint, the thesis' picture of the map
+        step = 0.9 * min((high[0] - low[0]) / bins[0], (high[1] - low[1]) / bins[1])
+        yaw = m.extras["yaw"]
+        ax.quiver(m.descriptors[:, 0], m.descriptors[:, 1], np.cos(yaw) * step, np.sin(yaw) * step,
+                  angles="xy", scale_units="xy", scale=1, width=0.002, headwidth=3, color="k")
+        ax.plot([0], [0], "r+", markersize=12)
+    ax.set_xlim(low[0], high[0])
+    ax.set_ylim(low[1], high[1])
+    ax.set_xlabel(names[0])
+    ax.set_ylabel(names[1])
+    return shown
+
+
+def _nested(ax: Any, m: mapfile.Map, names: list[str]) -> Any:
+    """The Nature figure's layout: dimensions (0, 1) choose the big square, (2, 3) the square inside it,
+    (4, 5) the cell inside that; rows take the even dimensions, columns the odd ones."""
+    bins = list(m.grid["bins"])
+    if len(bins) % 2:
+        bins.append(1)
+        names = names + [""]
+    image = _image(m, bins)
+    rows = bins[0::2]
+    cols = bins[1::2]
+    order = [2 * i for i in range(len(rows))] + [2 * i + 1 for i in range(len(cols))]
+    flat = image.transpose(order).reshape(int(np.prod(rows)), int(np.prod(cols)))
+    shown = ax.imshow(flat, origin="lower", cmap="viridis", interpolation="nearest")
+    for level in range(len(rows) - 1):
+        row_step, col_step = int(np.prod(rows[level + 1:])), int(np.prod(cols[level + 1:]))
+        width = 1.6 / (level + 1)
+        for r in range(0, flat.shape[0] + 1, row_step):
+            ax.axhline(r - 0.5, color="k", linewidth=width)
+        for c in range(0, flat.shape[1] + 1, col_step):
+            ax.axvline(c - 0.5, color="k", linewidth=width)
+    ax.set_ylabel(" > ".join(names[0::2]))
+    ax.set_xlabel(" > ".join(names[1::2]))
+    ax.set_xticks([])
+    ax.set_yticks([])
+    return shown
