@@ -86,3 +86,20 @@ class FakeGapRobot:
         b = self._sim.evaluate(params[None])
         end = b.endpoint[0] - np.array([self.error_of(params[None])[0], 0.0])
         return Outcome(end, float(b.endpoint_yaw[0]), DURATION)
+
+
+class FakeDamagedRobot:
+    """A damaged robot: leg 0 drags, so the more it touches the ground the less the body advances."""
+
+    def __init__(self, drag: float = 1.2) -> None:
+        self.drag = drag
+        self.runs = 0
+        self._sim = FakeEndpointSim()
+
+    def forward(self, params: np.ndarray) -> np.ndarray:
+        b = self._sim.evaluate(np.atleast_2d(params))
+        return b.endpoint[:, 0] - self.drag * contacts(params)[:, 0].mean(axis=1)
+
+    def __call__(self, params: np.ndarray) -> Outcome:
+        self.runs += 1
+        return Outcome(np.array([self.forward(params)[0], 0.0]), 0.0, DURATION)
