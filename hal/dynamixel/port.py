@@ -1,0 +1,350 @@
+"""Transactions on one Dynamixel line: ping, read, write, sync/bulk reads, reboot; registers by name.
+
+``DynamixelPort`` is the layer the bring-up tools use and ``DynamixelBus`` is built on. Every
+transaction holds the port's lock, discards stale input, sends one instruction and collects the
+expected status packets until a deadline computed from the baud rate (bytes on the wire, one
+return delay per reply, the USB latency timer, a margin). Failed exchanges are retried a bounded
+number of times; what finally fails is named: ``MissingServo`` (nothing came back from that id),
+``CorruptPacket`` (something came back, but not a valid reply), ``ServoError`` (the servo refused).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from hal.dynamixel.codec import (
+    BROADCAST_ID,
+    HARDWARE_ERROR_BITS,
+    Codec,
+    Protocol2,
+    StatusPacket,
+    bit_names,
+    codec_for,
+)
+from hal.dynamixel.tables import Model, Register, RegisterError, find_model, model_by_number
+from hal.dynamixel.transport import SerialTransport, Transport
+from hal.errors import CommunicationError, CorruptPacket, MissingServo, ServoError
+
+#: The fix for each complaint a status packet can carry (both protocols' names).
+ERROR_HINTS = {
+    "access": "the register is read-only, or is in EEPROM and torque is on: turn torque off first "
+              "(`adapt servo torque --id {id} off`)",
+    "data_range": "the value is outside what the register accepts (`adapt servo read --list` shows ranges)",
+    "range": "the value or address is outside what the servo accepts (`adapt servo read --list` shows ranges)",
+    "data_limit": "the goal is outside the servo's limits (min/max_position_limit): move within them",
+    "data_length": "the data length does not match the register: write whole registers",
+    "instruction_error": "the servo does not know this instruction: check the protocol and the firmware",
+    "instruction": "the servo does not know this instruction: check the protocol and the firmware",
+    "crc_error": "the servo received a corrupted packet: check cabling and termination",
+    "checksum": "the servo received a corrupted packet: check cabling and termination",
+    "result_fail": "the servo cannot do it now (a latched hardware error refuses torque): "
+                   "`adapt servo reboot --id {id}`",
+}
+HARDWARE_HINT = ("a hardware error is latched: remove its cause, then `adapt servo reboot --id {id}` "
+                 "and re-enable torque")
+
+
+@dataclass(frozen=True)
+class PingReply:
+    """Who answered a PING."""
+
+    id: int
+    model_number: int | None  # None on protocol 1.0 (PING carries no data there)
+    firmware: int | None
+    model: Model | None
+
+    @property
+    def model_name(self) -> str:
+        if self.model is not None:
+            return self.model.label
+        return "unknown" if self.model_number is None else f"model {self.model_number}"
+
+
+@dataclass(frozen=True)
+class SlotReply:
+    """One servo's share of a group read."""
+
+    id: int
+    error: int
+    data: bytes
+
+
+class DynamixelPort:
+    """One serial line (or in-memory link) speaking one protocol."""
+
+    def __init__(self, transport: Transport, protocol: float = 2.0, retries: int = 3, margin: float = 0.008,
+                 return_delay: float = 0.0005):
+        self.transport = transport
+        self.codec: Codec = codec_for(protocol)
+        self.protocol = self.codec.protocol
+        self.retries = retries
+        self.margin = margin
+        self.return_delay = return_delay  # assumed per reply (the factory default is 500 us)
+        self._decoder = self.codec.decoder(status=True)
+        self._models: dict[int, Model] = {}
+        self.last_error: dict[int, int] = {}  # latest error byte per id
+
+    @classmethod
+    def open(cls, port: str, baud: int = 1_000_000, protocol: float = 2.0, **kwargs: float) -> DynamixelPort:
+        """Open a serial port (``PortNotFound`` / ``PortPermissionDenied`` name what is wrong)."""
+        return cls(SerialTransport(port, baud), protocol, **kwargs)  # type: ignore[arg-type]
+
+    @property
+    def name(self) -> str:
+        return self.transport.name
+
+    @property
+    def baud(self) -> int:
+        return self.transport.baud
+
+    def set_baud(self, baud: int) -> None:
+        self.transport.set_baud(baud)
+
+    def close(self) -> None:
+        self.transport.close()
+
+    def __enter__(self) -> DynamixelPort:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- the exchange ---------------------------------------------------------------------------
+    def timeout(self, tx_bytes: int, rx_bytes: int, replies: int) -> float:
+        """Seconds to wait for ``replies`` status packets totalling ``rx_bytes`` after sending ``tx_bytes``."""
+        wire = (tx_bytes + rx_bytes) * 10.0 / self.transport.baud
+        return wire + replies * self.return_delay + 2 * self.transport.latency_s + self.margin
+
+    def exchange(self, packet: bytes, ids: Sequence[int], rx_bytes: int, timeout: float | None = None
+                 ) -> tuple[dict[int, StatusPacket], bool]:
+        """Send ``packet`` and collect one status packet per id in ``ids`` (in any order).
+
+        Returns the packets received and whether anything corrupt or incomplete was seen.
+        """
+        transport, decoder = self.transport, self._decoder
+        if timeout is None:
+            timeout = self.timeout(len(packet), rx_bytes, len(ids))
+        with transport.lock:
+            transport.discard_input()
+            decoder.reset()
+            transport.write(packet)
+            deadline = time.monotonic() + timeout
+            want = set(ids)
+            got: dict[int, StatusPacket] = {}
+            while want:
+                data = transport.read(deadline)
+                if data:
+                    for p in decoder.feed(data):
+                        if p.id in want:
+                            got[p.id] = p  # type: ignore[assignment]
+                            want.discard(p.id)
+                elif time.monotonic() >= deadline:
+                    break
+            return got, bool(decoder.rejected or decoder.discarded or decoder.pending)
+
+    def send(self, packet: bytes) -> None:
+        """Send an instruction that gets no reply (broadcast, SYNC/BULK WRITE)."""
+        with self.transport.lock:
+            self.transport.discard_input()
+            self.transport.write(packet)
+
+    def _one(self, servo_id: int, packet: bytes, rx_params: int, what: str, check: bool = True) -> StatusPacket:
+        """A unicast instruction with one status reply, retried; raises what finally went wrong."""
+        rx = (11 if self.protocol >= 2.0 else 6) + rx_params
+        corrupt = False
+        for _ in range(self.retries + 1):
+            got, bad = self.exchange(packet, (servo_id,), rx)
+            corrupt |= bad
+            if servo_id in got:
+                reply = got[servo_id]
+                self.last_error[servo_id] = reply.error
+                if check:
+                    self.check_status(servo_id, reply.error, what)
+                return reply
+        raise self.no_reply(servo_id, corrupt, what)
+
+    def no_reply(self, servo_id: int, corrupt: bool, what: str) -> CommunicationError | MissingServo:
+        if corrupt:
+            return CorruptPacket(f"servo {servo_id} on {self.name}: corrupt or incomplete reply to {what} "
+                                 f"after {self.retries + 1} tries")
+        return MissingServo(servo_id, self.name)
+
+    def check_status(self, servo_id: int, error: int, what: str) -> None:
+        """Raise ``ServoError`` when a status error byte says the servo refused the instruction."""
+        errors = self.codec.instruction_errors(error)
+        if errors:
+            hint = ERROR_HINTS.get(errors[0], "see the servo's e-Manual").format(id=servo_id)
+            raise ServoError(servo_id, errors, f"servo {servo_id} refused {what}: {', '.join(errors)}", hint)
+
+    # -- instructions ---------------------------------------------------------------------------
+    def ping(self, servo_id: int) -> PingReply:
+        reply = self._one(servo_id, self.codec.ping(servo_id), 3, "PING", check=False)
+        return self._ping_reply(reply)
+
+    def _ping_reply(self, reply: StatusPacket) -> PingReply:
+        if len(reply.params) >= 3:
+            number = reply.params[0] | reply.params[1] << 8
+            return PingReply(reply.id, number, reply.params[2], model_by_number(number))
+        return PingReply(reply.id, None, None, None)
+
+    def scan(self, ids: Sequence[int] | None = None, window: float = 0.25) -> list[PingReply]:
+        """Every servo that answers: one broadcast PING on protocol 2.0, id by id on 1.0.
+
+        On protocol 1.0 the model number is then read from each servo's control table.
+        """
+        if self.protocol >= 2.0 and ids is None:
+            packet = self.codec.ping(BROADCAST_ID)
+            got, _ = self.exchange(packet, range(253), 0, timeout=window)
+            found = [self._ping_reply(got[i]) for i in sorted(got)]
+        else:
+            found = []
+            for servo_id in ids if ids is not None else range(self.codec.max_id + 1):
+                got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), 14,
+                                       timeout=self.timeout(14, 14, 1) / 2)
+                if servo_id in got:
+                    found.append(self._ping_reply(got[servo_id]))
+        if self.protocol < 2.0:
+            found = [self._identify(p) for p in found]
+        for p in found:
+            if p.model is not None:
+                self._models[p.id] = p.model
+        return found
+
+    def _identify(self, p: PingReply) -> PingReply:
+        """Protocol 1.0: the model number and firmware come from addresses 0 and 2."""
+        if p.model_number is not None:
+            return p
+        try:
+            data = self.read(p.id, 0, 3)
+        except CommunicationError:
+            return p
+        number = data[0] | data[1] << 8
+        return PingReply(p.id, number, data[2], model_by_number(number))
+
+    def read(self, servo_id: int, address: int, length: int) -> bytes:
+        reply = self._one(servo_id, self.codec.read(servo_id, address, length), length,
+                          f"READ of {length} bytes at {address}")
+        if len(reply.params) != length:
+            raise CorruptPacket(f"servo {servo_id} answered {len(reply.params)} bytes for a {length}-byte read")
+        return reply.params
+
+    def write(self, servo_id: int, address: int, data: bytes) -> None:
+        """WRITE; to the broadcast id it is sent without waiting for replies."""
+        packet = self.codec.write(servo_id, address, data)
+        if servo_id == BROADCAST_ID:
+            self.send(packet)
+        else:
+            self._one(servo_id, packet, 0, f"WRITE of {len(data)} bytes at {address}")
+
+    def reg_write(self, servo_id: int, address: int, data: bytes) -> None:
+        self._one(servo_id, self.codec.reg_write(servo_id, address, data), 0, "REG_WRITE")
+
+    def action(self, servo_id: int = BROADCAST_ID) -> None:
+        self.send(self.codec.action(servo_id))
+
+    def sync_write(self, address: int, length: int, items: Sequence[tuple[int, bytes]]) -> None:
+        self.send(self.codec.sync_write(address, length, items))
+
+    def bulk_write(self, items: Sequence[tuple[int, int, bytes]]) -> None:
+        self.send(self.codec.bulk_write(items))
+
+    def reboot(self, servo_id: int, wait: float = 2.0) -> None:
+        """REBOOT, then wait until the servo answers again (it is deaf while it boots)."""
+        self._one(servo_id, self.codec.reboot(servo_id), 0, "REBOOT")
+        deadline = time.monotonic() + wait
+        while True:
+            got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), 14, timeout=0.02)
+            if servo_id in got:
+                return
+            if time.monotonic() >= deadline:
+                raise MissingServo(servo_id, self.name, "it did not come back after a reboot: check its power")
+
+    def factory_reset(self, servo_id: int, option: int = 0x02) -> None:
+        """FACTORY_RESET (default keeps id and baud on protocol 2.0)."""
+        self._one(servo_id, self.codec.factory_reset(servo_id, option), 0, "FACTORY_RESET")
+
+    def group_read(self, address: int, length: int, ids: Sequence[int], mode: str = "sync"
+                   ) -> tuple[dict[int, SlotReply], bool]:
+        """Read the same block from several servos in one transaction (``mode`` fast, sync or bulk).
+
+        Returns the replies (missing ids absent) and whether anything corrupt was seen; no retries.
+        """
+        codec = self.codec
+        if mode == "fast":
+            assert isinstance(codec, Protocol2)
+            packet = codec.sync_read(address, length, ids, fast=True)
+            got, bad = self.exchange(packet, (BROADCAST_ID,), 8 + len(ids) * (length + 4))
+            if BROADCAST_ID not in got:
+                return {}, bad
+            try:
+                slots = codec.parse_fast_status(got[BROADCAST_ID], length)
+            except ValueError:
+                return {}, True
+            return {i: SlotReply(i, e, d) for i, e, d in slots}, bad
+        if mode == "sync":
+            packet = codec.sync_read(address, length, ids)
+        else:
+            packet = codec.bulk_read([(i, address, length) for i in ids])
+        per = (11 if self.protocol >= 2.0 else 6) + length
+        got, bad = self.exchange(packet, ids, per * len(ids))
+        return {i: SlotReply(i, p.error, p.params) for i, p in got.items() if len(p.params) == length}, bad
+
+    def hardware_errors(self, servo_id: int, model: Model | None = None) -> tuple[str, ...]:
+        """Names of the hardware errors a servo has latched."""
+        model = model or self.model_of(servo_id)
+        if model.has("hardware_error_status"):
+            return bit_names(self.read_register(servo_id, "hardware_error_status", model), HARDWARE_ERROR_BITS)
+        self.ping(servo_id)
+        error = self.last_error.get(servo_id, 0)
+        return tuple(n for n in self.codec.error_names(error) if n not in self.codec.instruction_errors(error))
+
+    # -- registers by name ------------------------------------------------------------------------
+    def model_of(self, servo_id: int, name: str | None = None) -> Model:
+        """The model of a servo: ``name`` if given, else what it reports (cached)."""
+        if name is not None:
+            model = find_model(name, self.protocol)
+            self._models[servo_id] = model
+            return model
+        if servo_id not in self._models:
+            reply = self.ping(servo_id)
+            if self.protocol < 2.0:
+                reply = self._identify(reply)
+            if reply.model is None:
+                raise RegisterError(f"servo {servo_id} reports {reply.model_name}, which has no control table here",
+                                    "name its model with --model (or add its table to hal/dynamixel/tables.py)")
+            self._models[servo_id] = reply.model
+        return self._models[servo_id]
+
+    def register(self, servo_id: int, key: str | int, model: Model | None = None) -> Register:
+        return (model or self.model_of(servo_id)).register(key)
+
+    def read_register(self, servo_id: int, key: str | int, model: Model | None = None) -> int:
+        """A register's raw value."""
+        reg = self.register(servo_id, key, model)
+        return reg.decode(self.read(servo_id, reg.address, reg.size))
+
+    def write_register(self, servo_id: int, key: str | int, value: int, model: Model | None = None) -> None:
+        """Write a raw value (range-checked before anything is sent)."""
+        reg = self.register(servo_id, key, model)
+        if not reg.writable:
+            raise RegisterError(f"{reg.name} is read-only", "choose a writable register (`adapt servo read --list`)")
+        self.write(servo_id, reg.address, reg.encode(value))
+
+    def recover(self, servo_id: int, model: Model | None = None, torque: bool = True) -> tuple[str, ...]:
+        """Clear a latched hardware error: reboot (2.0) or re-enable torque (1.0); returns what was latched.
+
+        The operating mode is kept (REBOOT keeps EEPROM; it is written back if it changed anyway)
+        and torque is re-enabled when ``torque``.
+        """
+        model = model or self.model_of(servo_id)
+        latched = self.hardware_errors(servo_id, model)
+        if self.protocol >= 2.0:
+            mode = self.read_register(servo_id, "operating_mode", model)
+            self.reboot(servo_id)
+            if self.read_register(servo_id, "operating_mode", model) != mode:
+                self.write_register(servo_id, "operating_mode", mode, model)
+        if torque:
+            self.write_register(servo_id, "torque_enable", 1, model)
+        return latched
