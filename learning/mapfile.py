@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import uuid
 from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -105,9 +105,9 @@ def save(path: str | os.PathLike[str], archive: Archive, metadata: Mapping[str, 
     arrays.update({f"extra.{k}": v for k, v in elites.extras.items()})
     arrays.update({f"grid.{k}": v for k, v in grid_arrays.items()})
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(tmp, "xb") as f:  # a new file with the umask's permissions (mkstemp's are 0600)
             np.savez_compressed(f, **arrays)
             f.flush()
             os.fsync(f.fileno())

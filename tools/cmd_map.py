@@ -67,17 +67,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def build_task(name: str) -> Task:
-    """The task ``name`` on the simulator (imported here: the learning code never imports ``sim``)."""
-    try:
-        import sim
-    except ImportError as exc:  # pragma: no cover - the simulator ships with the package
-        raise AdaptError(f"the simulator cannot be imported ({exc})", "reinstall adapt-robotics") from exc
+    """The task ``name`` on the simulator (imported here: the learning code never imports ``sim``).
+
+    Each simulator runs one thread: parallelism comes from --workers / --dask, so that K workers use
+    K cores and no more.
+    """
+    import sim
+    from controllers.episode import tick_schedule
+
     if name == "arm":
         return ArmTask(sim.ArmKinematics())
     if name == "hexapod-endpoint":
-        simulator = sim.BatchSimulator(robot="hexapod", controller="24", duration=ENDPOINT_SECONDS)
-        return HexapodEndpointTask(simulator)
-    simulator = sim.BatchSimulator(robot="hexapod", controller="36", duration=5.0)
+        simulator = sim.BatchSimulator(robot="hexapod", controller="24", duration=ENDPOINT_SECONDS, nthread=1)
+        steps = len(tick_schedule(simulator.duration, simulator.period)[1])
+        return HexapodEndpointTask(simulator, contact_steps=steps)
+    simulator = sim.BatchSimulator(robot="hexapod", controller="36", duration=5.0, nthread=1)
     return HexapodDutyTask(simulator) if name == "hexapod-duty" else HexapodOrientationTask(simulator)
 
 

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import io
 import json
+import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -59,6 +61,9 @@ def test_cvt_maps_keep_their_centroids(tmp_path):
 def test_saving_is_atomic(tmp_path, monkeypatch):
     path = _saved(tmp_path)
     before = path.read_bytes()
+    umask = os.umask(0)
+    os.umask(umask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~umask  # an ordinary file, not a private temporary
 
     def crash(*args, **kwargs):
         raise OSError("disk full")
@@ -138,3 +143,15 @@ def test_a_plain_npz_is_not_a_map(tmp_path):
     with pytest.raises(MapFileError, match="no header"):
         mapfile.load(path)
     assert zipfile.is_zipfile(path)
+
+
+SHIPPED = sorted((Path(__file__).resolve().parents[2] / "sim" / "maps").glob("*.npz"))
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.name for p in SHIPPED])
+def test_shipped_maps_load_and_describe_themselves(path):
+    m = mapfile.load(path)
+    assert len(m) > 0 and m.evaluations > 0
+    for key in ("task", "controller", "seed", "package_version", "evaluations"):
+        assert key in m.metadata
+    assert m.state is not None  # resumable
