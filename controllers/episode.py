@@ -45,11 +45,12 @@ class Trajectory:
 
 
 def run_episode(robot: Robot, controller: Callable[[float], np.ndarray], duration: float,
-                period: float = DEFAULT_PERIOD) -> Trajectory:
+                period: float = DEFAULT_PERIOD, on_tick: Callable[[int, float], None] | None = None) -> Trajectory:
     """Send ``controller(t)`` every ``period`` s for ``duration`` s through the robot's safety layer.
 
     The controller sees time from the episode's start and is evaluated at the scheduled tick times (not
     at the clock's jittery readings), so the same parameters give the same commands in every world.
+    ``on_tick(k, t)`` is called after each tick's readings (e.g. to grab video frames).
     """
     starts, ends = tick_schedule(duration, period)
     clock = robot.clock
@@ -73,5 +74,7 @@ def run_episode(robot: Robot, controller: Callable[[float], np.ndarray], duratio
             poses[k] = (p.x, p.y, p.yaw)
         if callable(sense):
             sensed.append(sense())
+        if on_tick is not None:
+            on_tick(k, float(times[k]))
     stacked = {key: np.array([s[key] for s in sensed]) for key in (sensed[0] if sensed else {})}
     return Trajectory(times, poses, positions, commands, stacked)

@@ -72,9 +72,11 @@ def sample_index(times: np.ndarray | float) -> np.ndarray:
 
 
 def _check_params(params: np.ndarray | Iterable[float], size: int, name: str) -> np.ndarray:
-    p = np.asarray(params, dtype=float).reshape(-1)
-    if p.size != size:
-        raise ValueError(f"{name} takes {size} parameters, got {p.size}")
+    """Parameter rows as an (N, size) float array, refused unless finite and in [0, 1]."""
+    p = np.asarray(params, dtype=float)
+    p = p.reshape(1, -1) if p.ndim < 2 else p
+    if p.ndim != 2 or p.shape[1] != size:
+        raise ValueError(f"{name} takes {size} parameters per row, got shape {np.shape(params)}")
     if not np.all(np.isfinite(p)) or p.min() < 0 or p.max() > 1:
         raise ValueError(f"{name} parameters must lie in [0, 1]")
     return p
@@ -90,31 +92,43 @@ def _legs_mask(missing_legs: Iterable[int]) -> np.ndarray:
 
 
 class HexapodController(ABC):
-    """Shared behaviour: 18 targets per time, legs listed in ``missing_legs`` held at 0 (not driven)."""
+    """Shared behaviour: 18 targets per time, legs listed in ``missing_legs`` held at 0 (not driven).
+
+    ``batch_trajectory`` computes many parameter vectors at once with element-wise arithmetic only, so
+    a row's targets are bit-identical whether it is computed alone or in any batch.
+    """
 
     n_params: int = 0
     n_joints = 3 * HEXAPOD_LEGS
     period = 1.0
 
     def __init__(self, params: np.ndarray | Iterable[float], missing_legs: Iterable[int] = ()):
-        self.params = _check_params(params, self.n_params, type(self).__name__)
+        self.params = _check_params(np.ravel(params), self.n_params, type(self).__name__)[0]
         self.missing_legs = tuple(sorted(set(missing_legs)))
         self.present = _legs_mask(self.missing_legs)
 
+    @classmethod
     @abstractmethod
-    def _leg_targets(self, times: np.ndarray) -> np.ndarray:
-        """(T, 6, 2): hip and knee target per leg (the ankle is minus the knee)."""
+    def _leg_targets(cls, params: np.ndarray, times: np.ndarray) -> np.ndarray:
+        """(N, T, 6, 2): hip and knee target per leg for parameter rows (N, P) (the ankle is minus the knee)."""
+
+    @classmethod
+    def batch_trajectory(cls, params: np.ndarray, times: np.ndarray | Iterable[float],
+                         missing_legs: Iterable[int] = ()) -> np.ndarray:
+        """Joint targets (N, T, 18) for parameter rows (N, P) at the given times (s)."""
+        p = _check_params(params, cls.n_params, cls.__name__)
+        t = np.atleast_1d(np.asarray(times, dtype=float))
+        hk = cls._leg_targets(p, t)
+        out = np.empty((p.shape[0], t.size, HEXAPOD_LEGS, 3))
+        out[..., 0] = hk[..., 0]
+        out[..., 1] = hk[..., 1]
+        out[..., 2] = -hk[..., 1]
+        out[:, :, ~_legs_mask(missing_legs), :] = 0.0
+        return out.reshape(p.shape[0], t.size, 3 * HEXAPOD_LEGS)
 
     def trajectory(self, times: np.ndarray | Iterable[float]) -> np.ndarray:
         """Joint targets (T, 18) at the given times (s)."""
-        t = np.atleast_1d(np.asarray(times, dtype=float))
-        hk = self._leg_targets(t)
-        out = np.empty((t.size, HEXAPOD_LEGS, 3))
-        out[:, :, 0] = hk[:, :, 0]
-        out[:, :, 1] = hk[:, :, 1]
-        out[:, :, 2] = -hk[:, :, 1]
-        out[:, ~self.present, :] = 0.0
-        return out.reshape(t.size, self.n_joints)
+        return self.batch_trajectory(self.params[None], times, self.missing_legs)[0]
 
     def __call__(self, t: float) -> np.ndarray:
         return self.trajectory([t])[0]
@@ -128,16 +142,18 @@ class Hexapod36(HexapodController):
 
     n_params = 36
 
-    def __init__(self, params: np.ndarray | Iterable[float], missing_legs: Iterable[int] = ()):
-        super().__init__(params, missing_legs)
-        p = self.params.reshape(HEXAPOD_LEGS, 2, 3)
-        # (6, 2, 100): the period's samples for the hip and knee signal of each leg, computed once.
-        self.samples = periodic_signal(p[..., 0], p[..., 1], p[..., 2])
-        self.samples[:, 0] *= HIP_AMPLITUDE
-        self.samples[:, 1] *= LEG_AMPLITUDE
+    @staticmethod
+    def samples(params: np.ndarray) -> np.ndarray:
+        """(N, 6, 2, 100): one period of the hip and knee targets (rad) of each leg."""
+        p = np.asarray(params, dtype=float).reshape(-1, HEXAPOD_LEGS, 2, 3)
+        out = periodic_signal(p[..., 0], p[..., 1], p[..., 2])
+        out[:, :, 0] *= HIP_AMPLITUDE
+        out[:, :, 1] *= LEG_AMPLITUDE
+        return out
 
-    def _leg_targets(self, times: np.ndarray) -> np.ndarray:
-        return np.moveaxis(self.samples[:, :, sample_index(times)], -1, 0)
+    @classmethod
+    def _leg_targets(cls, params: np.ndarray, times: np.ndarray) -> np.ndarray:
+        return np.moveaxis(cls.samples(params)[..., sample_index(times)], -1, 1)
 
 
 class Hexapod24(HexapodController):
@@ -145,9 +161,11 @@ class Hexapod24(HexapodController):
 
     n_params = 24
 
-    def _leg_targets(self, times: np.ndarray) -> np.ndarray:
-        p = self.params.reshape(HEXAPOD_LEGS, 2, 2)
-        gamma = p[None, :, :, 0] * np.tanh(4 * np.sin(2 * np.pi * (times[:, None, None] + p[None, :, :, 1])))
+    @classmethod
+    def _leg_targets(cls, params: np.ndarray, times: np.ndarray) -> np.ndarray:
+        p = params.reshape(-1, 1, HEXAPOD_LEGS, 2, 2)
+        phase = times[None, :, None, None] + p[..., 1]
+        gamma = p[..., 0] * np.tanh(4 * np.sin(2 * np.pi * phase))
         return gamma * np.array([HIP_AMPLITUDE, LEG_AMPLITUDE])
 
 

@@ -4,7 +4,13 @@
 evaluates many hexapod controllers at once, ``ArmKinematics`` evaluates arm postures without physics.
 """
 
-from sim import damage
+import os
+
+# Offscreen rendering without a display needs EGL; it must be chosen before mujoco is imported.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
+from sim import damage  # noqa: E402
 from sim.arm import ArmEvaluation, ArmKinematics, forward_kinematics
 from sim.backend import SimCamera, SimClock, SimOdometry, SimRobot, SimServoBus, make_robot
 from sim.batch import CONTROLLERS, BatchSimulator, EpisodeBatch

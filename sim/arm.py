@@ -49,7 +49,7 @@ def arm_spec() -> mujoco.MjSpec:
     spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[1, 1, 0.01], pos=[0, 0, -0.03],
                             rgba=[0.85, 0.85, 0.8, 1], contype=0, conaffinity=0)
     spec.worldbody.add_light(pos=[0, 0.3, 2], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    spec.worldbody.add_camera(name=OVERHEAD_CAMERA, pos=[0, 0.2, 1.6], xyaxes=[1, 0, 0, 0, 1, 0])
+    spec.worldbody.add_camera(name=OVERHEAD_CAMERA, pos=[0, 0.2, 1.2], xyaxes=[1, 0, 0, 0, 1, 0], fovy=60)
     parent = spec.worldbody
     for i, name in enumerate(ARM_JOINTS):
         body = parent.add_body(name=link_body(i), pos=[0, 0 if i == 0 else LINK_LENGTH, 0])
@@ -67,7 +67,7 @@ def arm_spec() -> mujoco.MjSpec:
         parent = body
     parent.add_site(name=END_EFFECTOR, pos=[0, LINK_LENGTH, 0])
     marker = add_marker_material(spec, "arm_marker", ARM_MARKER_ID)
-    parent.add_geom(name="marker", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.025, 0.025, 0.0005],
+    parent.add_geom(name="marker", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.035, 0.035, 0.0005],
                     pos=[0, LINK_LENGTH, 0.0125], material=marker, mass=0, contype=0, conaffinity=0)
     spec.add_sensor(name="end_effector_pos", type=mujoco.mjtSensor.mjSENS_FRAMEPOS, objtype=mujoco.mjtObj.mjOBJ_SITE,
                     objname=END_EFFECTOR)

@@ -157,25 +157,25 @@ class BatchSimulator:
     # --- controls --------------------------------------------------------------------------------
 
     def targets(self, params: np.ndarray) -> np.ndarray:
-        """Joint targets (N, ticks, 18) on the tick schedule; each row computed alone (determinism)."""
+        """Joint targets (N, ticks, 18) on the tick schedule."""
         params = np.atleast_2d(np.asarray(params, dtype=float))
         if params.shape[1] != self.n_params:
             raise ValueError(f"expected params of shape (N, {self.n_params}), got {params.shape}")
         starts, _ = tick_schedule(self.duration, self.period)
-        cls = CONTROLLERS[self.controller]
-        missing = self.sim.missing_legs
-        return np.stack([cls(p, missing_legs=missing).trajectory(starts) for p in params])
+        return CONTROLLERS[self.controller].batch_trajectory(params, starts, self.sim.missing_legs)
 
     def controls(self, params: np.ndarray) -> np.ndarray:
         """Per-step actuator controls (N, steps, nu): targets held for a tick, delayed by the latency."""
         sim = self.sim
         targets = self.targets(params)
         spt = int(round(self.period / sim.timestep))
-        ctrl = np.zeros((targets.shape[0], self.n_steps, sim.model.nu))
-        act = sim.actuator_id[sim.present]
-        held = np.repeat(targets[:, :, sim.present], spt, axis=1)[:, : self.n_steps]
+        # Column a of the controls is actuator a, which drives joint joint_of_actuator[a].
+        joint_of_actuator = np.empty(sim.model.nu, dtype=int)
+        joint_of_actuator[sim.actuator_id[sim.present]] = np.flatnonzero(sim.present)
         lag = min(sim.latency_steps, self.n_steps)
-        ctrl[:, lag:, act] = held[:, : self.n_steps - lag]
+        ctrl = np.zeros((targets.shape[0], self.n_steps, sim.model.nu))
+        held = np.repeat(targets[:, :, joint_of_actuator], spt, axis=1)
+        ctrl[:, lag:] = held[:, : self.n_steps - lag]
         return ctrl
 
     # --- rollouts --------------------------------------------------------------------------------

@@ -85,7 +85,7 @@ def hexapod_spec() -> mujoco.MjSpec:
     torso.add_geom(name=TORSO_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(BODY_HALF_SIZE),
                    mass=BODY_MASS, rgba=[0.25, 0.3, 0.4, 1])
     marker = add_marker_material(spec, "hexapod_marker", HEXAPOD_MARKER_ID)
-    torso.add_geom(name="marker", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.04, 0.04, 0.0005],
+    torso.add_geom(name="marker", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.06, 0.06, 0.0005],
                    pos=[0, 0, BODY_HALF_SIZE[2] + 0.0005], material=marker, mass=0, contype=0,
                    conaffinity=0, group=1)
     torso.add_site(name="imu", pos=[0, 0, 0])
@@ -104,8 +104,9 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
     spec.worldbody.add_geom(name=FLOOR, type=mujoco.mjtGeom.mjGEOM_PLANE, size=[20, 20, 0.1],
                             material="grid", friction=[FLOOR_FRICTION, 0.005, 0.0001], contype=0,
                             conaffinity=0)
-    spec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    spec.worldbody.add_camera(name=OVERHEAD_CAMERA, pos=[0.5, 0, 2.0], xyaxes=[0, -1, 0, 1, 0, 0])
+    spec.worldbody.add_light(pos=[0, 0, 3], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+                             castshadow=False)
+    spec.worldbody.add_camera(name=OVERHEAD_CAMERA, pos=[0.6, 0, 1.4], xyaxes=[0, -1, 0, 1, 0, 0], fovy=60)
     spec.worldbody.add_camera(name=TRACKING_CAMERA, pos=[-0.6, -0.9, 0.7], xyaxes=[0.83, -0.55, 0, 0.3, 0.45, 0.84],
                               mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM)
 

@@ -10,7 +10,7 @@ MARKER_DICTIONARY = cv2.aruco.DICT_4X4_50
 HEXAPOD_MARKER_ID = 0
 ARM_MARKER_ID = 1
 _MARKER_PIXELS = 96
-_BORDER_PIXELS = 16  # white quiet zone around the black border, as on a printed marker
+_BORDER_PIXELS = 12  # white quiet zone around the black border, as on a printed marker
 
 
 def marker_image(marker_id: int) -> np.ndarray:
@@ -23,9 +23,8 @@ def marker_image(marker_id: int) -> np.ndarray:
 
 def add_marker_material(spec: mujoco.MjSpec, name: str, marker_id: int) -> str:
     """Add a texture and a material showing the marker; returns the material's name."""
-    image = marker_image(marker_id)
-    # Flip rows: MuJoCo's 2-D texture origin is the bottom-left corner, images start at the top.
-    image = np.ascontiguousarray(image[::-1])
+    # Stored as generated: seen from above (camera x along the face's x), it reads as a true marker.
+    image = np.ascontiguousarray(marker_image(marker_id))
     spec.add_texture(
         name=f"{name}_tex", type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1],
         height=image.shape[0], nchannel=3, data=image.reshape(-1),
