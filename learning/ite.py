@@ -66,8 +66,9 @@ class Task(ABC):
         """The open-loop controller of an elite."""
 
     @abstractmethod
-    def score(self, poses: np.ndarray) -> float:
-        """Score of an episode from its odometry track ``(T, 3)``; NaN when nothing was measured."""
+    def score(self, trajectory: Any) -> float:
+        """Score of an episode (a ``controllers.Trajectory``: ``poses`` from the odometry, ``sensed``); NaN
+        when nothing was measured."""
 
     @abstractmethod
     def prior(self, repertoire: Repertoire) -> np.ndarray:
@@ -93,8 +94,8 @@ class Walk(Task):
 
         return Hexapod36(params)
 
-    def score(self, poses: np.ndarray) -> float:
-        outcome = outcome_from_poses(np.asarray(poses, dtype=float), self.duration)
+    def score(self, trajectory: Any) -> float:
+        outcome = outcome_from_poses(np.asarray(trajectory.poses, dtype=float), self.duration)
         return outcome.forward if outcome.valid else math.nan
 
     def prior(self, repertoire: Repertoire) -> np.ndarray:
@@ -102,14 +103,18 @@ class Walk(Task):
 
 
 class Reach(Task):
-    """Arm: minus the distance (m) from the end effector, as the odometry reports it, to ``target``.
+    """Arm: minus the distance (m) from the end effector to ``target`` at the end of the episode.
 
-    The arm map's descriptor is the intact end-effector position, so the prior is ``-|descriptor - target|``.
+    The end effector is read from the odometry (a tracker of the end effector reporting its position in the
+    arm's base frame, e.g. a marker seen by a fixed camera) or, on a robot without one, from the episode's
+    ``sensed["end_effector"]`` (the simulator's reading). The arm map's descriptor is the intact
+    end-effector position, so the prior is ``-|descriptor - target|``. Episodes last 2 s: the simulated arm
+    (with its reality gap's backlash) is within 1 cm of its final posture after about 1.5 s.
     """
 
     name = "arm"
 
-    def __init__(self, target: Sequence[float], duration: float = 1.0, period: float = 0.03):
+    def __init__(self, target: Sequence[float], duration: float = 2.0, period: float = 0.03):
         self.target = np.asarray(target, dtype=float)
         self.duration = duration
         self.period = period
@@ -119,14 +124,23 @@ class Reach(Task):
 
         return ArmPosture(params)
 
-    def score(self, poses: np.ndarray) -> float:
-        poses = np.asarray(poses, dtype=float)
-        if len(poses) == 0 or not np.all(np.isfinite(poses[-1, :2])):
-            return math.nan
-        return -float(np.linalg.norm(poses[-1, :2] - self.target))
+    def score(self, trajectory: Any) -> float:
+        return -float(np.linalg.norm(end_effector(trajectory) - self.target))
 
     def prior(self, repertoire: Repertoire) -> np.ndarray:
         return -np.linalg.norm(repertoire.descriptors[:, :2] - self.target, axis=1)
+
+
+def end_effector(trajectory: Any) -> np.ndarray:
+    """Final end-effector (x, y) of an episode: the odometry's when it has one, else the sensed one (NaN:
+    neither)."""
+    poses = np.asarray(trajectory.poses, dtype=float)
+    if len(poses) and np.all(np.isfinite(poses[-1, :2])):
+        return poses[-1, :2]
+    sensed = getattr(trajectory, "sensed", {}) or {}
+    if "end_effector" in sensed and len(sensed["end_effector"]):
+        return np.asarray(sensed["end_effector"], dtype=float)[-1, :2]
+    return np.full(2, math.nan)
 
 
 # --- trials on a robot ----------------------------------------------------------------------------
@@ -156,7 +170,8 @@ class RobotTrials:
     Odometry is reset at the start of each trial, so the score is measured in the robot's current frame.
     ``neutral`` is the joint vector of the neutral pose (zeros: the calibrated neutral); ``settle`` is how long
     (robot seconds) it holds there before the next trial. ``episode(robot, controller, duration, period)``
-    defaults to ``controllers.run_episode`` and must return an object with ``poses`` ``(T, 3)``.
+    defaults to ``controllers.run_episode`` (it resets the odometry itself) and returns a trajectory the
+    task scores.
     """
 
     def __init__(self, robot: Robot, repertoire: Repertoire, task: Task, settle: float = 1.0,
@@ -177,7 +192,7 @@ class RobotTrials:
             self.robot.odometry.reset()
         controller = self.task.controller(self.repertoire.params[cell])
         traj = episode(self.robot, controller, self.task.duration, self.task.period)
-        score = self.task.score(np.asarray(traj.poses, dtype=float))
+        score = self.task.score(traj)
         self.rest()
         result = TrialResult(score, clock.now() - start, time.perf_counter() - wall)
         self.results.append(result)

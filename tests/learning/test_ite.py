@@ -112,8 +112,8 @@ class Posture(Task):
     def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
         return lambda t: params
 
-    def score(self, poses: np.ndarray) -> float:
-        return outcome_from_poses(poses, self.duration).forward
+    def score(self, trajectory) -> float:
+        return outcome_from_poses(trajectory.poses, self.duration).forward
 
     def prior(self, elites: Repertoire) -> np.ndarray:
         return elites.performance
@@ -194,7 +194,10 @@ def test_baselines_same_budget(elites: Repertoire) -> None:
 def test_reach_task_scores_the_end_effector() -> None:
     task = Reach((0.3, 0.2))
     poses = np.array([[0.0, 0.0, 0.0], [0.33, 0.24, 0.0]])
-    assert task.score(poses) == pytest.approx(-0.05)
+    assert task.score(SimpleNamespace(poses=poses, sensed={})) == pytest.approx(-0.05)
+    sensed = {"end_effector": np.array([[0.0, 0.62, 0.0], [0.3, 0.25, 0.0]])}
+    assert task.score(SimpleNamespace(poses=np.full((2, 3), np.nan), sensed=sensed)) == pytest.approx(-0.05)
+    assert math.isnan(task.score(SimpleNamespace(poses=np.full((2, 3), np.nan), sensed={})))
     elites = Repertoire(np.array([[0.3, 0.2], [0.0, 0.0]]), np.zeros(2), np.full((2, 8), 0.5))
     np.testing.assert_allclose(task.prior(elites), [0.0, -math.hypot(0.3, 0.2)])
     assert task.config.threshold == -0.05

@@ -1,0 +1,76 @@
+"""`adapt recover` end to end on the simulated arm (shipped map) and hexapod (a small map written here)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers import TRIPOD_PARAMS
+from learning import mapfile
+from learning.archive import GridArchive
+from tools.cli import main
+
+ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
+
+
+def run_cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def hexapod_map(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Tripod variants with made-up descriptors and performances: enough for M-BOA to pick gaits."""
+    rng = np.random.default_rng(0)
+    archive = GridArchive.centred([5] * 6, [0.0] * 6, [1.0] * 6, 36)
+    params = np.clip(TRIPOD_PARAMS + rng.choice([-0.1, 0.0, 0.1], (80, 36)), 0, 1)
+    descriptors = rng.uniform(0, 1, (80, 6)).round(2)
+    performance = rng.uniform(0.1, 0.6, 80)
+    archive.add(params, descriptors, performance)
+    return mapfile.save(tmp_path_factory.mktemp("maps") / "hexapod.npz", archive,
+                        {"robot": "hexapod", "task": "hexapod-duty", "duration": 5.0})
+
+
+def test_arm_json_document(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "arm", "--damage", "stuck3",
+                           "--runs", "2", "--seed", "1", "--json")
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["robot"] == "arm" and doc["damage"] == "stuck3" and len(doc["runs"]) == 2
+    for run in doc["runs"]:
+        assert isinstance(run["trials"], int) and 1 <= run["trials"] <= 20
+        assert isinstance(run["best"], float) and isinstance(run["stopped"], str)
+        assert run["stopped"].startswith(("threshold", "cap"))
+        assert run["best"] >= -0.05 or run["trials"] == 20
+        assert len(run["log"]) == run["trials"]
+        assert {"cell", "predicted", "measured", "elapsed"} <= set(run["log"][0])
+
+
+def test_hexapod_live_table_summary_and_plot(capsys: pytest.CaptureFixture[str], hexapod_map: Path,
+                                             tmp_path: Path) -> None:
+    plot = tmp_path / "recovery.png"
+    code, out, _ = run_cli(capsys, "recover", "--map", str(hexapod_map), "--robot", "hexapod", "--damage", "C4",
+                           "--leg", "2", "--max-trials", "2", "--settle", "0.5", "--plot", str(plot))
+    assert code == 0
+    lines = out.splitlines()
+    assert lines[0].split() == ["run", "trial", "cell", "predicted", "measured", "elapsed_s"]
+    end = next(i for i, line in enumerate(lines) if line.split()[:2] == ["run", "trials"])
+    rows = [line.split() for line in lines[1:end]]
+    assert 1 <= len(rows) <= 2 and all(float(r[5]) == pytest.approx(5.5, abs=0.05) for r in rows)
+    assert lines[end + 2].split()[1] == str(len(rows))  # the summary's trial count
+    assert plot.exists() and plot.stat().st_size > 1000
+
+
+def test_bad_damage_is_one_error_line(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "arm", "--damage", "C9")
+    assert code == 2 and err.startswith("error: ") and len(err.strip().splitlines()) == 1
+
+
+def test_map_of_another_robot_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "hexapod", "--damage", "C4",
+                           "--leg", "1")
+    assert code == 2 and "arm" in err
