@@ -233,7 +233,8 @@ class Repertoire:
         archive.restore(Elites(np.arange(n), self.params, self.endpoints, self.quality,
                                {"yaw": self.yaw, "transferability": self.transferability}))
         meta = {**self.metadata, "kind": REPERTOIRE_KIND, "repertoire_version": REPERTOIRE_VERSION,
-                "task": "hexapod-endpoint", "descriptor_names": ["x", "y"],
+                "task": "hexapod-endpoint", "descriptors": ["x", "y"], "seed": self.metadata.get("seed"),
+                "performance": "minus orientation error (rad)", "qd_offset": -math.pi,
                 "transfers": {k: np.asarray(v).tolist() for k, v in self.transfers.items()}}
         return mapfile.save(path, archive, meta)
 
@@ -449,7 +450,7 @@ class TBREvolution:
                          "measured": np.array([t.measured for t in ts]),
                          "score": np.array([t.score for t in ts]),
                          "generation": np.array([t.generation for t in ts])}
-        meta = {"algorithm": "tbr" if self.config.archive_replacement else "novelty-search",
+        meta = {"algorithm": "tbr" if self.config.archive_replacement else "novelty-search", "seed": self.config.seed,
                 "config": self.config.to_dict(), "evaluations": self.evaluations,
                 "model": type(self.transfer.model).__name__, "seconds": time.perf_counter() - started}
         return Repertoire(archive.params.copy(), archive.endpoint.copy(), archive.yaw.copy(),
