@@ -108,13 +108,14 @@ class Reach(Task):
     The end effector is read from the odometry (a tracker of the end effector reporting its position in the
     arm's base frame, e.g. a marker seen by a fixed camera) or, on a robot without one, from the episode's
     ``sensed["end_effector"]`` (the simulator's reading). The arm map's descriptor is the intact
-    end-effector position, so the prior is ``-|descriptor - target|``. Episodes last 2 s: the simulated arm
-    (with its reality gap's backlash) is within 1 cm of its final posture after about 1.5 s.
+    end-effector position, so the prior is ``-|descriptor - target|``. Episodes last 3 s: the nominal
+    simulated arm is within 1 cm of its commanded posture after 2 s; with a reality gap (latency, backlash)
+    it keeps oscillating by about 2 cm (median; up to 6 cm), which the arm's noise of 0.03 absorbs.
     """
 
     name = "arm"
 
-    def __init__(self, target: Sequence[float], duration: float = 2.0, period: float = 0.03):
+    def __init__(self, target: Sequence[float], duration: float = 3.0, period: float = 0.03):
         self.target = np.asarray(target, dtype=float)
         self.duration = duration
         self.period = period

@@ -1,0 +1,48 @@
+"""IT&E trials and recoveries on the simulated hexapod and arm, checked against the batched simulator and
+the arm's kinematics (independent evaluations of the same physics)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim
+from controllers import TRIPOD_PARAMS
+from learning.experiments import recover_on_robot
+from learning.ite import Reach, Repertoire, RobotTrials, Walk
+from learning.mapfile import load
+
+ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
+
+
+def test_hexapod_trial_matches_the_batched_simulator() -> None:
+    rng = np.random.default_rng(0)
+    params = np.clip(TRIPOD_PARAMS + rng.choice([-0.1, 0.0, 0.1], (2, 36)), 0, 1)
+    rep = Repertoire(rng.uniform(0, 1, (2, 6)), np.zeros(2), params)
+    batch = sim.BatchSimulator(damage="C4:1", reality_gap=4, nthread=1).evaluate(params[:1])
+    robot = sim.make_robot("hexapod", damage="C4:1", reality_gap=4, seed=0)
+    with robot:
+        trials = RobotTrials(robot, rep, Walk(), settle=1.0)
+        first = trials(0)
+        # odometry noise is 1 cm per reading in the reality gap; the batched episode reports ground truth
+        assert first.score == pytest.approx(float(batch.forward[0]), abs=0.05)
+        assert first.robot_seconds == pytest.approx(6.0, abs=0.031)
+        np.testing.assert_allclose(robot.read_positions()[[0, 1, 2, 6, 7, 8]], 0.0, atol=0.1)
+
+
+@pytest.mark.parametrize(("damage", "gap", "target"), [("stuck3", None, (0.3, 0.3)),
+                                                      ("offset2+stuck5", 2, (-0.3, 0.3))])
+def test_arm_recovers_within_five_centimetres(damage: str, gap: int | None, target: tuple[float, float]) -> None:
+    rep = Repertoire.of(load(ARM_MAP))
+    task = Reach(target)
+    kinematics = sim.ArmKinematics(damage).evaluate(rep.params).endpoints
+    robot = sim.make_robot("arm", damage=damage, reality_gap=gap, seed=0)
+    with robot:
+        result = recover_on_robot(robot, rep, task, settle=0.5)
+    assert result.best >= -0.05 and result.stopped.startswith("threshold")
+    assert result.trials[0].cell == int(np.argmax(task.prior(rep)))
+    if gap is None:  # the nominal arm settles on its damaged kinematics (within 1 cm after 2 s)
+        for t in result.trials:
+            assert t.measured == pytest.approx(-np.linalg.norm(kinematics[t.cell] - task.target), abs=0.01)
