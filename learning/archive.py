@@ -119,8 +119,12 @@ class Archive(ABC):
     # --- the two things an archive kind defines ---------------------------------------------------
 
     @abstractmethod
+    def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        """Cell of each descriptor (N, D) -> (N,) int64 and, if asked, its distance to the cell's centre."""
+
     def index(self, descriptors: np.ndarray) -> np.ndarray:
         """Cell of each descriptor (N, D) -> (N,) int64."""
+        return self.locate(descriptors)[0]
 
     @abstractmethod
     def centres(self, cells: np.ndarray) -> np.ndarray:
@@ -146,10 +150,11 @@ class Archive(ABC):
         if len(params) != n or len(descriptors) != n:
             raise ValueError(f"batch sizes differ: {len(params)} params, {len(descriptors)} descriptors, "
                              f"{n} performances")
-        extras = dict(extras or {})
-        if set(extras) != set(self.extra_fields):
+        extras = {name: np.asarray(value) for name, value in (extras or {}).items()}
+        if extras.keys() != self.extra_fields.keys():
             raise ValueError(f"extra fields {sorted(extras)} given, archive stores {sorted(self.extra_fields)}")
-        ok = np.isfinite(performance) & np.isfinite(descriptors).all(axis=1)
+        # a row sum is finite only if every entry is (NaN and inf propagate): cheaper than all(axis=1)
+        ok = np.isfinite(performance) & np.isfinite(descriptors @ np.ones(self.descriptor_dim))
         if valid is not None:
             ok &= np.asarray(valid, dtype=bool).reshape(-1)
         status = np.zeros(n, dtype=np.int8)
@@ -157,21 +162,20 @@ class Archive(ABC):
         cand = np.flatnonzero(ok)
         if cand.size == 0:
             return AddResult(status, cells)
-        cand_cells = self.index(descriptors[cand])
+        if cand.size < n:  # work on the valid candidates only
+            params, descriptors, performance = params[cand], descriptors[cand], performance[cand]
+            extras = {name: value[cand] for name, value in extras.items()}
+        prefer_centre = self.replacement.prefer_centre
+        cand_cells, dist = self.locate(descriptors, prefer_centre)
         cells[cand] = cand_cells
-        dist = None
-        if self.replacement.prefer_centre:
-            dist = np.full(n, np.inf)
-            dist[cand] = np.linalg.norm(descriptors[cand] - self.centres(cand_cells), axis=1)
-        for level in _arrival_levels(cand_cells):
-            i = cand[level]
-            c = cand_cells[level]
+        cand_status = np.zeros(cand.size, dtype=np.int8)
+        for i in _arrival_levels(cand_cells):
+            c = cand_cells[i]
             empty = ~self.filled[c]
             wins = empty | self.replacement.beats(performance[i], None if dist is None else dist[i],
                                                   self.performance[c],
                                                   None if dist is None else self._centre_distance[c])
-            status[i[wins]] = IMPROVED
-            status[i[empty]] = NEW
+            cand_status[i] = np.where(empty, NEW, np.where(wins, IMPROVED, REJECTED))
             i, c = i[wins], c[wins]
             self.filled[c] = True
             self.performance[c] = performance[i]
@@ -180,7 +184,8 @@ class Archive(ABC):
             if dist is not None:
                 self._centre_distance[c] = dist[i]
             for name, store in self.extras.items():
-                store[c] = np.asarray(extras[name])[i]
+                store[c] = extras[name][i]
+        status[cand] = cand_status
         return AddResult(status, cells)
 
     # --- reading --------------------------------------------------------------------------------------
@@ -226,7 +231,7 @@ class Archive(ABC):
         for name, store in self.extras.items():
             store[c] = elites.extras[name]
         if self.replacement.prefer_centre and c.size:
-            self._centre_distance[c] = np.linalg.norm(elites.descriptors - self.centres(c), axis=1)
+            self._centre_distance[c] = self.locate(elites.descriptors, True)[1]
 
     def _base_definition(self) -> dict[str, Any]:
         return {"kind": self.kind, "cells": self.cells, "descriptor_dim": self.descriptor_dim,
@@ -293,8 +298,13 @@ class GridArchive(Archive):
         idx = np.floor((np.asarray(descriptors, dtype=float) - self.low) * self._scale).astype(np.int64)
         return np.clip(idx, 0, self.bins - 1)
 
-    def index(self, descriptors: np.ndarray) -> np.ndarray:
-        return self.grid_index(descriptors) @ self._strides
+    def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        bins = self.grid_index(descriptors)
+        cells = bins @ self._strides
+        if not distance:
+            return cells, None
+        offset = descriptors - (self.low + (bins + 0.5) / self._scale)
+        return cells, np.sqrt(np.einsum("ij,ij->i", offset, offset))
 
     def unravel(self, cells: np.ndarray) -> np.ndarray:
         """Per-dimension bins of flat cell numbers: (N,) -> (N, D)."""
@@ -344,9 +354,9 @@ class CVTArchive(Archive):
             centroids[moved] = sums[moved] / counts[moved, None]
         return cls(centroids, param_dim, **kwargs)
 
-    def index(self, descriptors: np.ndarray) -> np.ndarray:
-        _, nearest = self._tree.query(np.asarray(descriptors, dtype=float))
-        return np.asarray(nearest, dtype=np.int64)
+    def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+        dist, nearest = self._tree.query(np.asarray(descriptors, dtype=float))
+        return np.asarray(nearest, dtype=np.int64), (np.asarray(dist) if distance else None)
 
     def centres(self, cells: np.ndarray) -> np.ndarray:
         return self.centroids[np.asarray(cells, dtype=np.int64)]

@@ -1,0 +1,138 @@
+"""MAP-Elites benchmarks: archive insertion rate, framework overhead on the hexapod, and pyribs.
+
+    python bench/bench_map_elites.py insert              # candidates/s into a 15,625-cell grid
+    python bench/bench_map_elites.py overhead --evals 2000  # share of wall time that is not simulation
+    python bench/bench_map_elites.py ribs --evals 200000    # same task, budget and operator as pyribs
+    python bench/bench_map_elites.py ribs --task hexapod-duty --evals 2000
+
+Machines are shared and noisy: compare the figures of one run with each other (ratios), not across runs.
+``ribs`` needs the ``bench`` extra (``pip install ribs``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+import numpy as np
+
+from learning.archive import GridArchive, Replacement
+from learning.evaluation import Evaluator
+from learning.map_elites import MapElites
+from learning.metrics import archive_summary, summary
+from learning.tasks import Task
+from learning.variation import IsoLineDD
+
+
+def bench_insert(total: int = 2_000_000, batches: tuple[int, ...] = (400, 4000, 100_000)) -> list[dict[str, Any]]:
+    """Insertion rate into the duty-factor grid (5^6 cells, 36 parameters), both replacement rules,
+    with descriptors rounded to 0.01 like the real ones (so many candidates share a cell)."""
+    rng = np.random.default_rng(0)
+    desc = np.round(rng.random((total, 6)), 2)
+    perf = rng.random(total)
+    rows = []
+    for name, rule in (("best", Replacement()), ("thesis", Replacement.thesis())):
+        for batch in batches:
+            params = rng.random((batch, 36))
+            archive = GridArchive.centred([5] * 6, [0] * 6, [1] * 6, 36, replacement=rule)
+            start = time.perf_counter()
+            for s in range(0, total, batch):
+                archive.add(params[: min(batch, total - s)], desc[s:s + batch], perf[s:s + batch])
+            seconds = time.perf_counter() - start
+            rows.append({"rule": name, "batch": batch, "candidates_per_s": total / seconds,
+                         "filled": archive.filled_count})
+    return rows
+
+
+def _task(name: str) -> Task:
+    from tools.cmd_map import build_task
+
+    return build_task(name)
+
+
+def bench_overhead(evals: int, task_name: str = "hexapod-duty", batch: int = 400) -> dict[str, Any]:
+    """One in-process run: wall time vs time inside the simulator, at batch 400."""
+    task = _task(task_name)
+    driver = MapElites(task.archive(), task.variation(), seed=0, batch_size=batch, initial=batch)
+    start = time.perf_counter()
+    driver.run(evals, Evaluator(task), progress=False)
+    wall = time.perf_counter() - start
+    return {"task": task_name, "evaluations": evals, "batch": batch, "wall_s": wall,
+            "simulate_s": driver.timing.simulate, "overhead_fraction": 1.0 - driver.timing.simulate / wall}
+
+
+def bench_ribs(evals: int, task_name: str = "arm", batch: int = 400, seed: int = 0) -> list[dict[str, Any]]:
+    """The same task, budget, batch and operator (Iso+LineDD 0.01 / 0.2 after ``batch`` random
+    individuals) in this package and in pyribs (GridArchive + IsoLineEmitter + Scheduler). Overhead per
+    evaluation is wall time minus time inside the task's evaluate, divided by the evaluations."""
+    from ribs.archives import GridArchive as RibsGrid
+    from ribs.emitters import IsoLineEmitter
+    from ribs.schedulers import Scheduler
+
+    task = _task(task_name)
+    grid = task.archive()
+    assert isinstance(grid, GridArchive)
+    rows = []
+
+    # this package (the plain better-wins rule, as pyribs has no other)
+    archive = GridArchive(grid.bins, grid.low, grid.high, task.param_dim)
+    driver = MapElites(archive, IsoLineDD(), seed=seed, batch_size=batch, initial=batch)
+    start = time.perf_counter()
+    driver.run(evals, Evaluator(task), progress=False)
+    wall = time.perf_counter() - start
+    rows.append(_row("adapt", archive_summary(archive, task.qd_offset), evals, wall, driver.timing.simulate))
+
+    # pyribs
+    rng = np.random.default_rng(seed)
+    ribs_archive = RibsGrid(solution_dim=task.param_dim, dims=grid.bins.tolist(),
+                            ranges=list(zip(grid.low.tolist(), grid.high.tolist(), strict=True)),
+                            qd_score_offset=task.qd_offset, seed=seed)
+    emitter = IsoLineEmitter(ribs_archive, iso_sigma=0.01, line_sigma=0.2, batch_size=batch,
+                             initial_solutions=rng.uniform(0, 1, (batch, task.param_dim)),
+                             bounds=[(0.0, 1.0)] * task.param_dim, seed=seed)
+    scheduler = Scheduler(ribs_archive, [emitter])
+    simulate = 0.0
+    done = 0
+    start = time.perf_counter()
+    while done < evals:
+        solutions = scheduler.ask()
+        t = time.perf_counter()
+        ev = task.evaluate(solutions)
+        simulate += time.perf_counter() - t
+        objective = np.where(ev.valid, ev.performance, np.nan)
+        keep = np.isfinite(objective)
+        if not keep.all():  # pyribs has no validity flag: give dead runs the worst score where the archive is
+            objective = np.where(keep, objective, task.qd_offset - 1.0)
+        scheduler.tell(objective, ev.descriptors)
+        done += len(solutions)
+    wall = time.perf_counter() - start
+    elites = ribs_archive.data(["objective"])["objective"]
+    rows.append(_row("pyribs", summary(elites, ribs_archive.cells, task.qd_offset), done, wall, simulate))
+    return rows
+
+
+def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float) -> dict[str, Any]:
+    return {"library": name, "evaluations": evals, "filled": s["filled"], "coverage": s["coverage"],
+            "qd_score": s["qd_score"], "best": s["best"], "mean": s["mean"], "wall_s": wall,
+            "overhead_us_per_eval": 1e6 * (wall - simulate) / evals}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("what", choices=("insert", "overhead", "ribs"))
+    parser.add_argument("--evals", type=int, default=None)
+    parser.add_argument("--task", default=None)
+    args = parser.parse_args()
+    if args.what == "insert":
+        out: Any = bench_insert()
+    elif args.what == "overhead":
+        out = bench_overhead(args.evals or 2000, args.task or "hexapod-duty")
+    else:
+        out = bench_ribs(args.evals or 200_000, args.task or "arm")
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()
