@@ -658,8 +658,10 @@ class PtyServer:
         except termios.error:
             return None
 
-    def serve_forever(self) -> None:
-        while not self._stop.is_set():
+    def serve_forever(self, duration: float | None = None) -> None:
+        """Answer instructions until ``stop``/``request_stop`` (or for ``duration`` seconds)."""
+        until = None if duration is None else time.monotonic() + duration
+        while not self._stop.is_set() and (until is None or time.monotonic() < until):
             ready, _, _ = select.select([self._master], [], [], self.tick)
             if not ready:
                 self.chain.tick()
@@ -676,12 +678,17 @@ class PtyServer:
                     time.sleep(delay)
                 os.write(self._master, chunk)
 
+    def request_stop(self) -> None:
+        """Ask ``serve_forever`` to return within one tick (safe from a signal handler)."""
+        self._stop.set()
+
     def start(self) -> PtyServer:
         self._thread = threading.Thread(target=self.serve_forever, name=f"pty-emulator {self.path}", daemon=True)
         self._thread.start()
         return self
 
     def stop(self) -> None:
+        """Stop serving, close the pseudo-terminal and remove the link."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2)

@@ -180,8 +180,9 @@ class DynamixelPort:
 
     # -- instructions ---------------------------------------------------------------------------
     def ping(self, servo_id: int) -> PingReply:
+        """PING one servo (on protocol 1.0 its model is then read from its control table)."""
         reply = self._one(servo_id, self.codec.ping(servo_id), 3, "PING", check=False)
-        return self._ping_reply(reply)
+        return self.identify(self._ping_reply(reply))
 
     def _ping_reply(self, reply: StatusPacket) -> PingReply:
         if len(reply.params) >= 3:
@@ -205,15 +206,14 @@ class DynamixelPort:
                                        timeout=self.timeout(14, 14, 1) / 2)
                 if servo_id in got:
                     found.append(self._ping_reply(got[servo_id]))
-        if self.protocol < 2.0:
-            found = [self._identify(p) for p in found]
+        found = [self.identify(p) for p in found]
         for p in found:
             if p.model is not None:
                 self._models[p.id] = p.model
         return found
 
-    def _identify(self, p: PingReply) -> PingReply:
-        """Protocol 1.0: the model number and firmware come from addresses 0 and 2."""
+    def identify(self, p: PingReply) -> PingReply:
+        """Protocol 1.0: the model number and firmware come from addresses 0 and 2, not the PING."""
         if p.model_number is not None:
             return p
         try:
@@ -223,20 +223,20 @@ class DynamixelPort:
         number = data[0] | data[1] << 8
         return PingReply(p.id, number, data[2], model_by_number(number))
 
-    def read(self, servo_id: int, address: int, length: int) -> bytes:
+    def read(self, servo_id: int, address: int, length: int, what: str | None = None) -> bytes:
         reply = self._one(servo_id, self.codec.read(servo_id, address, length), length,
-                          f"READ of {length} bytes at {address}")
+                          what or f"READ of {length} bytes at {address}")
         if len(reply.params) != length:
             raise CorruptPacket(f"servo {servo_id} answered {len(reply.params)} bytes for a {length}-byte read")
         return reply.params
 
-    def write(self, servo_id: int, address: int, data: bytes) -> None:
+    def write(self, servo_id: int, address: int, data: bytes, what: str | None = None) -> None:
         """WRITE; to the broadcast id it is sent without waiting for replies."""
         packet = self.codec.write(servo_id, address, data)
         if servo_id == BROADCAST_ID:
             self.send(packet)
         else:
-            self._one(servo_id, packet, 0, f"WRITE of {len(data)} bytes at {address}")
+            self._one(servo_id, packet, 0, what or f"WRITE of {len(data)} bytes at {address}")
 
     def reg_write(self, servo_id: int, address: int, data: bytes) -> None:
         self._one(servo_id, self.codec.reg_write(servo_id, address, data), 0, "REG_WRITE")
@@ -309,8 +309,6 @@ class DynamixelPort:
             return model
         if servo_id not in self._models:
             reply = self.ping(servo_id)
-            if self.protocol < 2.0:
-                reply = self._identify(reply)
             if reply.model is None:
                 raise RegisterError(f"servo {servo_id} reports {reply.model_name}, which has no control table here",
                                     "name its model with --model (or add its table to hal/dynamixel/tables.py)")
@@ -323,14 +321,14 @@ class DynamixelPort:
     def read_register(self, servo_id: int, key: str | int, model: Model | None = None) -> int:
         """A register's raw value."""
         reg = self.register(servo_id, key, model)
-        return reg.decode(self.read(servo_id, reg.address, reg.size))
+        return reg.decode(self.read(servo_id, reg.address, reg.size, f"the read of {reg.name}"))
 
     def write_register(self, servo_id: int, key: str | int, value: int, model: Model | None = None) -> None:
         """Write a raw value (range-checked before anything is sent)."""
         reg = self.register(servo_id, key, model)
         if not reg.writable:
             raise RegisterError(f"{reg.name} is read-only", "choose a writable register (`adapt servo read --list`)")
-        self.write(servo_id, reg.address, reg.encode(value))
+        self.write(servo_id, reg.address, reg.encode(value), f"the write of {reg.name} = {value}")
 
     def recover(self, servo_id: int, model: Model | None = None, torque: bool = True) -> tuple[str, ...]:
         """Clear a latched hardware error: reboot (2.0) or re-enable torque (1.0); returns what was latched.

@@ -1,0 +1,88 @@
+"""``adapt emulate``: serve a robot's emulated servo chain on a pseudo-terminal until Ctrl-C.
+
+The servos are those of the robot description (shipped ``hexapod`` or ``arm``, or a TOML file): its
+models, ids and baud rate, starting at the calibrated zero pose, with factory settings otherwise
+(return delay 500 us, status return level 2). Any serial client can open the printed path, or the
+``--link`` symlink: ``adapt servo``, ``adapt robot check``, ``hal.dynamixel.open_robot``, the ROBOTIS SDK.
+With --json the document describing the port is printed once the port is ready.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from pathlib import Path
+
+from hal.description import RobotDescription, load_description, shipped
+from hal.dynamixel.emulator import Faults, PtyServer, ServoChain
+from hal.dynamixel.plant import KinematicPlant
+from hal.dynamixel.tables import RegisterError
+from hal.errors import AdaptError
+from tools.common import Result, add_command, to_jsonable
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = add_command(sub, "emulate", "serve a robot's emulated Dynamixel servos on a pseudo-terminal", cmd_emulate,
+                    description=__doc__)
+    p.add_argument("--robot", required=True, metavar="ROBOT", help="hexapod, arm, or a robot description file")
+    p.add_argument("--protocol", type=float, choices=(1.0, 2.0), default=None,
+                   help="protocol (default: the description's; 1 gives MX servos their 1.0 firmware)")
+    p.add_argument("--link", default=None, metavar="PATH", help="also make PATH a symlink to the port")
+    p.add_argument("--speed", type=float, default=6.0, metavar="RAD_S", help="joint speed (default 6 rad/s)")
+    p.add_argument("--return-delay", type=int, default=None, metavar="UNITS",
+                   help="return delay register of every servo, 2 us units (default: factory 250)")
+    p.add_argument("--wire-time", action="store_true", help="pace replies as the line's baud rate would")
+    p.add_argument("--drop-rate", type=float, default=0.0, metavar="P", help="fraction of replies dropped")
+    p.add_argument("--corrupt-rate", type=float, default=0.0, metavar="P", help="fraction of replies corrupted")
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+
+
+def robot_description(name: str) -> RobotDescription:
+    """A shipped description by name, or a description file."""
+    path = Path(name)
+    if path.suffix == ".toml" or path.exists():
+        return load_description(path)
+    return shipped(name)
+
+
+def cmd_emulate(args: argparse.Namespace) -> Result:
+    description = robot_description(args.robot)
+    protocol = float(args.protocol if args.protocol is not None else description.bus.protocol)
+    for rate, flag in ((args.drop_rate, "--drop-rate"), (args.corrupt_rate, "--corrupt-rate")):
+        if not 0.0 <= rate <= 1.0:
+            raise AdaptError(f"{flag} must be a fraction in 0..1, got {rate}", f"e.g. {flag} 0.01")
+    plant = KinematicPlant(len(description.joints), speed=args.speed,
+                           initial=[float(j.to_servo(0.0)) for j in description.joints])
+    try:
+        chain = ServoChain.from_description(description, protocol, plant=plant, return_delay=args.return_delay,
+                                            faults=Faults(drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate))
+    except RegisterError as exc:
+        raise AdaptError(f"cannot emulate {description.name} on protocol {protocol:.1f}: {exc}",
+                         f"run with --protocol {2 if protocol < 2.0 else 1}") from None
+    server = PtyServer(chain, link=args.link, wire_time=args.wire_time)
+    models = sorted({s.model.label for s in chain.servos})
+    ids = [s.id for s in chain.servos]
+    doc = {"port": server.path, "link": str(server.link) if server.link else None, "robot": description.name,
+           "protocol": protocol, "baud": description.bus.baud, "ids": ids, "models": models}
+    where = f"{server.path}" + (f" (link {server.link})" if server.link else "")
+    started = f"emulating {description.name}: {len(ids)} x {', '.join(models)}, protocol {protocol:.1f}, " \
+              f"ids {ids[0]}..{ids[-1]}, {description.bus.baud} baud on {where}; Ctrl-C to stop"
+    if args.json:
+        json.dump(to_jsonable(doc), sys.stdout)
+        sys.stdout.write("\n")
+        sys.stdout.flush()
+    else:
+        print(started, flush=True)
+    previous = signal.signal(signal.SIGTERM, lambda *_: server.request_stop())
+    try:
+        server.serve_forever(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+        signal.signal(signal.SIGTERM, previous)
+    if args.json:
+        raise SystemExit(0)  # the one document went out at start-up
+    return Result(doc, f"stopped after {chain.received} instruction packets")
