@@ -147,19 +147,21 @@ def present_legs(spec: mujoco.MjSpec) -> list[int]:
     return [leg for leg in range(HEXAPOD_LEGS) if spec.body(body_name(leg, "tibia")) is not None]
 
 
-def add_contacts_and_sensors(spec: mujoco.MjSpec, foot_friction: float = FLOOR_FRICTION) -> None:
-    """Floor contact pairs and contact sensors for the body and every remaining foot, plus the body pose.
+def add_contacts_and_sensors(spec: mujoco.MjSpec, friction_scale: float = 1.0) -> None:
+    """Floor contact pairs and contact sensors for the body and every remaining foot.
 
-    Sensor layout (``sensordata``): one "found" flag per remaining leg in leg order, then the body's.
+    A pair's sliding friction is the lower of the floor's and the foot's (a taped foot slips), times
+    ``friction_scale`` (the reality gap's floor). Sensor layout (``sensordata``): one "found" flag per
+    remaining leg in leg order, then the body's.
     """
     for leg in present_legs(spec):
-        geom = spec.geom(tibia_geom(leg))
-        spec.add_pair(name=f"floor_leg{leg}", geomname1=FLOOR, geomname2=tibia_geom(leg),
-                      condim=3, friction=[min(foot_friction, geom.friction[0]), min(foot_friction, geom.friction[0]),
-                                          0.005, 0.0001, 0.0001])
+        mu = min(FLOOR_FRICTION, spec.geom(tibia_geom(leg)).friction[0]) * friction_scale
+        spec.add_pair(name=f"floor_leg{leg}", geomname1=FLOOR, geomname2=tibia_geom(leg), condim=3,
+                      friction=[mu, mu, 0.005, 0.0001, 0.0001])
         _contact_sensor(spec, f"contact_leg{leg}", tibia_geom(leg))
+    mu = FLOOR_FRICTION * friction_scale
     spec.add_pair(name="floor_torso", geomname1=FLOOR, geomname2=TORSO_GEOM, condim=3,
-                  friction=[foot_friction, foot_friction, 0.005, 0.0001, 0.0001])
+                  friction=[mu, mu, 0.005, 0.0001, 0.0001])
     _contact_sensor(spec, "contact_torso", TORSO_GEOM)
 
 

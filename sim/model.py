@@ -78,8 +78,7 @@ def build(robot: str = "hexapod", damage: DamageLike = None, reality_gap: int | 
     if gap is not None:
         gap.edit_spec(spec, bodies, joints)
     if robot == "hexapod":
-        friction = hexapod.FLOOR_FRICTION * (gap.friction_scale if gap else 1.0)
-        hexapod.add_contacts_and_sensors(spec, friction)
+        hexapod.add_contacts_and_sensors(spec, gap.friction_scale if gap else 1.0)
     physics.apply(spec)
     # A diverging episode must stay visibly diverged (NaN) instead of silently restarting.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET

@@ -1,0 +1,108 @@
+"""The HAL on MuJoCo: one world behind bus, clock, odometry and camera."""
+
+import cv2
+import numpy as np
+import pytest
+
+import sim
+from hal.errors import RobotStopped
+from hal.layouts import ARM_JOINTS, HEXAPOD_JOINTS
+from sim.markers import ARM_MARKER_ID, HEXAPOD_MARKER_ID
+
+
+@pytest.fixture
+def robot():
+    r = sim.make_robot("hexapod")
+    yield r
+    r.close()
+
+
+def test_robot_has_the_layout_joints_and_the_description_limits(robot):
+    assert robot.joint_names == HEXAPOD_JOINTS
+    assert robot.kind == "hexapod"
+    np.testing.assert_allclose(robot.limits.upper[:3], [np.pi / 8, np.pi / 4, np.pi / 4])
+    arm = sim.make_robot("arm")
+    assert arm.joint_names == ARM_JOINTS and arm.odometry is None
+
+
+def test_clock_advances_the_physics_in_whole_steps(robot):
+    assert robot.clock.now() == 0.0
+    robot.clock.sleep_until(0.03)
+    assert robot.world.steps == 3 and robot.clock.now() == pytest.approx(0.03)
+    robot.clock.sleep_until(0.025)  # the past: nothing happens
+    assert robot.world.steps == 3
+    robot.clock.sleep(0.1)
+    assert robot.world.steps == 13
+
+
+def test_bus_drives_and_reads_the_joints(robot):
+    goal = np.zeros(18)
+    goal[1] = 0.3
+    robot.write_positions(goal)
+    robot.clock.sleep_until(1.0)
+    state = robot.read_state()
+    assert state.timestamp == pytest.approx(1.0)
+    assert state.position[1] == pytest.approx(0.3, abs=0.05)
+    assert state.velocity.shape == (18,) and state.effort.shape == (18,)
+    assert robot.world.positions(["leg0_knee"])[0] == pytest.approx(state.position[1])
+    robot.world.set_targets({"leg0_knee": -0.2})
+    robot.world.step_to(2.0)
+    assert robot.world.positions(["leg0_knee"])[0] == pytest.approx(-0.2, abs=0.05)
+
+
+def test_torque_off_makes_the_robot_collapse_and_stop_refuses_commands(robot):
+    robot.clock.sleep_until(0.5)
+    height = robot.world.body_pose()[0][2]
+    robot.stop()
+    robot.clock.sleep_until(2.0)
+    assert robot.world.body_pose()[0][2] < height - 0.02
+    with pytest.raises(RobotStopped):
+        robot.write_positions(np.zeros(18))
+    robot.reset()
+    assert robot.clock.now() == 0.0 and robot.world.body_pose()[0][2] == pytest.approx(height, abs=1e-3)
+
+
+def test_odometry_is_ground_truth_without_a_reality_gap(robot):
+    robot.odometry.reset()
+    pose = robot.pose()
+    assert (pose.x, pose.y, pose.yaw) == (0.0, 0.0, 0.0)
+    assert not pose.covariance.any()
+
+
+def test_reality_gap_adds_odometry_noise_and_latency():
+    r = sim.make_robot("hexapod", reality_gap=4, seed=1)
+    gap = r.world.sim.gap
+    poses = np.array([[p.x, p.y, p.yaw] for p in (r.pose() for _ in range(200))])
+    np.testing.assert_allclose(poses.std(axis=0), [0.01, 0.01, 0.01], rtol=0.25)
+    assert r.pose().covariance[0, 0] == pytest.approx(gap.odometry_position_sigma**2)
+    lag = r.world.sim.latency_steps
+    assert lag == round(gap.latency / 0.01)
+    goal = np.full(18, 0.1)
+    r.write_positions(goal)
+    for _ in range(lag):
+        assert np.all(r.world.targets() == 0.0)
+        r.world.step()
+    r.world.step()
+    np.testing.assert_allclose(r.world.targets(), goal)
+
+
+def test_removed_leg_reads_zero_and_reports_missing():
+    r = sim.make_robot("hexapod", damage="C4:2")
+    state = r.read_state()
+    assert state.errors[6:9] == (("missing",),) * 3 and state.errors[0] == ()
+    r.write_positions(np.full(18, 0.2))
+    r.clock.sleep_until(0.5)
+    assert np.all(r.read_positions()[6:9] == 0.0)
+    assert r.world.present_joints == tuple(n for n in HEXAPOD_JOINTS if not n.startswith("leg2"))
+
+
+@pytest.mark.parametrize("kind, marker", [("hexapod", HEXAPOD_MARKER_ID), ("arm", ARM_MARKER_ID)])
+def test_camera_sees_the_marker(kind, marker):
+    r = sim.make_robot(kind)
+    frame = r.frame()
+    assert frame.image.shape == (480, 640, 3) and frame.image.dtype == np.uint8
+    assert frame.intrinsics.fx > 0
+    detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50))
+    _, ids, _ = detector.detectMarkers(cv2.cvtColor(frame.image, cv2.COLOR_RGB2GRAY))
+    assert ids is not None and marker in ids.ravel()
+    r.close()
