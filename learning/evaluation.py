@@ -18,6 +18,9 @@ import numpy as np
 
 from learning.tasks import Evaluation, Task
 
+WORKER_WAIT_S = 300.0
+"""How long to wait for the first Dask worker (batch systems may take minutes to start one)."""
+
 _WORKER_TASK: Task | None = None
 """The task a pool worker received once at start-up (so batches do not re-send the simulator)."""
 
@@ -70,15 +73,20 @@ class ExecutorEvaluator(Evaluator):
     executor, and joins the results in order. ``submit`` maps a chunk to a call: the default sends the
     task with every chunk, which any executor accepts."""
 
-    def __init__(self, task: Task, executor: Executor, chunks: int,
+    def __init__(self, task: Task, executor: Executor, chunks: int | Callable[[], int],
                  submit: Callable[[Executor, np.ndarray], Any] | None = None,
                  owned: tuple[Any, ...] = (), label: str = "executor"):
         super().__init__(task)
         self.executor = executor
-        self.workers = max(1, int(chunks))
+        self._chunks = chunks
         self._submit = submit or (lambda ex, chunk: ex.submit(evaluate_timed, task, chunk))
         self._owned = owned
         self._label = label
+
+    @property
+    def workers(self) -> int:  # type: ignore[override]
+        """Chunks per batch: fixed, or asked of the cluster at each batch (workers may come and go)."""
+        return max(1, int(self._chunks() if callable(self._chunks) else self._chunks))
 
     def __call__(self, params: np.ndarray) -> Evaluation:
         params = np.asarray(params, dtype=float)
@@ -126,11 +134,19 @@ def dask_cluster(task: Task, address: str) -> ExecutorEvaluator:
     else:
         client = Client(address)
     owned.insert(0, client)
-    workers = max(1, sum(client.nthreads().values()))
+    try:
+        client.wait_for_workers(1, timeout=WORKER_WAIT_S)
+    except TimeoutError as exc:
+        for resource in owned:
+            resource.close()
+        from hal.errors import AdaptError
+
+        raise AdaptError(f"no Dask worker joined {address} within {WORKER_WAIT_S:.0f} s",
+                         "check that the workers started and can reach the scheduler") from exc
     remote_task = client.scatter(task, broadcast=True)
-    return ExecutorEvaluator(task, client.get_executor(),
-                             workers, submit=lambda ex, chunk: ex.submit(evaluate_timed, remote_task, chunk),
-                             owned=tuple(owned), label=f"dask {address} ({workers} workers)")
+    return ExecutorEvaluator(task, client.get_executor(), lambda: sum(client.nthreads().values()),
+                             submit=lambda ex, chunk: ex.submit(evaluate_timed, remote_task, chunk),
+                             owned=tuple(owned), label=f"dask {address}")
 
 
 def make_evaluator(task: Task, workers: int = 1, dask: str | None = None) -> Evaluator:

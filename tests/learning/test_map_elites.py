@@ -90,6 +90,20 @@ def test_a_dask_local_cluster_gives_the_map_of_the_serial_run():
     assert _same(serial.archive, remote.archive)
 
 
+@pytest.mark.dask
+@pytest.mark.slow
+def test_joining_a_running_dask_scheduler_by_address():
+    distributed = pytest.importorskip("distributed")
+    task, serial = _arm_driver(13)
+    serial.run(1200, Evaluator(task), progress=False)
+    _, remote = _arm_driver(13)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None) as cluster:
+        with dask_cluster(task, cluster.scheduler_address) as evaluator:
+            assert evaluator.workers == 2
+            remote.run(1200, evaluator, progress=False)
+    assert _same(serial.archive, remote.archive)
+
+
 def test_resuming_from_a_saved_state_continues_the_same_run(tmp_path):
     task, whole = _arm_driver(3)
     whole.run(4000, Evaluator(task), progress=False)
