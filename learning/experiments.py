@@ -117,12 +117,15 @@ def compare_on_table(scores: np.ndarray, repertoire: Repertoire, task: Task, see
 
 
 def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = "",
-                    oracle: float | None = None, ylabel: str = "performance") -> Path:
-    """Measured score per trial and best so far, one line per run; the oracle as a dashed line."""
+                    oracle: float | None = None, ylabel: str = "performance",
+                    references: dict[str, float] | None = None) -> Path:
+    """Measured score per trial and best so far, one line per run; the oracle (and any other reference
+    level, e.g. the undamaged gait on the damaged robot) as horizontal lines."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, res in enumerate(results):
@@ -130,11 +133,17 @@ def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = 
         measured = np.array([np.nan if r.measured is None else r.measured for r in res.trials])
         best = np.fmax.accumulate(measured)
         color = f"C{i % 10}"
-        ax.plot(t, measured, "o", color=color, alpha=0.5, markersize=4)
-        ax.plot(t, best, "-", color=color, label=f"run {i}" if len(results) > 1 else "best so far")
-        ax.plot(t, [r.predicted for r in res.trials], "x", color=color, alpha=0.4, markersize=4)
+        single = len(results) == 1
+        ax.plot(t, measured, "o", color=color, alpha=0.6, markersize=4, label="measured" if single else None)
+        ax.plot(t, best, "-", color=color, label="best so far" if single else f"run {i}")
+        ax.plot(t, [r.predicted for r in res.trials], "x", color=color, alpha=0.5, markersize=5,
+                label="predicted" if single else None)
     if oracle is not None and math.isfinite(oracle):
         ax.axhline(oracle, ls="--", color="k", label="oracle")
+    for i, (name, level) in enumerate((references or {}).items()):
+        if math.isfinite(level):
+            ax.axhline(level, ls=":", color=f"C{(i + 3) % 10}", label=name)
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("trial")
     ax.set_ylabel(ylabel)
     ax.set_title(title or "IT&E recovery (o measured, x predicted)")

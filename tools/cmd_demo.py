@@ -1,0 +1,125 @@
+"""``adapt demo``: a hexapod loses a leg and finds a new way to walk in a few trials.
+
+1. Load the shipped duty-factor map (``sim/maps/hexapod-duty.npz``, or ``--map``).
+2. Run the map's best gait on the simulated hexapod (reality gap on) intact, then with a leg removed: it fails.
+3. Run Intelligent Trial and Error on the damaged robot, one line per trial.
+4. Measure every elite on the damaged robot (the oracle, with the batched simulator) and compare.
+5. Save a plot of the recovery.
+
+The oracle is exhaustive over the elites the demo uses: ``--elites N`` (default 600) draws a seeded subset of
+the map that always keeps its best gait, so the whole demo takes about a minute on two cores; ``--elites 0``
+uses the whole map (the oracle then takes about 40 ms of two cores per elite). ``--quick`` is a smoke run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from learning.experiments import plot_recoveries, recover_on_robot
+from learning.ite import Oracle, Repertoire, RobotTrials, Walk
+from tools.cmd_recover import damage_of, load_repertoire, make_task, trial_printer
+from tools.common import Result, add_command
+
+SHIPPED_MAP = Path(__file__).resolve().parents[1] / "sim" / "maps" / "hexapod-duty.npz"
+QUICK_ELITES = 12
+QUICK_TRIALS = 3
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = add_command(sub, "demo", "a simulated hexapod loses a leg and recovers with Intelligent Trial and Error",
+                    run, description=__doc__)
+    p.add_argument("--map", default=str(SHIPPED_MAP), help="duty-factor map (default: the shipped one)")
+    p.add_argument("--leg", type=int, default=2, help="the leg to remove (0-5; default 2, rear left)")
+    p.add_argument("--seed", type=int, default=0, help="seeds the subset, the reality gap and the noise")
+    p.add_argument("--elites", type=int, default=600, help="elites of the map to use (0: all)")
+    p.add_argument("--max-trials", type=int, default=None, help="trial cap (default: the thesis' 20)")
+    p.add_argument("--settle", type=float, default=1.0, help="seconds at the neutral pose between trials")
+    p.add_argument("--plot", default="demo-recovery.png", help="where to save the plot (PNG)")
+    p.add_argument("--quick", action="store_true",
+                   help=f"smoke run: {QUICK_ELITES} elites, at most {QUICK_TRIALS} trials")
+
+
+def select(repertoire: Repertoire, count: int, seed: int) -> tuple[Repertoire, np.ndarray]:
+    """A seeded subset of ``count`` elites that keeps the map's best (all of them when ``count`` is 0)."""
+    n = len(repertoire)
+    if count <= 0 or count >= n:
+        return repertoire, np.arange(n)
+    best = int(np.argmax(repertoire.performance))
+    others = np.setdiff1d(np.arange(n), [best])
+    rows = np.sort(np.append(np.random.default_rng(seed).choice(others, count - 1, replace=False), best))
+    return repertoire.subset(rows), rows
+
+
+def run(args: argparse.Namespace) -> Result:
+    import sim
+
+    quick = args.quick
+    elites = QUICK_ELITES if quick else args.elites
+    max_trials = QUICK_TRIALS if quick and args.max_trials is None else args.max_trials
+    full, metadata = load_repertoire(args.map)
+    scenario = argparse.Namespace(robot="hexapod", damage="C4", leg=[args.leg], map=args.map, target=None)
+    task = make_task(scenario, metadata)
+    assert isinstance(task, Walk)
+    damage = damage_of(scenario)
+    repertoire, rows = select(full, elites, args.seed)
+    config = task.config if max_trials is None else task.config.with_(max_trials=max_trials)
+    gap = args.seed
+    live = not args.json
+
+    def show(line: str = "") -> None:
+        if live:
+            print(line, flush=True)
+
+    best_row = int(np.argmax(repertoire.performance))
+    show(f"map {args.map}: {len(full)} elites, using {len(repertoire)} (seed {args.seed}); its best gait walks "
+         f"{repertoire.performance[best_row]:.2f} m in {task.duration:g} s in the map")
+    show(f"robot: simulated hexapod with reality gap {gap}; damage: leg {args.leg} removed (C4)")
+
+    # 1. the undamaged gait, intact then damaged
+    with sim.make_robot("hexapod", reality_gap=gap, seed=args.seed) as intact:
+        on_intact = RobotTrials(intact, repertoire, task, settle=0.0)(best_row).score
+    robot = sim.make_robot("hexapod", damage=damage, reality_gap=gap, seed=args.seed)
+    with robot:
+        on_damaged = RobotTrials(robot, repertoire, task, settle=args.settle)(best_row).score
+        show(f"the map's best gait: {on_intact:.2f} m on the intact robot, {on_damaged:.2f} m with leg {args.leg} "
+             f"removed")
+        show()
+        show(f"Intelligent Trial and Error (M-BOA: rho {config.length_scale}, kappa {config.kappa}, "
+             f"alpha {config.alpha}, at most {config.max_trials} trials)")
+        printer = trial_printer() if live else None
+        result = recover_on_robot(robot, repertoire, task, config=config, seed=args.seed, settle=args.settle,
+                                  on_trial=None if printer is None else (lambda rec: printer(0, rec)))
+    show(f"stopped: {result.stopped}")
+
+    # 2. the oracle: every elite on the damaged robot
+    batch = sim.BatchSimulator(damage=damage, reality_gap=gap, duration=task.duration)
+    try:
+        oracle = Oracle(np.asarray(batch.evaluate(repertoire.params).forward, dtype=float))
+    finally:
+        batch.close()
+    ratio = result.best / oracle.best if oracle.best > 0 else math.nan
+    plot = plot_recoveries([result], args.plot, title=f"hexapod, leg {args.leg} removed: IT&E recovery",
+                           oracle=oracle.best, ylabel="forward displacement in 5 s (m)",
+                           references={"best gait, intact robot": on_intact})
+    text = "\n".join([
+        "",
+        f"IT&E: {result.best:.2f} m after {result.count} trials ({result.robot_seconds:.0f} s of robot time)",
+        f"oracle (all {len(repertoire)} elites measured on the damaged robot): {oracle.best:.2f} m; "
+        f"IT&E reaches {100 * ratio:.0f}% of it (the undamaged gait: {on_damaged:.2f} m)",
+        f"plot: {plot}",
+    ])
+    doc: dict[str, Any] = {
+        "map": str(args.map), "elites": len(repertoire), "map_elites": len(full), "leg": args.leg, "damage": "C4",
+        "reality_gap": gap, "seed": args.seed, "rows": rows,
+        "undamaged_gait": {"map": float(repertoire.performance[best_row]), "intact": on_intact,
+                           "damaged": on_damaged},
+        "runs": [result.summary()],
+        "oracle": {"best": oracle.best, "cell": oracle.best_cell, "evaluated": len(repertoire)},
+        "ratio": ratio, "plot": str(plot),
+    }
+    return Result(doc, text)
