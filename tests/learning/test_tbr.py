@@ -195,3 +195,18 @@ def test_per_target_controls_reach_their_targets():
     assert len(res.orientation) <= 3
     assert res.orientation.orientation_error.mean() <= res.nearest.orientation_error.mean() + 1e-12
     assert len(res.history["nearest"]) == 3
+
+
+def test_a_map_elites_endpoint_map_reads_as_a_repertoire(tmp_path):
+    from learning.archive import GridArchive
+
+    archive = GridArchive((51, 35), (-1.0, -0.7), (1.0, 0.7), 24, extra_fields={"yaw": ((), np.float64)})
+    e = np.array([[0.3, 0.0], [-0.2, 0.1]])
+    archive.add(np.zeros((2, 24)), e, -orientation_error(e, np.array([0.1, 0.0])), {"yaw": np.array([0.1, 0.0])})
+    path = mapfile.save(tmp_path / "endpoint.npz", archive, {"task": "hexapod-endpoint"})
+    rep = Repertoire.load(path)
+    assert len(rep) == 2 and np.allclose(np.sort(rep.yaw), [0.0, 0.1]) and np.all(rep.transferability == 0)
+    duty = GridArchive((5,) * 6, (0.0,) * 6, (1.0,) * 6, 36)
+    duty.add(np.zeros((1, 36)), np.full((1, 6), 0.5), np.array([0.2]))
+    with pytest.raises(ConfigurationError):
+        Repertoire.load(mapfile.save(tmp_path / "duty.npz", duty, {}))
