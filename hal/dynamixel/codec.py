@@ -516,9 +516,42 @@ class StreamDecoder(ABC):
                 return out
             out.append(result)
 
-    @abstractmethod
+    header: bytes
+
     def _next(self) -> Packet | None:
         """Take one packet off the buffer (None when the buffer holds no complete one)."""
+        buf = self.buffer
+        while True:
+            start = buf.find(self.header)
+            if start < 0:
+                keep = next((k for k in range(len(self.header) - 1, 0, -1) if buf.endswith(self.header[:k])), 0)
+                self._drop(len(buf) - keep)
+                return None
+            if start:
+                self._drop(start)
+            verdict, total = self._check(0)
+            if verdict == "ok":
+                return self._take(total)
+            if verdict == "bad":
+                self.rejected += 1
+                self._drop(1)
+                continue
+            # a plausible start, still incomplete: if a whole valid packet follows, this one was garbage
+            pos = buf.find(self.header, 1)
+            while pos >= 0 and self._check(pos)[0] != "ok":
+                pos = buf.find(self.header, pos + 1)
+            if pos < 0:
+                return None
+            self.rejected += 1
+            self._drop(pos)
+
+    @abstractmethod
+    def _check(self, pos: int) -> tuple[str, int]:
+        """("ok" | "bad" | "wait", total length) of a candidate packet starting at ``pos``."""
+
+    @abstractmethod
+    def _take(self, total: int) -> Packet:
+        """Remove the checked packet of ``total`` bytes from the buffer and return it."""
 
     def _drop(self, count: int) -> None:
         del self.buffer[:count]
@@ -532,79 +565,65 @@ class Decoder2(StreamDecoder):
     max_length = 1024  # LEN above this is treated as garbage (status packets)
     max_instruction_length = 4096
 
-    def _next(self) -> Packet | None:
+    def _check(self, pos: int) -> tuple[str, int]:
         buf = self.buffer
-        limit = self.max_length if self.status else self.max_instruction_length
-        while True:
-            start = buf.find(self.header)
-            if start < 0:
-                keep = 2 if buf.endswith(b"\xff\xff") else 1 if buf.endswith(b"\xff") else 0
-                self._drop(len(buf) - keep)
-                return None
-            if start:
-                self._drop(start)
-            if len(buf) < 8:
-                return None
-            servo_id = buf[4]
-            length = buf[5] | buf[6] << 8
-            bad = (
-                buf[3] != 0
-                or (servo_id > 252 and servo_id != BROADCAST_ID)
-                or length < (4 if self.status else 3)
-                or length > limit
-                or (buf[7] != Instruction.STATUS) == self.status
-            )
-            if bad:
-                self.rejected += 1
-                self._drop(1)
-                continue
-            total = 7 + length
-            if len(buf) < total:
-                return None
-            if crc16(memoryview(buf)[:total - 2]) != (buf[total - 2] | buf[total - 1] << 8):
-                self.rejected += 1
-                self._drop(1)
-                continue
-            region = bytes(buf[7:total - 2])
-            del buf[:total]
-            fast = self.status and servo_id == BROADCAST_ID
-            if not fast:
-                region = unstuff(region)
-            if self.status:
-                return StatusPacket(servo_id, region[1], region[2:])
-            return InstructionPacket(servo_id, region[0], region[1:])
+        if len(buf) < pos + 8:
+            return "wait", 0
+        servo_id = buf[pos + 4]
+        length = buf[pos + 5] | buf[pos + 6] << 8
+        if (
+            buf[pos + 3] != 0
+            or (servo_id > 252 and servo_id != BROADCAST_ID)
+            or length < (4 if self.status else 3)
+            or length > (self.max_length if self.status else self.max_instruction_length)
+            or (buf[pos + 7] != Instruction.STATUS) == self.status
+        ):
+            return "bad", 0
+        total = 7 + length
+        if len(buf) < pos + total:
+            return "wait", total
+        end = pos + total
+        if crc16(memoryview(buf)[pos:end - 2]) != (buf[end - 2] | buf[end - 1] << 8):
+            return "bad", total
+        return "ok", total
+
+    def _take(self, total: int) -> Packet:
+        buf = self.buffer
+        servo_id = buf[4]
+        region = bytes(buf[7:total - 2])
+        del buf[:total]
+        if not (self.status and servo_id == BROADCAST_ID):  # fast read replies are not stuffed
+            region = unstuff(region)
+        if self.status:
+            return StatusPacket(servo_id, region[1], region[2:])
+        return InstructionPacket(servo_id, region[0], region[1:])
 
 
 class Decoder1(StreamDecoder):
     """Protocol 1.0 stream decoder."""
 
-    def _next(self) -> Packet | None:
+    header = b"\xff\xff"
+
+    def _check(self, pos: int) -> tuple[str, int]:
         buf = self.buffer
-        while True:
-            start = buf.find(b"\xff\xff")
-            if start < 0:
-                keep = 1 if buf.endswith(b"\xff") else 0
-                self._drop(len(buf) - keep)
-                return None
-            if start:
-                self._drop(start)
-            if len(buf) < 4:
-                return None
-            servo_id, length = buf[2], buf[3]
-            if servo_id == 0xFF or length < 2 or (self.status and servo_id == BROADCAST_ID):
-                self.rejected += servo_id != 0xFF  # FF FF FF: simply a longer header
-                self._drop(1)
-                continue
-            total = 4 + length
-            if len(buf) < total:
-                return None
-            first = buf[4]
-            if (self.status and first & 0x80) or checksum1(memoryview(buf)[2:total - 1]) != buf[total - 1]:
-                self.rejected += 1
-                self._drop(1)
-                continue
-            params = bytes(buf[5:total - 1])
-            del buf[:total]
-            if self.status:
-                return StatusPacket(servo_id, first, params)
-            return InstructionPacket(servo_id, first, params)
+        if len(buf) < pos + 4:
+            return "wait", 0
+        servo_id, length = buf[pos + 2], buf[pos + 3]
+        if servo_id == 0xFF or length < 2 or (self.status and servo_id == BROADCAST_ID):
+            return "bad", 0
+        total = 4 + length
+        if len(buf) < pos + total:
+            return "wait", total
+        end = pos + total
+        if (self.status and buf[pos + 4] & 0x80) or checksum1(memoryview(buf)[pos + 2:end - 1]) != buf[end - 1]:
+            return "bad", total
+        return "ok", total
+
+    def _take(self, total: int) -> Packet:
+        buf = self.buffer
+        servo_id, first = buf[2], buf[4]
+        params = bytes(buf[5:total - 1])
+        del buf[:total]
+        if self.status:
+            return StatusPacket(servo_id, first, params)
+        return InstructionPacket(servo_id, first, params)

@@ -146,28 +146,24 @@ class EmulatedServo:
         self.pending = None
 
     # -- state from the plant -------------------------------------------------------------------
-    def sense(self, state: PlantState) -> None:
-        """Present position, velocity and load registers from the plant."""
+    def sense(self, state: PlantState) -> bool:
+        """Present position, velocity and load registers from the plant; True when an overload latched."""
         m = self.model
         self.set("present_position", _clamp(m.register("present_position"), state.position))
         self.set("present_velocity", _clamp(m.register("present_velocity"), state.velocity))
         effort = m.effort_register
         self.set(effort.name, _clamp(effort, state.load * m.stall_current if effort.unit == "A" else state.load))
         self.set("moving", int(abs(state.velocity) > 1e-3))
+        return abs(state.load) >= 1.0 and self.latch("overload")
 
-    def heat(self, state: PlantState, dt: float) -> list[str]:
-        """Thermal model and overload detection over ``dt``; returns hardware errors that just latched."""
+    def heat(self, state: PlantState, dt: float) -> bool:
+        """Thermal model over ``dt``; True when overheating just latched."""
         if dt > 0:
             target = AMBIENT_C + 45.0 * min(abs(state.load), 2.0)
             self.temperature += (target - self.temperature) * (1 - math.exp(-dt / 60.0))
         self.set("present_temperature", int(round(self.temperature)))
         self.set("present_input_voltage", int(round(SUPPLY_V * 10)))
-        latched = []
-        if abs(state.load) >= 1.0:
-            latched.append("overload")
-        if self.temperature >= self.get("temperature_limit"):
-            latched.append("overheating")
-        return [e for e in latched if self.latch(e)]
+        return self.temperature >= self.get("temperature_limit") and self.latch("overheating")
 
     def latch(self, error: str) -> bool:
         """Latch a hardware error; returns True when it is new. Torque is cut if Shutdown says so."""
@@ -444,8 +440,7 @@ class ServoChain:
         dt = 0.0 if self._time is None else now - self._time
         for s in self.servos:
             state = states[s.index]
-            s.sense(state)
-            if heat and s.heat(state, dt):
+            if s.sense(state) | (heat and s.heat(state, dt)):
                 self.plant.set_torque({s.index: s.torque})
         if heat:
             self._time = now
@@ -468,12 +463,17 @@ class ServoChain:
                 replies += self._handle(packet, listening, now)
             return replies
 
-    def _reply(self, s: EmulatedServo, kind: str | None, params: bytes = b"", level: int = 2) -> list[Reply]:
-        """A status packet from ``s`` if its status return level allows (PING 0, READ 1, others 2)."""
+    def _reply(self, s: EmulatedServo, kind: str | None, params: bytes = b"", level: int = 2,
+               servo_id: int | None = None) -> list[Reply]:
+        """A status packet from ``s`` if its status return level allows (PING 0, READ 1, others 2).
+
+        ``servo_id`` is the id the reply carries when a write just changed it (the one addressed).
+        """
         if s.status_return_level < level:
             return []
-        packet = self.codec.encode_status(s.id, s.status_error(kind), params)
-        delay, out = self.faults.apply(s.id, packet)
+        servo_id = s.id if servo_id is None else servo_id
+        packet = self.codec.encode_status(servo_id, s.status_error(kind), params)
+        delay, out = self.faults.apply(servo_id, packet)
         return [] if out is None else [(s.return_delay_s + delay, out)]
 
     def _handle(self, p: InstructionPacket, listening: list[EmulatedServo], now: float) -> list[Reply]:
@@ -506,6 +506,7 @@ class ServoChain:
                 address, data = self.codec.parse_write(p.params)
                 out = []
                 for s in targets:
+                    addressed, answers = s.id, s.status_return_level >= 2  # the rules it was sent under
                     if inst == Instruction.WRITE:
                         error, changed = s.write(address, data)
                         self._apply(s, changed)
@@ -514,8 +515,8 @@ class ServoChain:
                         if not error:
                             s.pending = (address, data)
                             s.set("registered_instruction", 1)
-                    if not broadcast:
-                        out += self._reply(s, error)
+                    if not broadcast and answers:
+                        out += self._reply(s, error, level=0, servo_id=addressed)
                 return out
             if inst == Instruction.ACTION:
                 for s in targets:

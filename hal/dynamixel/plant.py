@@ -88,7 +88,7 @@ class KinematicPlant:
         self.time = t
         step = np.where(self.torque, np.clip(self.goal - self.position, -self.speed * dt, self.speed * dt), 0.0)
         self.position += step
-        self.velocity = step / dt
+        self.velocity = np.where(self.position == self.goal, 0.0, step / dt)  # arrived: at rest
 
     def set_goals(self, goals: Mapping[int, float]) -> None:
         for i, g in goals.items():
