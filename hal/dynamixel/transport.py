@@ -7,6 +7,7 @@ many chunks its reply arrives in.
 
 from __future__ import annotations
 
+import bisect
 import errno
 import os
 import select
@@ -14,7 +15,6 @@ import threading
 import time
 import warnings
 from abc import ABC, abstractmethod
-from collections import deque
 from pathlib import Path
 from typing import Protocol
 
@@ -143,7 +143,13 @@ class SerialTransport(Transport):
         self.baud = baud
 
     def close(self) -> None:
-        self._serial.close()
+        """Drain what is still queued for the wire (torque-off packets), then close."""
+        if self._serial.is_open:
+            try:
+                self._serial.flush()
+            except Exception:  # noqa: BLE001 - a vanished adapter still has to be released
+                pass
+            self._serial.close()
 
 
 def _port_error(port: str, exc: Exception) -> PortError:
@@ -174,7 +180,7 @@ class MemoryTransport(Transport):
         self.responder = responder
         self.baud = baud
         self.name = name or f"memory:{id(self):x}"
-        self._pending: deque[tuple[float, bytes]] = deque()
+        self._pending: list[tuple[float, bytes]] = []
         self.written = 0  # bytes sent, for tests and benchmarks
 
     def write(self, data: bytes) -> None:
@@ -182,7 +188,7 @@ class MemoryTransport(Transport):
         t = time.monotonic()
         for delay, chunk in self.responder.receive(bytes(data), self.baud):
             t += delay
-            self._pending.append((t, chunk))
+            bisect.insort(self._pending, (t, chunk))  # a held-back reply lets later ones pass
 
     def read(self, deadline: float) -> bytes:
         pending = self._pending
@@ -199,13 +205,13 @@ class MemoryTransport(Transport):
             now = time.monotonic()
         out = bytearray()
         while pending and pending[0][0] <= now:
-            out += pending.popleft()[1]
+            out += pending.pop(0)[1]
         return bytes(out)
 
     def discard_input(self) -> None:
         now = time.monotonic()
         while self._pending and self._pending[0][0] <= now:
-            self._pending.popleft()
+            self._pending.pop(0)
 
     def set_baud(self, baud: int) -> None:
         self.baud = baud
