@@ -50,8 +50,9 @@ def format_spread(values: Sequence[float], digits: int = 1) -> str:
 def recover_on_robot(robot: Robot, repertoire: Repertoire, task: Task, config: MBOAConfig | None = None,
                      seed: int = 0, settle: float = 1.0, on_trial: OnTrial | None = None,
                      episode: Episode | None = None) -> Recovery:
-    """One IT&E recovery on ``robot`` (trials through its bus, clock and odometry)."""
+    """One IT&E recovery on ``robot`` (trials through its bus, clock and odometry), torque on first."""
     trials = RobotTrials(robot, repertoire, task, settle=settle, episode=episode)
+    robot.enable()  # servos boot limp on hardware and on the emulated robot
     trials.rest()  # start from the neutral pose, settled
     return recover(trials, repertoire, task, config=config, seed=seed, on_trial=on_trial)
 

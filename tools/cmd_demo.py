@@ -82,9 +82,11 @@ def run(args: argparse.Namespace) -> Result:
 
     # 1. the undamaged gait, intact then damaged
     with sim.make_robot("hexapod", reality_gap=gap, seed=args.seed) as intact:
+        intact.enable()
         on_intact = RobotTrials(intact, repertoire, task, settle=0.0)(best_row).score
     robot = sim.make_robot("hexapod", damage=damage, reality_gap=gap, seed=args.seed)
     with robot:
+        robot.enable()
         on_damaged = RobotTrials(robot, repertoire, task, settle=args.settle)(best_row).score
         show(f"the map's best gait: {on_intact:.2f} m on the intact robot, {on_damaged:.2f} m with leg {args.leg} "
              f"removed")

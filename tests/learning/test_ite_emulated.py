@@ -1,0 +1,87 @@
+"""The emulated serial robot (servo emulator on a pty, MuJoCo behind it, the unmodified Dynamixel bus) against
+the simulated robot of the same scenario.
+
+Tolerances: the emulated robot's goals are the servos' ticks (2 pi / 4096 rad), so it is compared with the
+simulated robot driven by the same tick-quantised goals: its poses and IT&E decisions are then identical (poses
+to 1e-12 m, measured scores to 1e-9), its joint readings within half a tick. Against the unquantised simulated
+robot the arm lands within 1 mm; the walking hexapod's contact dynamics amplify a tick's difference to
+centimetres (see docs/ite-report.md), which is why the hexapod comparison quantises.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sim
+from controllers import TRIPOD_PARAMS, run_episode, tripod
+from learning.experiments import recover_on_robot
+from learning.ite import Reach, Repertoire, Walk
+from learning.mapfile import load
+from sim.emulated import make_emulated_robot
+
+TICK = 2 * np.pi / 4096
+ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
+
+
+def quantised(controller: Callable[[float], np.ndarray]) -> Callable[[float], np.ndarray]:
+    return lambda t: np.round(controller(t) / TICK) * TICK
+
+
+class TickWalk(Walk):
+    """The hexapod task with goals rounded to servo ticks, as the Dynamixel bus sends them."""
+
+    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
+        return quantised(super().controller(params))
+
+
+def test_emulated_hexapod_is_the_simulated_one_at_servo_resolution() -> None:
+    runs = []
+    for make, controller in [(sim.make_robot, quantised(tripod())), (make_emulated_robot, tripod())]:
+        with make("hexapod", damage="C4:2", reality_gap=3, seed=0) as robot:
+            robot.enable()
+            runs.append(run_episode(robot, controller, 1.0))
+    np.testing.assert_allclose(runs[1].poses, runs[0].poses, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(runs[1].joint_positions, runs[0].joint_positions, rtol=0, atol=TICK / 2 + 1e-12)
+
+
+def test_emulated_servos_boot_limp_and_answer_on_the_pty() -> None:
+    with make_emulated_robot("arm", seed=0) as robot:
+        assert robot.server.path.startswith("/dev/pts/")
+        assert robot.world.model.actuator_gainprm[:, 0].max() == 0.0  # torque off until enabled
+        robot.enable()
+        assert robot.world.model.actuator_gainprm[:, 0].min() > 0.0
+        np.testing.assert_allclose(robot.read_positions(), robot.world.positions(), atol=TICK / 2 + 1e-12)
+
+
+@pytest.mark.slow
+def test_hexapod_recovery_takes_the_same_decisions() -> None:
+    rng = np.random.default_rng(1)
+    params = np.clip(TRIPOD_PARAMS + rng.choice([-0.15, 0.0, 0.15], (40, 36)), 0, 1)
+    rep = Repertoire(rng.uniform(0, 1, (40, 6)).round(2), rng.uniform(0.2, 0.8, 40), params)
+    task = TickWalk()
+    config = task.config.with_(max_trials=3)
+    results = []
+    for make in (sim.make_robot, make_emulated_robot):
+        with make("hexapod", damage="C4:2", reality_gap=5, seed=5) as robot:
+            results.append(recover_on_robot(robot, rep, task, config=config, seed=5, settle=0.5))
+    a, b = results
+    assert [t.cell for t in a.trials] == [t.cell for t in b.trials] and a.stopped == b.stopped
+    np.testing.assert_allclose([t.measured for t in b.trials], [t.measured for t in a.trials], rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_arm_recovery_takes_the_same_decisions() -> None:
+    rep = Repertoire.of(load(ARM_MAP))
+    task = Reach((0.3, 0.3))
+    results = []
+    for make in (sim.make_robot, make_emulated_robot):
+        with make("arm", damage="stuck3", seed=0) as robot:
+            results.append(recover_on_robot(robot, rep, task, settle=0.5))
+    a, b = results
+    assert [t.cell for t in a.trials] == [t.cell for t in b.trials]
+    assert a.stopped.split(":")[0] == b.stopped.split(":")[0] == "threshold"
+    np.testing.assert_allclose([t.measured for t in b.trials], [t.measured for t in a.trials], rtol=0, atol=1e-3)
