@@ -1,0 +1,210 @@
+"""`adapt servo`, `adapt robot` and `adapt emulate` end to end on a pseudo-terminal."""
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hal import shipped
+from hal.dynamixel import PtyServer, ServoChain
+from tools.cli import main
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture
+def hexapod_port():
+    chain = ServoChain.from_description(shipped("hexapod"), return_delay=0)
+    with PtyServer(chain) as server:
+        yield server
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def run_json(capsys, *argv):
+    code, out, err = run(capsys, *argv, "--json")
+    return code, json.loads(out), err
+
+
+def test_scan_finds_the_hexapod(capsys, hexapod_port):
+    code, doc, _ = run_json(capsys, "servo", "scan", "--port", hexapod_port.path)
+    assert code == 0
+    assert [s["id"] for s in doc["servos"]] == list(range(1, 19))
+    assert {s["model"] for s in doc["servos"]} == {"MX-28(2.0)"} and doc["servos"][0]["firmware"] == 46
+
+
+def test_scan_all_bauds_finds_a_servo_at_its_factory_baud(capsys):
+    from hal.dynamixel import EmulatedServo, find_model
+
+    chain = ServoChain([EmulatedServo(find_model("XL430-W250"), 1, 0)])  # new servo: id 1, 57600
+    with PtyServer(chain) as server:
+        code, out, _ = run(capsys, "servo", "scan", "--port", server.path)
+        assert code == 1 and "--all-bauds" in out
+        code, doc, _ = run_json(capsys, "servo", "scan", "--port", server.path, "--all-bauds")
+    assert code == 0 and [(s["id"], s["baud"], s["model"]) for s in doc["servos"]] == [(1, 57600, "XL430-W250")]
+
+
+def test_protocol1_scan_and_read(capsys):
+    chain = ServoChain.from_description(shipped("hexapod"), protocol=1.0, return_delay=0)
+    with PtyServer(chain) as server:
+        code, doc, _ = run_json(capsys, "servo", "scan", "--port", server.path, "--protocol", "1", "--ids", "1-3")
+        assert code == 0 and [(s["id"], s["model"]) for s in doc["servos"]] == [(i, "MX-28(1.0)") for i in (1, 2, 3)]
+        code, doc, _ = run_json(capsys, "servo", "read", "--port", server.path, "--protocol", "1", "--id", "2",
+                                "present_speed", "present_load", "present_temperature")
+        assert code == 0 and [v["raw"] for v in doc["values"]] == [0, 0, 25]
+        code, _, err = run(capsys, "servo", "reboot", "--port", server.path, "--protocol", "1", "--id", "2")
+        assert code == 2 and "no REBOOT" in err
+
+
+def test_ping_read_write_move_torque_reboot(capsys, hexapod_port):
+    p = ("--port", hexapod_port.path)
+    code, doc, _ = run_json(capsys, "servo", "ping", *p, "--id", "2")
+    assert code == 0 and doc["servos"][0]["model_number"] == 30
+    code, doc, _ = run_json(capsys, "servo", "read", *p, "--id", "2", "present_position", "132", "baud_rate")
+    assert code == 0
+    assert [(v["register"], v["raw"]) for v in doc["values"]] == [
+        ("present_position", 2048), ("present_position", 2048), ("baud_rate", 3)]
+    assert doc["values"][0]["si"] == 0.0 and doc["values"][2]["si"] == 1_000_000
+    code, doc, _ = run_json(capsys, "servo", "move", *p, "--id", "2", "20", "--deg")
+    assert code == 0 and doc["reached"] and abs(doc["positions"]["2"] - 0.349) < 0.02
+    code, doc, _ = run_json(capsys, "servo", "write", *p, "--id", "2", "goal_position", "0", "--si")
+    assert code == 0 and doc["written"][0]["raw"] == 2048
+    code, out, _ = run(capsys, "servo", "torque", *p, "--id", "1-3", "off")
+    assert code == 0 and not any(s.torque for s in hexapod_port.chain.servos[:3])
+    hexapod_port.chain.latch(5, "overload")
+    code, doc, _ = run_json(capsys, "servo", "read", *p, "--id", "5", "hardware_error_status")
+    assert doc["values"][0]["raw"] == 32
+    code, out, _ = run(capsys, "servo", "reboot", *p, "--id", "5")
+    assert code == 0 and hexapod_port.chain.servo(5).hardware_errors == 0
+
+
+def test_list_prints_the_control_table(capsys, hexapod_port):
+    code, doc, _ = run_json(capsys, "servo", "read", "--port", hexapod_port.path, "--id", "1", "--list")
+    assert code == 0 and doc["model"] == "MX-28(2.0)"
+    assert {"name": "goal_position", "address": 116} .items() <= next(
+        r for r in doc["registers"] if r["name"] == "goal_position").items()
+
+
+def test_set_id_and_set_baud(capsys, hexapod_port):
+    p = ("--port", hexapod_port.path)
+    code, out, err = run(capsys, "servo", "set-id", *p, "--id", "18", "2")
+    assert code == 2 and "already taken" in err
+    code, doc, _ = run_json(capsys, "servo", "set-id", *p, "--id", "18", "40")
+    assert code == 0 and hexapod_port.chain.servos[17].id == 40
+    code, doc, _ = run_json(capsys, "servo", "set-baud", *p, "--id", "40", "57600")
+    assert code == 0 and doc["code"] == 1
+    code, doc, _ = run_json(capsys, "servo", "ping", *p, "--baud", "57600", "--id", "40")
+    assert code == 0
+
+
+def test_monitor_json_samples(capsys, hexapod_port):
+    code, doc, _ = run_json(capsys, "servo", "monitor", "--port", hexapod_port.path, "--ids", "1-4",
+                            "--rate", "50", "--count", "3")
+    assert code == 0 and len(doc["samples"]) == 3
+    assert [s["id"] for s in doc["samples"][0]["servos"]] == [1, 2, 3, 4]
+    assert doc["samples"][0]["servos"][0]["temperature"] == 25.0
+
+
+@pytest.mark.parametrize(("argv", "needle"), [
+    (("servo", "ping", "--port", "/dev/ttyNOPE", "--id", "1"), "port /dev/ttyNOPE does not exist"),
+    (("servo", "ping", "--port", "{port}", "--id", "77"), "servo id 77 does not answer"),
+    (("servo", "read", "--port", "{port}", "--id", "1", "present_pos"), "no register named 'present_pos'"),
+    (("servo", "write", "--port", "{port}", "--id", "1", "operating_mode", "99"), "out of range"),
+    (("servo", "write", "--port", "{port}", "--id", "1", "present_position", "5"), "read-only"),
+    (("servo", "write", "--port", "{port}", "--id", "1", "goal_position", "abc"), "is not an integer"),
+    (("servo", "ping", "--port", "{port}", "--baud", "57600", "--id", "1"), "does not answer"),
+])
+def test_bad_input_gives_one_line_errors(capsys, hexapod_port, argv, needle):
+    argv = [a.replace("{port}", hexapod_port.path) for a in argv]
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and needle in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_eeprom_write_with_torque_on_names_the_fix(capsys, hexapod_port):
+    p = ("--port", hexapod_port.path)
+    run(capsys, "servo", "torque", *p, "--id", "3", "on")
+    code, out, err = run(capsys, "servo", "write", *p, "--id", "3", "return_delay_time", "0")
+    assert code == 2 and "access" in err and "torque off" in err
+    assert hexapod_port.chain.servo(3).get("return_delay_time") == 0  # the fixture's value, untouched
+
+
+def test_a_write_to_several_servos_checks_all_values_first(capsys, hexapod_port):
+    code, _, err = run(capsys, "servo", "write", "--port", hexapod_port.path, "--id", "1,2", "goal_position",
+                       "9999999999")
+    assert code == 2 and all(s.get("goal_position") == 2048 for s in hexapod_port.chain.servos)
+
+
+def test_robot_check_reports_problems_with_fixes(capsys):
+    chain = ServoChain.from_description(shipped("hexapod"))  # factory return delay 500 us
+    chain.remove(9)
+    chain.servo(4).set("operating_mode", 1)
+    with PtyServer(chain) as server:
+        code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path)
+        assert code == 1 and not doc["ok"]
+        problems = {(p["id"], p["severity"]): p for p in doc["problems"]}
+        assert "does not answer" in problems[(9, "error")]["problem"]
+        assert "operating_mode 3" in problems[(4, "error")]["fix"]
+        assert "return_delay_time 0" in problems[(1, "warning")]["fix"]
+        chain.restore(9)
+        chain.servo(4).set("operating_mode", 3)
+        for s in chain.servos:
+            s.set("return_delay_time", 0)
+        code, out, _ = run(capsys, "robot", "check", "hexapod", "--port", server.path)
+    assert code == 0 and "18/18 servos present, 0 error(s), 0 warning(s)" in out
+
+
+def test_robot_check_flags_limits_beyond_the_servo(capsys, tmp_path):
+    text = (REPO / "hal/descriptions/arm.toml").read_text().replace(
+        "limits = [-1.5707963267948966, 1.5707963267948966]", "limits = [-1.0, 1.0]", 1)
+    chain = ServoChain.from_description(shipped("arm"), return_delay=0)
+    chain.servo(1).set("max_position_limit", 2048 + 300)
+    with PtyServer(chain) as server:
+        path = tmp_path / "arm.toml"
+        path.write_text(text.replace('port = "/dev/ttyUSB0"', f'port = "{server.path}"'))
+        code, doc, _ = run_json(capsys, "robot", "check", path)
+    assert code == 1
+    (p,) = doc["problems"]
+    assert p["id"] == 1 and "max_position_limit" in p["fix"]
+
+
+def test_robot_show(capsys):
+    code, out, _ = run(capsys, "robot", "show", "hexapod")
+    assert code == 0 and 'model = "MX-28"' in out
+    code, doc, _ = run_json(capsys, "robot", "show", "arm")
+    assert code == 0 and len(doc["description"]["joints"]) == 8
+    code, out, err = run(capsys, "robot", "show", "nothing")
+    assert code == 2 and err.startswith("error:")
+
+
+def test_emulate_arm_refuses_protocol1(capsys):
+    code, out, err = run(capsys, "emulate", "--robot", "arm", "--protocol", "1")
+    assert code == 2 and "protocol 2.0 only" in err and "--protocol 2" in err
+
+
+@pytest.mark.slow
+def test_emulate_serves_a_port_for_another_process(tmp_path):
+    link = tmp_path / "hexapod"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "emulate", "--robot", "hexapod", "--link", str(link),
+                             "--json", "--duration", "30"], stdout=subprocess.PIPE, cwd=REPO, env=env, text=True)
+    try:
+        doc = json.loads(proc.stdout.readline())
+        assert doc["ids"] == list(range(1, 19)) and link.is_symlink() and os.readlink(link) == doc["port"]
+        scan = subprocess.run([sys.executable, "-m", "tools.cli", "servo", "scan", "--port", str(link), "--json"],
+                              capture_output=True, cwd=REPO, env=env, text=True, timeout=30)
+        assert scan.returncode == 0 and len(json.loads(scan.stdout)["servos"]) == 18
+    finally:
+        proc.terminate()
+        assert proc.wait(timeout=10) == 0
+    assert proc.stdout.read() == ""  # one JSON document only
+    time.sleep(0.05)
+    assert not link.exists()
