@@ -28,7 +28,8 @@ def main() -> None:
     for name in ("single_thread", "all_threads"):
         r = results[name]
         print(f"{name:13s} {r['threads']} thread(s): {r['episodes_per_s']:7.1f} episodes/s "
-              f"(plain rollout {r['baseline_episodes_per_s']:7.1f}/s, overhead {100 * r['overhead']:+5.1f}%), "
+              f"(plain rollout {r['baseline_episodes_per_s']:7.1f}/s, overhead {100 * r['overhead']:+5.1f}% end to end, "
+              f"{100 * r['overhead_parts']:.1f}% controls + descriptors over the rollout), "
               f"{r['us_per_step_per_core']:.1f} us per step per core at dt {1000 * r['timestep_s']:g} ms")
     print(f"arm kinematics: {results['arm']['arm_evaluations_per_s']:,.0f} evaluations/s")
 

@@ -32,7 +32,7 @@ def bench_batch(episodes: int = 128, repeats: int = 3, nthread: int | None = Non
     init = np.broadcast_to(sim.sim.init_state, (episodes, len(sim.sim.init_state)))
     warm = np.broadcast_to(sim.sim.init_warmstart, (episodes, model.nv))
     datas = [mujoco.MjData(model) for _ in range(nthread)]
-    framework, baseline = [], []
+    framework, baseline, parts = [], [], []
     with mujoco.rollout.Rollout(nthread=nthread if nthread > 1 else 0) as runner:
         for _ in range(repeats):
             t = time.perf_counter()
@@ -41,6 +41,14 @@ def bench_batch(episodes: int = 128, repeats: int = 3, nthread: int | None = Non
             t = time.perf_counter()
             sim.evaluate(params)
             framework.append(time.perf_counter() - t)
+            # The same work split into its parts: what the framework adds around the rollout.
+            t0 = time.perf_counter()
+            c = sim.controls(params)
+            t1 = time.perf_counter()
+            out = sim.rollout(c)
+            t2 = time.perf_counter()
+            sim.describe(*out)
+            parts.append((t1 - t0 + time.perf_counter() - t2) / (t2 - t1))
     sim.close()
     t_frame, t_base = statistics.median(framework), statistics.median(baseline)
     steps = episodes * sim.n_steps
@@ -51,7 +59,9 @@ def bench_batch(episodes: int = 128, repeats: int = 3, nthread: int | None = Non
         "timestep_s": model.opt.timestep,
         "episodes_per_s": episodes / t_frame,
         "baseline_episodes_per_s": episodes / t_base,
-        "overhead": t_frame / t_base - 1.0,
+        # Paired ratio per repeat (back-to-back runs), then the median: robust to a drifting load.
+        "overhead": statistics.median(f / b for f, b in zip(framework, baseline, strict=True)) - 1.0,
+        "overhead_parts": statistics.median(parts),
         "steps_per_s": steps / t_frame,
         "us_per_step_per_core": 1e6 * t_base * nthread / steps,
     }

@@ -160,7 +160,8 @@ def cmd_bench(args: argparse.Namespace) -> Result:
     doc.update(bench_arm(n=100_000, repeats=args.repeats))
     text = "\n".join([
         f"batched 5-s hexapod episodes: {doc['episodes_per_s']:.1f} per s on {doc['threads']} threads "
-        f"(plain rollout {doc['baseline_episodes_per_s']:.1f} per s, overhead {100 * doc['overhead']:.1f}%)",
+        f"(plain rollout {doc['baseline_episodes_per_s']:.1f} per s, overhead {100 * doc['overhead']:.1f}% end to end, "
+        f"{100 * doc['overhead_parts']:.1f}% for controls and descriptors)",
         f"physics: {doc['steps_per_s']:.0f} steps per s, {doc['us_per_step_per_core']:.1f} us per step per core "
         f"at dt = {1000 * doc['timestep_s']:g} ms",
         f"arm kinematics: {doc['arm_evaluations_per_s']:.0f} evaluations per s",
