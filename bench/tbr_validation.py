@@ -273,6 +273,64 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
     results["C"] = out
 
 
+# --- tables for the report -----------------------------------------------------------------------------------
+
+
+def _f(v: Any, digits: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
+
+
+def tables(results: dict[str, Any]) -> str:
+    """The report's tables, in Markdown, from a results file."""
+    lines: list[str] = []
+    if "A" in results:
+        a = results["A"]
+        lines += [f"Simulation only, {a['evaluations']} evaluations each (population {a['pop_size']}, "
+                  f"{a['generations']} generations):", "",
+                  "| algorithm | controllers | sparseness (cm) | orientation error (deg) |", "|---|---|---|---|"]
+        for name, row in a["final"].items():
+            lines.append(f"| {name} | {row['controllers']} | {_f(row['sparseness_cm'])} | "
+                         f"{_f(row['orientation_error_deg'])} |")
+        for name, row in a.get("populations", {}).items():
+            lines.append(f"| {name} population | {a['pop_size']} | {_f(row['sparseness_cm'])} | "
+                         f"{_f(row['orientation_error_deg'])} |")
+        lines.append("")
+    if "B" in results:
+        b = results["B"]
+        w, wo = b["with_transferability"], b["without_transferability"]
+        lines += [f"Against the reality-gap robot (seed {b['reality_gap']}), {b['evaluations']} evaluations, a "
+                  f"transfer every {b['transfer_every']} generations:", "",
+                  "| repertoire | controllers | transfers | tested | median error (cm) | within 15 cm | "
+                  "transfers per controller |", "|---|---|---|---|---|---|---|",
+                  f"| with transferability | {w['controllers']} | {w['transfers']} | {w['tested']} | "
+                  f"{_f(w['median_error_cm'])} | {_f(w['fraction_within_15cm'])} | "
+                  f"{_f(w['transfers_per_controller'], 3)} ({w['predicted_within_15cm']} predicted within 15 cm); "
+                  f"{_f(w['transfers_per_tested_controller'])} per tested |",
+                  f"| without | {wo['controllers']} | 0 | {wo['tested']} | {_f(wo['median_error_cm'])} | "
+                  f"{_f(wo['fraction_within_15cm'])} | - |", "",
+                  f"Median error of the transferred controllers during the run: {_f(w['median_transfer_error_cm'])} cm; "
+                  f"correlation of predicted and measured error on the tested ones: "
+                  f"{_f(w['prediction_correlation'])}.", ""]
+    if "C" in results:
+        c = results["C"]
+        lines += [f"T-Resilience (budget {c['budget']}, population {c['pop_size']}, {c['generations']} "
+                  f"generations, 3-s tests) vs IT&E (map {c['duty_map']}, {c['duty_map_elites']} elites, "
+                  "5-s trials); forward displacement of the returned gait in 5 s on the damaged robot:", "",
+                  "| condition | T-Res tests | T-Res best (m / 5 s) | T-Res first test (m / 3 s) | IT&E trials | "
+                  "IT&E best (m / 5 s) | IT&E first trial (m / 5 s) |", "|---|---|---|---|---|---|---|"]
+        for cond, row in c["conditions"].items():
+            t, i = row["t_resilience"], row.get("ite", {})
+            lines.append(f"| {cond} {row['legs'] or ''} | {t['tests']} | {_f(t['best_5s_m'])} | "
+                         f"{_f(t['first_test_3s_m'])} | {i.get('trials', '-')} | {_f(i.get('best_5s_m'))} | "
+                         f"{_f(i.get('first_trial_5s_m'))} |")
+        lines.append("")
+    if "seconds" in results:
+        lines.append("Wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items()))
+    return "\n".join(lines)
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--parts", nargs="+", choices=("A", "B", "C"), default=["A", "B", "C"])
@@ -290,11 +348,15 @@ def main() -> int:
     p.add_argument("--tres-pop", type=int, default=20)
     p.add_argument("--tres-generations", type=int, default=100)
     p.add_argument("--duty-map", default="sim/maps/hexapod-duty.npz")
+    p.add_argument("--tables", action="store_true", help="print the report's tables from the results and exit")
     args = p.parse_args()
     where = Path(args.out)
     where.mkdir(parents=True, exist_ok=True)
     path = where / "transferability-results.json"
     results: dict[str, Any] = json.loads(path.read_text()) if path.is_file() else {}
+    if args.tables:
+        print(tables(results))
+        return 0
     started = time.perf_counter()
     for part in args.parts:
         t0 = time.perf_counter()
