@@ -71,6 +71,8 @@ class DynamixelBus(ServoBus):
             for m in self.models
         ]
         self._positions = self._read_groups([("present_position",)] * len(self.joints))
+        self._position_decoders = [(m.register("present_position"), j) for m, j in zip(self.models, self.joints,
+                                                                                          strict=True)]
         self._state = self._read_groups(self._state_names)
         self.errors: list[int] = [0] * len(self.joints)  # latest status error byte per joint
         self._closed = False
@@ -189,9 +191,8 @@ class DynamixelBus(ServoBus):
     def read_positions(self) -> np.ndarray:
         replies = self._read(self._positions)
         out = np.empty(len(self.joints))
-        for i, reply in replies.items():
-            reg = self.models[i].register("present_position")
-            out[i] = self.joints[i].to_joint(reg.to_si(reg.decode(reply.data)))
+        for i, (reg, joint) in enumerate(self._position_decoders):
+            out[i] = joint.to_joint(reg.to_si(reg.decode(replies[i].data)))
         return out
 
     def read_state(self) -> JointState:
@@ -244,7 +245,8 @@ class DynamixelBus(ServoBus):
             else:
                 self._diagnose(missing, corrupt)
             for servo_id in g.ids:
-                port.check_status(servo_id, out[index[servo_id]].error, "a group read")
+                if out[index[servo_id]].error:
+                    port.check_status(servo_id, out[index[servo_id]].error, "a group read")
         return out
 
     def _read_once(self, address: int, length: int, ids: list[int]) -> tuple[dict[int, SlotReply], bool]:

@@ -92,9 +92,29 @@ def _crc_table() -> tuple[int, ...]:
 _CRC_TABLE = _crc_table()
 
 
+_CRC_TABLE_16: tuple[int, ...] | None = None
+
+
+def _crc_table_16() -> tuple[int, ...]:
+    """CRC of every 16-bit word from state 0: a width-16 CRC then eats two bytes per step."""
+    global _CRC_TABLE_16
+    if _CRC_TABLE_16 is None:
+        t = _CRC_TABLE
+        _CRC_TABLE_16 = tuple(((t[hi] << 8) & 0xFF00) ^ t[(t[hi] >> 8) ^ lo] for hi in range(256) for lo in range(256))
+    return _CRC_TABLE_16
+
+
 def crc16(data: bytes | bytearray | memoryview, crc: int = 0) -> int:
     """CRC-16/BUYPASS (poly 0x8005, init 0, not reflected), continued from ``crc``."""
     table = _CRC_TABLE
+    words = len(data) >> 1
+    if words >= 16:  # long packets: two bytes per step (the table is built on first use)
+        t16 = _crc_table_16()
+        for w in struct.unpack_from(f">{words}H", data):
+            crc = t16[crc ^ w]
+        if len(data) & 1:
+            crc = ((crc << 8) & 0xFF00) ^ table[(crc >> 8) ^ data[-1]]
+        return crc
     for b in data:
         crc = ((crc << 8) & 0xFF00) ^ table[(crc >> 8) ^ b]
     return crc

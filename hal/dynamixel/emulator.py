@@ -68,6 +68,10 @@ class EmulatedServo:
                  return_delay: int | None = None):
         self.model = model
         self.index = index  # position in the chain, the plant's key
+        self._regs: dict[str, Register] = {}
+        effort = model.effort_register
+        self._sensed = (model.register("present_position"), model.register("present_velocity"), effort,
+                        model.stall_current if effort.unit == "A" else 1.0)
         self.memory = bytearray(model.table_size)
         self.factory(keep_id=False, keep_baud=False)
         self.set("id", servo_id)
@@ -84,12 +88,18 @@ class EmulatedServo:
         self._eeprom_torque_rule = model.protocol >= 2.0
 
     # -- raw access (no rules) -----------------------------------------------------------------
+    def _reg(self, name: str) -> Register:
+        reg = self._regs.get(name)
+        if reg is None:
+            reg = self._regs[name] = self.model.register(name)
+        return reg
+
     def get(self, name: str) -> int:
-        reg = self.model.register(name)
+        reg = self._reg(name)
         return reg.decode(self.memory[reg.address:reg.address + reg.size])
 
     def set(self, name: str, value: int) -> None:
-        reg = self.model.register(name)
+        reg = self._reg(name)
         if reg.encoding == "sign10":
             value = abs(value) | (0x400 if value < 0 else 0)
         self.memory[reg.address:reg.address + reg.size] = int(value).to_bytes(
@@ -99,7 +109,7 @@ class EmulatedServo:
         return self.model.has(name)
 
     def _byte(self, name: str) -> int:
-        return self.memory[self.model.register(name).address]
+        return self.memory[self._reg(name).address]
 
     @property
     def id(self) -> int:
@@ -148,11 +158,10 @@ class EmulatedServo:
     # -- state from the plant -------------------------------------------------------------------
     def sense(self, state: PlantState) -> bool:
         """Present position, velocity and load registers from the plant; True when an overload latched."""
-        m = self.model
-        self.set("present_position", _clamp(m.register("present_position"), state.position))
-        self.set("present_velocity", _clamp(m.register("present_velocity"), state.velocity))
-        effort = m.effort_register
-        self.set(effort.name, _clamp(effort, state.load * m.stall_current if effort.unit == "A" else state.load))
+        position, velocity, effort, per_load = self._sensed
+        self.set(position.name, _clamp(position, state.position))
+        self.set(velocity.name, _clamp(velocity, state.velocity))
+        self.set(effort.name, _clamp(effort, state.load * per_load))
         self.set("moving", int(abs(state.velocity) > 1e-3))
         return abs(state.load) >= 1.0 and self.latch("overload")
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from hal.dynamixel.codec import (
     BROADCAST_ID,
@@ -62,8 +63,7 @@ class PingReply:
         return "unknown" if self.model_number is None else f"model {self.model_number}"
 
 
-@dataclass(frozen=True)
-class SlotReply:
+class SlotReply(NamedTuple):
     """One servo's share of a group read."""
 
     id: int
@@ -85,6 +85,7 @@ class DynamixelPort:
         self._decoder = self.codec.decoder(status=True)
         self._models: dict[int, Model] = {}
         self.last_error: dict[int, int] = {}  # latest error byte per id
+        self._read_packets: dict[tuple[int, int, tuple[int, ...], str], bytes] = {}
 
     @classmethod
     def open(cls, port: str, baud: int = 1_000_000, protocol: float = 2.0, **kwargs: float) -> DynamixelPort:
@@ -272,9 +273,18 @@ class DynamixelPort:
         Returns the replies (missing ids absent) and whether anything corrupt was seen; no retries.
         """
         codec = self.codec
+        key = (address, length, tuple(ids), mode)
+        packet = self._read_packets.get(key)
+        if packet is None:  # read instructions repeat every cycle: build each once
+            if len(self._read_packets) > 256:
+                self._read_packets.clear()
+            if mode == "bulk":
+                packet = codec.bulk_read([(i, address, length) for i in ids])
+            else:
+                packet = codec.sync_read(address, length, ids, fast=mode == "fast")
+            self._read_packets[key] = packet
         if mode == "fast":
             assert isinstance(codec, Protocol2)
-            packet = codec.sync_read(address, length, ids, fast=True)
             got, bad = self.exchange(packet, (BROADCAST_ID,), 8 + len(ids) * (length + 4))
             if BROADCAST_ID not in got:
                 return {}, bad
@@ -283,10 +293,6 @@ class DynamixelPort:
             except ValueError:
                 return {}, True
             return {i: SlotReply(i, e, d) for i, e, d in slots}, bad
-        if mode == "sync":
-            packet = codec.sync_read(address, length, ids)
-        else:
-            packet = codec.bulk_read([(i, address, length) for i in ids])
         per = (11 if self.protocol >= 2.0 else 6) + length
         got, bad = self.exchange(packet, ids, per * len(ids))
         return {i: SlotReply(i, p.error, p.params) for i, p in got.items() if len(p.params) == length}, bad
