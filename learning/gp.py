@@ -354,11 +354,32 @@ class GaussianProcess:
         return -0.5 * fit - 0.5 * self.n_outputs * log_det - 0.5 * self.n_outputs * t * _LOG_2PI
 
 
+class _Rows:
+    """A growing stack of rows of width ``n`` (the rows of ``V``), without copying on every append."""
+
+    def __init__(self, n: int, capacity: int = 16):
+        self._data = np.empty((capacity, n))
+        self.size = 0
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self._data[: self.size]
+
+    def append(self, row: np.ndarray) -> None:
+        if self.size == len(self._data):
+            grown = np.empty((2 * self.size, self._data.shape[1]))
+            grown[: self.size] = self._data
+            self._data = grown
+        self._data[self.size] = row
+        self.size += 1
+
+
 class CandidatePosterior:
     """Posterior mean and variance over a fixed candidate set (e.g. every cell of a map), kept up to date.
 
     With ``V = L^-1 k(X, C)``, ``mu(C) = m(C) + V^T beta`` and ``sigma2(C) = k(C, C) - sum(V^2)``; a new
-    observation adds one row to ``V`` (``O(t N)``), so the GP never recomputes the candidates' kernel block.
+    observation adds one row to ``V`` (``O(t N)``) and to the running sums behind the mean and the variance, so
+    the GP never recomputes the candidates' kernel block.
     """
 
     def __init__(self, gp: GaussianProcess, candidates: np.ndarray):
@@ -372,47 +393,55 @@ class CandidatePosterior:
         self._version = gp.version
         self._prior = gp.mean(self.candidates)
         self._kdiag = gp.kernel.diag(self.candidates)
+        n = len(self.candidates)
         self._cross: dict[int, np.ndarray] = {}  # point index -> k(C, x_point)
-        self._v_d = np.zeros((0, len(self.candidates)))
-        self._v_db: np.ndarray | None = None
+        self._v_d = _Rows(n)
+        self._v_db: _Rows | None = None
+        # running sums over the rows of V: the posterior costs O(N) per new observation, not O(t N)
+        self._mean_sum = np.zeros((n, gp.n_outputs))
+        self._sq_d = np.zeros(n)
+        self._sq_db = np.zeros(n)
 
     def _cross_of(self, point: int) -> np.ndarray:
         if point not in self._cross:
             self._cross[point] = self.gp.kernel(self.candidates, self.gp._x[point][None])[:, 0]
         return self._cross[point]
 
-    def _extend(self, v: np.ndarray, factor: _Factor) -> np.ndarray:
-        start = v.shape[0]
-        if start == factor.size:
-            return v
+    def _extend(self, v: _Rows, factor: _Factor) -> np.ndarray:
+        """Forward substitution of the factor's new rows into ``v``; returns the new rows of ``V``."""
+        start = v.size
         chol = factor.lower
-        rows = np.empty((factor.size, v.shape[1]))
-        rows[:start] = v
         for i in range(start, factor.size):
-            rows[i] = (self._cross_of(factor.members[i]) - chol[i, :i] @ rows[:i]) / chol[i, i]
-        return rows
+            v.append((self._cross_of(factor.members[i]) - chol[i, :i] @ v.rows[:i]) / chol[i, i])
+        return v.rows[start:]
 
     def _sync(self) -> None:
         gp = self.gp
         if self._version != gp.version:
             self._rebuild()
-        self._v_d = self._extend(self._v_d, gp._factor_d)
+        start = self._v_d.size
+        new = self._extend(self._v_d, gp._factor_d)
+        if len(new):
+            self._mean_sum += new.T @ gp._beta[start:]
+            self._sq_d += np.einsum("ij,ij->j", new, new)
         if gp._factor_db is not None:
             if self._v_db is None:
-                self._v_db = np.zeros((0, len(self.candidates)))
-            self._v_db = self._extend(self._v_db, gp._factor_db)
+                self._v_db = _Rows(len(self.candidates))
+            new = self._extend(self._v_db, gp._factor_db)
+            if len(new):
+                self._sq_db += np.einsum("ij,ij->j", new, new)
 
     def mean(self) -> np.ndarray:
         """Posterior mean per candidate: ``(N,)``, or ``(N, n_outputs)`` with several outputs."""
         self._sync()
-        mu = self._prior + self._v_d.T @ self.gp._beta
+        mu = self._prior + self._mean_sum
         return mu[:, 0] if self.gp.n_outputs == 1 else mu
 
     def variance(self) -> np.ndarray:
         """Posterior variance per candidate (valid and blacklisted points count), clamped at 0."""
         self._sync()
-        v = self._v_db if self._v_db is not None else self._v_d
-        return np.maximum(self._kdiag - np.einsum("ij,ij->j", v, v), 0.0)
+        sq = self._sq_d if self._v_db is None else self._sq_db
+        return np.maximum(self._kdiag - sq, 0.0)
 
     def std(self) -> np.ndarray:
         return np.sqrt(self.variance())
