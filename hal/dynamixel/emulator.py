@@ -379,7 +379,7 @@ class ServoChain:
         now = clock()
         for s in self.servos:
             s.last_heard = now
-        self._sense(now)
+        self._advance(now)
         for s in self.servos:
             s.set("goal_position", s.get("present_position"))
 
@@ -425,34 +425,47 @@ class ServoChain:
 
     # -- time -----------------------------------------------------------------------------------
     def tick(self, now: float | None = None) -> None:
-        """Advance mechanics, sensing, thermal model and watchdogs to ``now`` (default: the clock)."""
+        """Advance mechanics, sensing of every servo, thermal model and watchdogs to ``now`` (default: the clock)."""
         with self.lock:
-            self._advance(self.clock() if now is None else now)
+            self._advance(self.clock() if now is None else now, full=True)
 
-    def _advance(self, now: float) -> None:
+    def _advance(self, now: float, full: bool = False) -> None:
+        """Plant to ``now``; every ``thermal_period``: all servos sensed, heated, watchdogs checked.
+
+        Between those, servos are sensed only when read (``_fresh``): a SYNC WRITE costs no sensing.
+        """
         self.plant.advance(now)
-        self._sense(now)
-        for s in self.servos:
-            if s.has("bus_watchdog"):
-                window = s.get("bus_watchdog") * 0.02
-                if window > 0 and s.torque and not s.watchdog_tripped and now - s.last_heard > window:
-                    s.watchdog_tripped = True
-                    s.set("bus_watchdog", -1)
-                    s.set("goal_position", s.get("present_position"))
-                    self.plant.set_goals({s.index: s.model.register("present_position").to_si(
-                        s.get("present_position"))})
-
-    def _sense(self, now: float) -> None:
-        """Present registers of every servo; the thermal model at most every ``thermal_period``."""
-        states = self.plant.present(range(len(self.servos)))
-        heat = self._time is None or now - self._time >= self.thermal_period
+        if not full and self._time is not None and now - self._time < self.thermal_period:
+            self._watchdogs(now)
+            return
         dt = 0.0 if self._time is None else now - self._time
+        self._time = now
+        states = self.plant.present(range(len(self.servos)))
         for s in self.servos:
             state = states[s.index]
-            if s.sense(state) | (heat and s.heat(state, dt)):
+            if s.sense(state) | s.heat(state, dt):
                 self.plant.set_torque({s.index: s.torque})
-        if heat:
-            self._time = now
+        self._watchdogs(now)
+
+    def _fresh(self, servos: Iterable[EmulatedServo]) -> None:
+        """Present registers of the servos about to be read, from the plant."""
+        servos = list(servos)
+        states = self.plant.present([s.index for s in servos])
+        for s in servos:
+            if s.sense(states[s.index]):
+                self.plant.set_torque({s.index: s.torque})
+
+    def _watchdogs(self, now: float) -> None:
+        for s in self.servos:
+            if not s.has("bus_watchdog") or s.watchdog_tripped:
+                continue
+            window = s.get("bus_watchdog") * 0.02
+            if window > 0 and s.torque and now - s.last_heard > window:
+                self._fresh([s])
+                s.watchdog_tripped = True
+                s.set("bus_watchdog", -1)
+                s.set("goal_position", s.get("present_position"))
+                self.plant.set_goals({s.index: s.model.register("present_position").to_si(s.get("present_position"))})
 
     # -- the line -------------------------------------------------------------------------------
     def receive(self, data: bytes, baud: int | None = None) -> list[Reply]:
@@ -509,6 +522,7 @@ class ServoChain:
                 if broadcast:
                     return []
                 address, length = self.codec.parse_address_length(p.params)
+                self._fresh(targets[:1])
                 error, data = targets[0].read(address, length)
                 return self._reply(targets[0], error, data, level=1)
             if inst in (Instruction.WRITE, Instruction.REG_WRITE):
@@ -599,6 +613,7 @@ class ServoChain:
         for servo_id, _, _ in items:
             if servo_id in by_id:
                 by_id[servo_id].last_heard = now
+        self._fresh(by_id[i] for i, _, _ in items if i in by_id)
         if inst in (Instruction.FAST_SYNC_READ, Instruction.FAST_BULK_READ):
             return self._fast(items, by_id)
         out: list[Reply] = []

@@ -245,3 +245,18 @@ def test_from_description_and_open_robot_over_a_pseudo_terminal():
         while time.monotonic() < deadline and any(s.torque for s in server.chain.servos):
             time.sleep(0.01)
         assert not any(s.torque for s in server.chain.servos)
+
+
+def test_open_errors_are_named():
+    import errno
+
+    import serial
+
+    from hal import PortError, PortPermissionDenied
+    from hal.dynamixel.transport import _port_error
+
+    assert isinstance(_port_error("/dev/ttyUSB0", serial.SerialException(errno.EACCES, "Permission denied")),
+                      PortPermissionDenied)
+    assert "dialout" in _port_error("/dev/ttyUSB0", serial.SerialException(errno.EACCES, "x")).hint
+    busy = _port_error("/dev/ttyUSB0", serial.SerialException("Could not exclusively lock port /dev/ttyUSB0"))
+    assert isinstance(busy, PortError) and "in use" in str(busy)

@@ -1,5 +1,7 @@
 """The ROBOTIS DynamixelSDK, unmodified, talks to the emulated servos over a pseudo-terminal."""
 
+import time
+
 import dynamixel_sdk as sdk
 import pytest
 
@@ -7,6 +9,14 @@ from hal import shipped
 from hal.dynamixel import PtyServer, ServoChain
 
 OK = sdk.COMM_SUCCESS
+
+
+def eventually(predicate, timeout=2.0):
+    """Replies-less packets (SYNC WRITE) are applied by the emulator thread a moment later."""
+    deadline = time.monotonic() + timeout
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    return predicate()
 
 
 @pytest.fixture(params=[2.0, 1.0], ids=["protocol2", "protocol1"])
@@ -43,7 +53,7 @@ def test_sync_write_then_sync_read(sdk_port):
     for i in range(1, 19):
         assert writer.addParam(i, (2000 + i).to_bytes(size, "little"))
     assert writer.txPacket() == OK
-    assert [s.get("goal_position") for s in chain.servos] == [2000 + i for i in range(1, 19)]
+    assert eventually(lambda: [s.get("goal_position") for s in chain.servos] == [2000 + i for i in range(1, 19)])
     if not p2:  # no SYNC READ on 1.0, and SDK 4.1's GroupBulkRead is broken on 1.0: read one by one
         assert [packets.read2ByteTxRx(port, i, present) for i in range(1, 19)] == [(2048, OK, 0)] * 18
         return

@@ -208,3 +208,24 @@ def test_emulate_serves_a_port_for_another_process(tmp_path):
     assert proc.stdout.read() == ""  # one JSON document only
     time.sleep(0.05)
     assert not link.exists()
+
+
+def test_corrupt_replies_are_one_line_errors(capsys):
+    chain = ServoChain.from_description(shipped("arm"), return_delay=0)
+    chain.faults.corrupt_rate = 1.0
+    with PtyServer(chain) as server:
+        code, out, err = run(capsys, "servo", "ping", "--port", server.path, "--id", "1")
+    assert code == 2 and "corrupt" in err and err.count("\n") == 1
+
+
+def test_emulate_in_process_for_a_moment(capsys, tmp_path):
+    link = tmp_path / "arm"
+    code, out, err = run(capsys, "emulate", "--robot", "arm", "--link", link, "--duration", "0.2")
+    assert code == 0 and "emulating arm: 8 x XM430-W350" in out and "stopped after 0 instruction packets" in out
+    assert not link.exists()
+
+
+def test_monitor_text_frames(capsys, hexapod_port):
+    code, out, _ = run(capsys, "servo", "monitor", "--port", hexapod_port.path, "--ids", "1,2", "--count", "2",
+                       "--rate", "20")
+    assert code == 0 and out.count("position rad") == 2 and "2 sample(s)" in out
