@@ -67,10 +67,6 @@ def bench_ribs(evals: int, task_name: str = "arm", batch: int = 400, seed: int =
     """The same task, budget, batch and operator (Iso+LineDD 0.01 / 0.2 after ``batch`` random
     individuals) in this package and in pyribs (GridArchive + IsoLineEmitter + Scheduler). Overhead per
     evaluation is wall time minus time inside the task's evaluate, divided by the evaluations."""
-    from ribs.archives import GridArchive as RibsGrid
-    from ribs.emitters import IsoLineEmitter
-    from ribs.schedulers import Scheduler
-
     task = _task(task_name)
     grid = task.archive()
     assert isinstance(grid, GridArchive)
@@ -84,7 +80,17 @@ def bench_ribs(evals: int, task_name: str = "arm", batch: int = 400, seed: int =
     wall = time.perf_counter() - start
     rows.append(_row("adapt", archive_summary(archive, task.qd_offset), evals, wall, driver.timing.simulate))
 
-    # pyribs
+    # pyribs, after a throwaway run that compiles its numba kernels (seconds, once per machine)
+    _ribs_run(task, grid, batch, 2 * batch, seed)
+    rows.append(_ribs_run(task, grid, batch, evals, seed))
+    return rows
+
+
+def _ribs_run(task: Task, grid: GridArchive, batch: int, evals: int, seed: int) -> dict[str, Any]:
+    from ribs.archives import GridArchive as RibsGrid
+    from ribs.emitters import IsoLineEmitter
+    from ribs.schedulers import Scheduler
+
     rng = np.random.default_rng(seed)
     ribs_archive = RibsGrid(solution_dim=task.param_dim, dims=grid.bins.tolist(),
                             ranges=list(zip(grid.low.tolist(), grid.high.tolist(), strict=True)),
@@ -109,8 +115,7 @@ def bench_ribs(evals: int, task_name: str = "arm", batch: int = 400, seed: int =
         done += len(solutions)
     wall = time.perf_counter() - start
     elites = ribs_archive.data(["objective"])["objective"]
-    rows.append(_row("pyribs", summary(elites, ribs_archive.cells, task.qd_offset), done, wall, simulate))
-    return rows
+    return _row("pyribs", summary(elites, ribs_archive.cells, task.qd_offset), done, wall, simulate)
 
 
 def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float) -> dict[str, Any]:

@@ -176,6 +176,32 @@ def run_metadata(task: Task, driver: MapElites, target: int | None = None) -> di
     return meta
 
 
+class MetricsLog:
+    """A callback recording the map's measures (coverage, QD-score, best, mean) every ``every``
+    evaluations, in ``rows`` and, with ``path``, as JSON lines appended to a file (for plots of a run)."""
+
+    def __init__(self, every: int, qd_offset: float = 0.0, path: Any = None):
+        self.every = max(1, int(every))
+        self.qd_offset = qd_offset
+        self.path = path
+        self.rows: list[dict[str, Any]] = []
+
+    def __call__(self, driver: MapElites, result: AddResult) -> None:
+        before = driver.evaluations - len(result.status)
+        if driver.evaluations // self.every == before // self.every:
+            return
+        from learning.metrics import archive_summary
+
+        row = {"evaluations": driver.evaluations, **archive_summary(driver.archive, self.qd_offset),
+               "new": result.new, "improved": result.improved, "seconds": driver.timing.total}
+        self.rows.append(row)
+        if self.path is not None:
+            import json
+
+            with open(self.path, "a") as f:
+                f.write(json.dumps(row) + "\n")
+
+
 class Checkpoint:
     """A callback that saves the map and the driver state every ``every`` evaluations (atomically)."""
 

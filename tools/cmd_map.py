@@ -21,7 +21,7 @@ import numpy as np
 from hal.errors import AdaptError, ConfigurationError
 from learning import mapfile
 from learning.evaluation import make_evaluator
-from learning.map_elites import Checkpoint, MapElites, run_metadata
+from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
 from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask, HexapodOrientationTask, Task
 from tools.common import Result, add_command, add_group, table
@@ -50,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint-every", type=int, default=10_000, metavar="K",
                    help="evaluations between checkpoints (default 10000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off when stderr is not a tty)")
+    p.add_argument("--metrics", metavar="FILE", help="append the map's measures as JSON lines at every checkpoint")
 
     p = add_command(group, "info", "summarise a map file", cmd_info)
     p.add_argument("file")
@@ -97,9 +98,12 @@ def cmd_new(args: argparse.Namespace) -> Result:
                            batch_size=args.batch or task.batch_size, initial=task.initial_batch)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     checkpoint = Checkpoint(out, args.checkpoint_every, lambda d: run_metadata(task, d, args.evals))
+    callbacks: list[Any] = [checkpoint]
+    if args.metrics:
+        callbacks.insert(0, MetricsLog(args.checkpoint_every, task.qd_offset, args.metrics))
     with make_evaluator(task, workers=workers, dask=args.dask) as evaluator:
         try:
-            driver.run(args.evals, evaluator, callbacks=[checkpoint],
+            driver.run(args.evals, evaluator, callbacks=callbacks,
                        progress=False if args.no_progress else None, desc=args.task)
         except KeyboardInterrupt:
             if driver.consistent:

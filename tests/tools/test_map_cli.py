@@ -53,6 +53,20 @@ def test_new_then_info_report_the_required_keys(fake_sim, capsys, tmp_path):
     assert "coverage" in text and "qd_score" in text
 
 
+def test_the_real_arm_builds_a_map_and_logs_its_measures(capsys, tmp_path):
+    path, log = tmp_path / "arm.npz", tmp_path / "arm.jsonl"
+    code, doc, err = _run(capsys, "map", "new", "--task", "arm", "--evals", "4000", "--out", str(path),
+                          "--workers", "1", "--checkpoint-every", "1000", "--metrics", str(log), "--json")
+    assert code == 0, err
+    assert doc["evaluations"] == 4000 and doc["filled"] > 500 and doc["cells"] == 100 * 100
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["evaluations"] for r in rows] == [1200, 2000, 3200, 4000]
+    assert all(b["filled"] >= a["filled"] for a, b in zip(rows, rows[1:], strict=False))
+    m = mapfile.load(path)
+    assert np.hypot(*m.descriptors.T).max() <= 0.62 + 1e-9  # 8 links of 7.75 cm
+    assert m.metadata["robot"] == "arm" and m.metadata["complete"]
+
+
 def test_an_existing_map_is_not_overwritten_and_resume_extends_it(fake_sim, capsys, tmp_path):
     path = tmp_path / "arm.npz"
     _new(capsys, path, "arm", 1200)
@@ -109,13 +123,16 @@ def test_compare_counts_shared_cells_and_refuses_other_grids(fake_sim, capsys, t
 
 
 @pytest.mark.slow
-def test_real_arm_map_end_to_end(tmp_path):
-    path = tmp_path / "arm.npz"
-    cmd = [sys.executable, "-m", "tools.cli", "map", "new", "--task", "arm", "--evals", "4000", "--out", str(path),
-           "--workers", "2", "--json"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    assert proc.returncode == 0, proc.stderr
-    doc = json.loads(proc.stdout)
-    assert doc["evaluations"] == 4000 and doc["filled"] > 500
-    reach = np.hypot(*mapfile.load(path).descriptors.T)
-    assert reach.max() <= 0.62 + 1e-9
+def test_real_hexapod_map_on_two_processes_matches_the_in_process_run(tmp_path):
+    runs = {}
+    for workers in ("1", "2"):
+        path = tmp_path / f"duty{workers}.npz"
+        cmd = [sys.executable, "-m", "tools.cli", "map", "new", "--task", "hexapod-duty", "--evals", "300",
+               "--batch", "50", "--out", str(path), "--workers", workers, "--json"]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        assert proc.returncode == 0, proc.stderr
+        runs[workers] = mapfile.load(path)
+    a, b = runs["1"], runs["2"]
+    assert a.evaluations == 300 and len(a) > 20
+    assert np.array_equal(a.cells, b.cells) and np.array_equal(a.performance, b.performance)
+    assert a.metadata["model_hash"] == b.metadata["model_hash"] and a.metadata["controller"] == "36"
