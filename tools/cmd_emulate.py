@@ -15,7 +15,7 @@ import signal
 import sys
 from pathlib import Path
 
-from hal.description import RobotDescription, load_description, shipped
+from hal.description import SHIPPED_DIR, RobotDescription, load_description, shipped
 from hal.dynamixel.emulator import Faults, PtyServer, ServoChain
 from hal.dynamixel.plant import KinematicPlant
 from hal.dynamixel.tables import RegisterError
@@ -40,9 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def robot_description(name: str) -> RobotDescription:
-    """A shipped description by name, or a description file."""
+    """A description file (``*.toml`` or any existing file), else a shipped description by name."""
     path = Path(name)
-    if path.suffix == ".toml" or path.exists():
+    if path.suffix == ".toml" or (path.is_file() and not (SHIPPED_DIR / f"{name}.toml").exists()):
         return load_description(path)
     return shipped(name)
 

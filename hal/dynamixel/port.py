@@ -28,6 +28,8 @@ from hal.dynamixel.tables import Model, Register, RegisterError, find_model, mod
 from hal.dynamixel.transport import SerialTransport, Transport
 from hal.errors import CommunicationError, CorruptPacket, MissingServo, ServoError
 
+SCAN_MARGIN = 0.004  # s: id-by-id scans wait less than transactions with servos known to be there
+
 #: The fix for each complaint a status packet can carry (both protocols' names).
 ERROR_HINTS = {
     "access": "the register is read-only, or is in EEPROM and torque is on: turn torque off first "
@@ -74,13 +76,13 @@ class SlotReply(NamedTuple):
 class DynamixelPort:
     """One serial line (or in-memory link) speaking one protocol."""
 
-    def __init__(self, transport: Transport, protocol: float = 2.0, retries: int = 3, margin: float = 0.008,
+    def __init__(self, transport: Transport, protocol: float = 2.0, retries: int = 3, margin: float = 0.015,
                  return_delay: float = 0.0005):
         self.transport = transport
         self.codec: Codec = codec_for(protocol)
         self.protocol = self.codec.protocol
         self.retries = retries
-        self.margin = margin
+        self.margin = margin  # s on top of the wire time: scheduling of the other end, adapter buffering
         self.return_delay = return_delay  # assumed per reply (the factory default is 500 us)
         self._decoder = self.codec.decoder(status=True)
         self._models: dict[int, Model] = {}
@@ -204,7 +206,7 @@ class DynamixelPort:
             found = []
             for servo_id in ids if ids is not None else range(self.codec.max_id + 1):
                 got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), 14,
-                                       timeout=self.timeout(14, 14, 1) / 2)
+                                       timeout=self.timeout(14, 14, 1) - self.margin + SCAN_MARGIN)
                 if servo_id in got:
                     found.append(self._ping_reply(got[servo_id]))
         found = [self.identify(p) for p in found]
