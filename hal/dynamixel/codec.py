@@ -381,11 +381,13 @@ class Protocol2(Codec):
         packet.append(BROADCAST_ID)
         packet += (size + 1).to_bytes(2, "little")
         packet.append(Instruction.STATUS)
-        crc = crc16(packet)
+        crc, start = 0, 0
         for servo_id, error, data in slots:
-            chunk = bytes((error, servo_id)) + data
-            crc = crc16(chunk, crc)
-            packet += chunk
+            packet.append(error)
+            packet.append(servo_id)
+            packet += data
+            crc = crc16(memoryview(packet)[start:], crc)  # running CRC, previous slot's CRC included
+            start = len(packet) + 2
             packet += crc.to_bytes(2, "little")
             crc = crc16(packet[-2:], crc)
         return bytes(packet)

@@ -479,9 +479,16 @@ class ServoChain:
             replies: list[Reply] = []
             for packet in packets:
                 self.received += 1
-                listening = [s for s in self.servos
-                             if s.index not in self.removed and now >= s.booting_until
-                             and (baud is None or s.baud is None or same_baud(s.baud, baud))]
+                hears: dict[int | None, bool] = {}  # by servo baud: few distinct values
+                listening = []
+                for s in self.servos:
+                    if s.index in self.removed or now < s.booting_until:
+                        continue
+                    rate = s.baud
+                    if rate not in hears:
+                        hears[rate] = baud is None or rate is None or same_baud(rate, baud)
+                    if hears[rate]:
+                        listening.append(s)
                 replies += self._handle(packet, listening, now)
             return replies
 
