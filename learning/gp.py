@@ -20,17 +20,34 @@ iteration over 15,625 cells take about a millisecond.
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 from scipy.optimize import minimize
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
+from threadpoolctl import ThreadpoolController
 
 _LOG_2PI = float(np.log(2.0 * np.pi))
+_BLAS = ThreadpoolController()
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _serial_blas(func: _F) -> _F:
+    """Run ``func`` with one BLAS thread: the GP's matrices are small (t <= a few dozen rows), and a
+    multithreaded BLAS on shared cores made a 15 x 15 triangular solve 30 times slower (2.9 ms vs 0.1 ms)."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with _BLAS.limit(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 # --- kernels --------------------------------------------------------------------------------------
@@ -258,6 +275,7 @@ class GaussianProcess:
         """The valid observations, ``(t, n_outputs)``."""
         return np.array(self._y).reshape(len(self._y), self.n_outputs)
 
+    @_serial_blas
     def add(self, x: np.ndarray, y: float | np.ndarray | None) -> None:
         """Add one observation; ``None`` or a non-finite value puts ``x`` in the blacklist instead."""
         x = np.asarray(x, dtype=float).ravel()
@@ -303,6 +321,7 @@ class GaussianProcess:
         it = iter(self._y)
         return [next(it) if v else None for v in self._valid]
 
+    @_serial_blas
     def _refactor(self, x: np.ndarray, ys: Sequence[np.ndarray | None]) -> None:
         """Batch Cholesky of the whole data set (used after a hyperparameter change)."""
         self._x = [row for row in x]
@@ -415,6 +434,7 @@ class CandidatePosterior:
             v.append((self._cross_of(factor.members[i]) - chol[i, :i] @ v.rows[:i]) / chol[i, i])
         return v.rows[start:]
 
+    @_serial_blas
     def _sync(self) -> None:
         gp = self.gp
         if self._version != gp.version:
@@ -450,6 +470,7 @@ class CandidatePosterior:
 # --- hyperparameters ------------------------------------------------------------------------------
 
 
+@_serial_blas
 def learn_hyperparameters(gp: GaussianProcess, learn_length_scale: bool = True, learn_affine_prior: bool = True,
                           restarts: int = 5, seed: int = 0,
                           length_scale_bounds: tuple[float, float] = (1e-2, 10.0)) -> float:

@@ -9,6 +9,9 @@ Assembled from parts that each do one job and can be swapped:
 - a **stopping rule** (``AlphaRule``: best measured >= alpha * max predicted; ``TrialCap``; ``Threshold``;
   ``AnyOf`` of several).
 
+``refit`` (e.g. ``learned_prior()``) re-learns hyperparameters after each trial, such as an affine correction
+of a prior seen through an unknown transform (spec 7.3).
+
 ``MBOA`` has an ask/tell interface: ``ask()`` returns the cell to try next, ``tell(cell, outcome)`` adds the
 measurement (``None`` or NaN when the trial gave none: the cell is blacklisted), ``stop_reason()`` says whether
 to stop. It never changes the map: only the posterior over its cells moves.
@@ -22,7 +25,15 @@ from typing import Protocol
 
 import numpy as np
 
-from learning.gp import KERNELS, GaussianProcess, MapMean, MeanFunction, ZeroMean
+from learning.gp import (
+    KERNELS,
+    AffineMean,
+    GaussianProcess,
+    MapMean,
+    MeanFunction,
+    ZeroMean,
+    learn_hyperparameters,
+)
 
 # --- aggregators ----------------------------------------------------------------------------------
 
@@ -149,6 +160,18 @@ class AnyOf:
         return None
 
 
+def learned_prior(length_scale: bool = False, restarts: int = 2, seed: int = 0) -> Callable[[GaussianProcess], float]:
+    """A ``refit`` that learns ``m'(x) = A m(x) + b`` (and the length scale if asked) after each trial."""
+
+    def refit(gp: GaussianProcess) -> float:
+        if not isinstance(gp.mean, AffineMean):
+            gp.set_hyperparameters(mean=AffineMean(gp.mean))
+        return learn_hyperparameters(gp, learn_length_scale=length_scale, restarts=restarts,
+                                     seed=seed + gp.n_observations)
+
+    return refit
+
+
 # --- configuration --------------------------------------------------------------------------------
 
 
@@ -219,8 +242,10 @@ class MBOA:
         aggregator: Aggregator | Callable[[np.ndarray], np.ndarray] = first_output,
         seed: int | None = None,
         retry_blacklisted: bool = False,
+        refit: Callable[[GaussianProcess], object] | None = None,
     ):
         self.retry_blacklisted = retry_blacklisted
+        self.refit = refit
         self.descriptors = np.atleast_2d(np.asarray(descriptors, dtype=float))
         self.gp = GaussianProcess(KERNELS[kernel_name](length_scale=length_scale), noise=noise, mean=prior)
         self.posterior = self.gp.posterior(self.descriptors)
@@ -299,6 +324,8 @@ class MBOA:
         if values is not None and not np.all(np.isfinite(values)):
             values = None
         self.gp.add(self.descriptors[cell], values)
+        if self.refit is not None and values is not None:
+            self.refit(self.gp)  # e.g. learn an affine correction of a misleading prior (spec 7.3)
         measured = None if values is None else float(np.asarray(self.aggregator(values[None]))[0])
         step = Step(cell, predicted, std, acq, measured, values)
         self.history.append(step)
@@ -311,6 +338,15 @@ class MBOA:
     def stop_reason(self) -> str | None:
         """Why the search should stop now, or ``None``."""
         return self.stopping(self.state())
+
+    def retarget(self, aggregator: Aggregator | Callable[[np.ndarray], np.ndarray],
+                 stopping: StoppingRule | None = None) -> None:
+        """Start a new task on the same robot (spec 7.1): the GP keeps every observation, which describes the
+        robot's state rather than the old task's score; the trial log and the best restart."""
+        self.aggregator = aggregator
+        self.stopping = stopping or self.stopping
+        self.history = []
+        self._pending = None
 
     def run(self, evaluate: Callable[[int], float | np.ndarray | None],
             on_step: Callable[[Step], None] | None = None) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,6 +22,7 @@ from learning.mboa import (
     SearchState,
     Threshold,
     TrialCap,
+    learned_prior,
 )
 
 
@@ -163,3 +165,52 @@ def test_thesis_defaults(config) -> None:
     assert config.kernel == "matern52" and config.max_trials == 20
     if config is HEXAPOD:
         assert (config.length_scale, config.noise, config.kappa, config.alpha) == (0.4, 0.001, 0.05, 0.9)
+
+
+def _arm_world() -> tuple[np.ndarray, np.ndarray]:
+    """The shipped arm map's intact end-effector positions, and where the arm with joint 4 offset by 45
+    degrees really puts them."""
+    import sim
+    from learning.mapfile import load
+
+    arm_map = load(Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz")
+    return arm_map.descriptors, sim.ArmKinematics("offset4").evaluate(arm_map.params).endpoints
+
+
+def test_state_model_transfers_from_target_to_target() -> None:
+    intact, damaged = _arm_world()
+    stop = AnyOf((Threshold(-0.03), TrialCap(20)))
+    first, second = (0.3, 0.3), (0.25, 0.35)
+    mboa = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03,
+                aggregator=DistanceToTarget(first), stopping=stop)
+    mboa.run(lambda c: damaged[c])
+    seen = mboa.gp.n_observations
+    mboa.retarget(DistanceToTarget(second))
+    mboa.run(lambda c: damaged[c])
+    assert mboa.gp.n_observations == seen + len(mboa.history)
+    fresh = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03,
+                 aggregator=DistanceToTarget(second), stopping=stop)
+    fresh.run(lambda c: damaged[c])
+    assert mboa.best_score >= -0.03 and len(mboa.history) < len(fresh.history)
+
+
+def test_learned_affine_prior_corrects_an_unknown_camera_frame() -> None:
+    intact, damaged = _arm_world()
+    angle = np.radians(25)
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+    def camera(p: np.ndarray) -> np.ndarray:  # what a camera at an unknown pose sees
+        return 1.3 * p @ rot.T + np.array([0.1, -0.05])
+
+    counts = {}
+    for name, refit in [("plain", None), ("learned", learned_prior())]:
+        total = 0
+        for target in [(-0.2, 0.4), (0.0, 0.5), (-0.4, 0.2)]:
+            mboa = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03, refit=refit,
+                        aggregator=DistanceToTarget(tuple(camera(np.array(target)))),
+                        stopping=AnyOf((Threshold(-0.05), TrialCap(20))))
+            mboa.run(lambda c: camera(damaged[c]))
+            assert mboa.best_score >= -0.05
+            total += len(mboa.history)
+        counts[name] = total
+    assert counts["learned"] < counts["plain"]
