@@ -8,6 +8,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hal import CorruptPacket, MissingServo, PortNotFound, Robot, shipped
 from hal.dynamixel import (
@@ -260,3 +262,13 @@ def test_open_errors_are_named():
     assert "dialout" in _port_error("/dev/ttyUSB0", serial.SerialException(errno.EACCES, "x")).hint
     busy = _port_error("/dev/ttyUSB0", serial.SerialException("Could not exclusively lock port /dev/ttyUSB0"))
     assert isinstance(busy, PortError) and "in use" in str(busy)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-0.78, 0.78), min_size=18, max_size=18))
+def test_goals_land_within_half_a_tick(goals):
+    chain, bus = chain_and_bus()
+    bus.write_positions(np.array(goals))
+    reg = bus.models[0].register("goal_position")
+    landed = [reg.to_si(s.get("goal_position")) for s in chain.servos]
+    np.testing.assert_allclose(landed, goals, atol=reg.scale / 2 + 1e-12)
