@@ -61,9 +61,9 @@ def subset(rep: Repertoire, count: int, rng: np.random.Generator) -> Repertoire:
     return rep.subset(np.sort(rng.choice(len(rep), count, replace=False)))
 
 
-def hexapod_section(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any]], list[str]]:
-    full = Repertoire.of(load(HEXAPOD_MAP))
-    meta = load(HEXAPOD_MAP).metadata
+def hexapod_section(args: argparse.Namespace, out: Path, hexapod_map: Any) -> tuple[list[dict[str, Any]], list[str]]:
+    full = Repertoire.of(hexapod_map)
+    meta = hexapod_map.metadata
     task = Walk(duration=float(meta.get("duration") or 5.0))
     seconds = task.duration + SETTLE
     rows: list[dict[str, Any]] = []
@@ -241,9 +241,8 @@ def arm_table(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def write_report(args: argparse.Namespace, hexa: list[dict[str, Any]], arm: list[dict[str, Any]],
-                 figures: list[str], out: Path, elapsed: float) -> Path:
-    meta = load(HEXAPOD_MAP).metadata
-    full = load(HEXAPOD_MAP)
+                 figures: list[str], out: Path, elapsed: float, full: Any) -> Path:
+    meta = full.metadata
     damaged = [r for r in hexa if r["condition"] in ("C2", "C3", "C4", "C5")]
     med_trials = spread([r["trials"] for r in damaged])[0]
     med_ratio = spread([r["ite_ratio"] for r in damaged])[0]
@@ -302,8 +301,8 @@ def write_report(args: argparse.Namespace, hexa: list[dict[str, Any]], arm: list
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--replicates", type=int, default=4, help="hexapod scenarios per condition")
-    parser.add_argument("--elites", type=int, default=250, help="elites per hexapod scenario (0: all)")
+    parser.add_argument("--replicates", type=int, default=5, help="hexapod scenarios per condition")
+    parser.add_argument("--elites", type=int, default=200, help="elites per hexapod scenario (0: all)")
     parser.add_argument("--hal", type=int, default=1, help="hexapod scenarios per condition also run on the HAL")
     parser.add_argument("--arm-runs", type=int, default=10, help="targets per arm condition")
     parser.add_argument("--arm-hal", type=int, default=2, help="arm targets per condition also run on the HAL")
@@ -319,9 +318,10 @@ def main() -> None:
     start = time.perf_counter()
     args.bench_line = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_mboa.py")], capture_output=True,
                                      text=True, check=True).stdout.strip()
+    hexapod_map = load(HEXAPOD_MAP)  # once: a map still being built is replaced on disk as it grows
     arm, arm_figs = arm_section(args, out)
-    hexa, hexa_figs = hexapod_section(args, out)
-    path = write_report(args, hexa, arm, hexa_figs + arm_figs, out, time.perf_counter() - start)
+    hexa, hexa_figs = hexapod_section(args, out, hexapod_map)
+    path = write_report(args, hexa, arm, hexa_figs + arm_figs, out, time.perf_counter() - start, hexapod_map)
     print(f"wrote {path}")
 
 
