@@ -43,7 +43,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     """Robot, damage, reality gap and M-BOA options shared by ``recover`` and ``demo``."""
     p.add_argument("--robot", choices=tuple(DEFAULTS), default="hexapod")
     p.add_argument("--damage", default=None,
-                   help="C1..C6 (hexapod, legs from --leg or C4:2), or an arm condition: stuck3, offset2+stuck5")
+                   help="simulated damage: C1..C6 (hexapod, legs from --leg or C4:2), or an arm condition "
+                        "(stuck3, offset2+stuck5); ignored on hardware")
     p.add_argument("--leg", type=int, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
     p.add_argument("--target", type=float, nargs=2, default=DEFAULT_TARGET, metavar=("X", "Y"),
                    help=f"arm target (m); default {DEFAULT_TARGET}")
@@ -145,10 +146,12 @@ def run(args: argparse.Namespace) -> Result:
     show = None if args.json else trial_printer()
     results = repeated_recoveries(robot_factory(args, args.backend), repertoire, task, args.runs, seed=args.seed,
                                   config=config, settle=args.settle, on_trial=show)
+    simulated = args.backend != "hardware"  # a real robot's damage and reality are what they are
+    gap = None if args.no_reality_gap else (args.reality_gap if args.reality_gap is not None else "seed")
     doc: dict[str, Any] = {
-        "map": str(args.map), "robot": args.robot, "damage": args.damage or "C1", "legs": args.leg,
-        "backend": args.backend, "seed": args.seed, "elites": len(repertoire),
-        "reality_gap": None if args.no_reality_gap else (args.reality_gap if args.reality_gap is not None else "seed"),
+        "map": str(args.map), "robot": args.robot, "damage": (args.damage or "C1") if simulated else None,
+        "legs": args.leg if simulated else [], "backend": args.backend, "seed": args.seed,
+        "elites": len(repertoire), "reality_gap": gap if simulated else None,
         "config": vars(config), "runs": [r.summary() for r in results],
     }
     if args.robot == "arm":
