@@ -10,6 +10,7 @@ the end effector.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Iterable
 from typing import NamedTuple
@@ -19,7 +20,7 @@ import numpy as np
 
 from controllers.arm import arm_angles
 from hal.layouts import ARM_JOINT_COUNT, ARM_JOINTS
-from sim.damage import Damage, DamageLike, as_conditions
+from sim.damage import Damage, DamageLike, as_conditions, describe
 from sim.markers import ARM_MARKER_ID, add_marker_material
 
 ARM_LENGTH = 0.62
@@ -92,6 +93,12 @@ class ArmKinematics:
 
     def __init__(self, damage: DamageLike = None):
         self.damage: tuple[Damage, ...] = as_conditions(damage, "arm")
+
+    @property
+    def model_hash(self) -> str:
+        """Short hash of the kinematic model and its damage (for map metadata)."""
+        text = f"arm-kinematics|{ARM_JOINT_COUNT}x{LINK_LENGTH!r}|{describe(self.damage)}"
+        return hashlib.sha256(text.encode()).hexdigest()[:12]
 
     def joint_angles(self, params: np.ndarray) -> np.ndarray:
         """Physical joint angles (N, 8) reached for controller parameters (N, 8) in [0, 1]."""

@@ -107,19 +107,24 @@ class C4(LegDamage):
 
 @dataclass(frozen=True)
 class C5(Damage):
-    """Two legs missing: ``legs`` are removed as in C4."""
+    """Two legs missing: legs ``first`` and ``second`` are removed as in C4 (``C5(1, 4)``)."""
 
-    legs: tuple[int, int] = (0, 1)
+    first: int = 0
+    second: int = 1
 
     def __post_init__(self) -> None:
-        if len(set(self.legs)) != 2:
-            raise ValueError(f"C5 removes two different legs, got {self.legs}")
-        for leg in self.legs:
-            _check_leg(leg)
+        _check_leg(self.first)
+        _check_leg(self.second)
+        if self.first == self.second:
+            raise ValueError(f"C5 removes two different legs, got {self.first} twice")
+
+    @property
+    def legs(self) -> tuple[int, int]:
+        return self.first, self.second
 
     @property
     def name(self) -> str:
-        return f"C5:{self.legs[0]},{self.legs[1]}"
+        return f"C5:{self.first},{self.second}"
 
     @property
     def missing_legs(self) -> tuple[int, ...]:
@@ -249,7 +254,7 @@ def parse(text: str, legs: Iterable[int] = ()) -> tuple[Damage, ...]:
         elif head_u == "C5":
             if len(part_legs) != 2:
                 raise ValueError(f"C5 needs two legs (e.g. --leg 1 --leg 4 or C5:1,4), got {part_legs}")
-            out.append(C5((part_legs[0], part_legs[1])))
+            out.append(C5(part_legs[0], part_legs[1]))
         elif head.lower().startswith("stuck") and head[5:].isdigit():
             out.append(Stuck(int(head[5:])))
         elif head.lower().startswith("offset") and head[6:].isdigit():

@@ -36,6 +36,7 @@ def test_evaluate_is_vectorised_and_applies_damage():
     np.testing.assert_allclose(damaged.angles[:, 5], angles[:, 5] + math.pi / 4)
     np.testing.assert_array_equal(damaged.angles[:, [0, 1, 3, 4, 6, 7]], angles[:, [0, 1, 3, 4, 6, 7]])
     assert np.all(np.linalg.norm(ends, axis=1) <= 0.62 + 1e-12)
+    assert sim.ArmKinematics().model_hash != sim.ArmKinematics("stuck2").model_hash
 
 
 def test_reality_gap_draws_are_seeded_and_within_their_documented_ranges():

@@ -32,7 +32,7 @@ def test_c3_removes_the_servo_torque_of_one_leg_only():
 
 def test_c4_and_c5_remove_legs_and_their_servos():
     one = sim.build("hexapod", C4(0))
-    two = sim.build("hexapod", C5((2, 5)))
+    two = sim.build("hexapod", C5(2, 5))
     assert one.model.nu == 15 and two.model.nu == 12
     assert one.missing_legs == (0,) and two.missing_legs == (2, 5)
     assert mujoco.mj_name2id(one.model, mujoco.mjtObj.mjOBJ_BODY, "leg0_coxa") == -1
@@ -51,7 +51,7 @@ def test_c6_replaces_the_tip_with_a_shorter_fatter_slippery_cap():
 
 def test_damage_composes_and_parses_from_cli_strings():
     assert parse("C4", legs=[2]) == (C4(2),)
-    assert parse("C5", legs=[1, 4]) == (C5((1, 4)),)
+    assert parse("C5", legs=[1, 4]) == (C5(1, 4),)
     assert parse("C3:1+C4:2") == (C3(1), C4(2))
     assert parse("stuck2+offset5") == (Stuck(2), Offset(5))
     assert parse("C1") == (C1(),)

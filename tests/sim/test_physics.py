@@ -27,7 +27,7 @@ def test_tripod_walks_forward_clearly_and_stays_upright(tripod_episode):
 def test_missing_legs_degrade_the_tripod(tripod_episode):
     intact = tripod_episode.forward[0]
     one = sim.BatchSimulator(damage=C4(2), nthread=2).evaluate(TRIPOD_PARAMS[None])
-    two = sim.BatchSimulator(damage=C5((1, 4)), nthread=2).evaluate(TRIPOD_PARAMS[None])
+    two = sim.BatchSimulator(damage=C5(1, 4), nthread=2).evaluate(TRIPOD_PARAMS[None])
     assert one.forward[0] < 0.7 * intact
     assert two.forward[0] < 0.7 * intact
     assert one.duty_factor[0, 2] == 0 and two.duty_factor[0, 1] == 0 and two.duty_factor[0, 4] == 0
