@@ -25,7 +25,6 @@ import numpy as np
 
 from hal.robot import Robot
 from learning.mboa import DEFAULTS, MBOA, MBOAConfig, Step
-from learning.transferability import outcome_from_poses
 
 # --- maps and tasks -------------------------------------------------------------------------------
 
@@ -81,7 +80,8 @@ class Task(ABC):
 
 
 class Walk(Task):
-    """Hexapod: forward displacement (m, along the start heading) after a 5-s episode of the 36-parameter gait."""
+    """Hexapod: forward displacement (m, along the start heading) after a 5-s episode of the 36-parameter gait,
+    as the map measured it (``sim.BatchSimulator``'s ``forward``)."""
 
     name = "hexapod"
 
@@ -95,8 +95,9 @@ class Walk(Task):
         return Hexapod36(params)
 
     def score(self, trajectory: Any) -> float:
-        outcome = outcome_from_poses(np.asarray(trajectory.poses, dtype=float), self.duration)
-        return outcome.forward if outcome.valid else math.nan
+        """x of the final pose: the odometry is reset when the trial starts, so x is along the start heading."""
+        poses = np.asarray(trajectory.poses, dtype=float)
+        return float(poses[-1, 0]) if len(poses) and np.isfinite(poses[-1, 0]) else math.nan
 
     def prior(self, repertoire: Repertoire) -> np.ndarray:
         return repertoire.performance
