@@ -72,6 +72,8 @@ class EmulatedServo:
         effort = model.effort_register
         self._sensed = (model.register("present_position"), model.register("present_velocity"), effort,
                         model.stall_current if effort.unit == "A" else 1.0)
+        self._moving = model.register("moving").address
+        self.watchdog_address = model.register("bus_watchdog").address if model.has("bus_watchdog") else None
         self.memory = bytearray(model.table_size)
         self.factory(keep_id=False, keep_baud=False)
         self.set("id", servo_id)
@@ -99,7 +101,9 @@ class EmulatedServo:
         return reg.decode(self.memory[reg.address:reg.address + reg.size])
 
     def set(self, name: str, value: int) -> None:
-        reg = self._reg(name)
+        self._put(self._reg(name), value)
+
+    def _put(self, reg: Register, value: int) -> None:
         if reg.encoding == "sign10":
             value = abs(value) | (0x400 if value < 0 else 0)
         self.memory[reg.address:reg.address + reg.size] = int(value).to_bytes(
@@ -159,10 +163,10 @@ class EmulatedServo:
     def sense(self, state: PlantState) -> bool:
         """Present position, velocity and load registers from the plant; True when an overload latched."""
         position, velocity, effort, per_load = self._sensed
-        self.set(position.name, _clamp(position, state.position))
-        self.set(velocity.name, _clamp(velocity, state.velocity))
-        self.set(effort.name, _clamp(effort, state.load * per_load))
-        self.set("moving", int(abs(state.velocity) > 1e-3))
+        self._put(position, _clamp(position, state.position))
+        self._put(velocity, _clamp(velocity, state.velocity))
+        self._put(effort, _clamp(effort, state.load * per_load))
+        self.memory[self._moving] = abs(state.velocity) > 1e-3
         return abs(state.load) >= 1.0 and self.latch("overload")
 
     def heat(self, state: PlantState, dt: float) -> bool:
@@ -457,10 +461,10 @@ class ServoChain:
 
     def _watchdogs(self, now: float) -> None:
         for s in self.servos:
-            if not s.has("bus_watchdog") or s.watchdog_tripped:
+            if s.watchdog_address is None or s.watchdog_tripped:
                 continue
-            window = s.get("bus_watchdog") * 0.02
-            if window > 0 and s.torque and now - s.last_heard > window:
+            units = s.memory[s.watchdog_address]  # 1..127 x 20 ms; 0 off (-1, tripped, reads 255)
+            if 0 < units < 128 and now - s.last_heard > units * 0.02 and s.torque:
                 self._fresh([s])
                 s.watchdog_tripped = True
                 s.set("bus_watchdog", -1)
