@@ -9,7 +9,9 @@ odometry noise, the robot starting each trial where the last one left it).
 
 Arm: per condition (the 14 of spec 1.3), ``--arm-runs`` targets drawn in the arm's reach; trials are scored on
 the damaged arm's kinematics (the arm map is built on them); ``--arm-hal`` of them also run through the HAL
-with a reality gap. Success is a measured end effector within 5 cm of the target.
+with a reality gap. Success is a measured end effector within 5 cm of the target. The state-based variant
+(spec 7.1) models the end-effector position (two outputs, prior: the map's intact positions) instead of the
+score.
 
 Run: ``.venv/bin/python bench/ite_report.py`` (about 10 minutes on two cores; ``--quick`` for a smoke run).
 """
@@ -29,9 +31,10 @@ import numpy as np
 
 import sim
 from learning.experiments import compare_on_table, format_spread, recover_on_robot, spread
+from learning.gp import MapMean
 from learning.ite import Reach, Repertoire, Walk
 from learning.mapfile import load
-from learning.mboa import ARM, HEXAPOD
+from learning.mboa import ARM, HEXAPOD, MBOA, UCB, DistanceToTarget
 from sim.damage import ARM_CONDITIONS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -118,7 +121,12 @@ def arm_section(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any
             seed = args.seed + 100 * ci + r
             table = -np.linalg.norm(endpoints - target, axis=1)
             cmp = compare_on_table(table, rep, task, seed=seed, episode_seconds=task.duration + SETTLE)
+            state = MBOA(rep.descriptors, MapMean(rep.descriptors, rep.descriptors), length_scale=ARM.length_scale,
+                         noise=ARM.noise, acquisition=UCB(ARM.kappa), stopping=ARM.stopping_rule(),
+                         aggregator=DistanceToTarget(tuple(target)), seed=seed)
+            state.run(lambda c, e=endpoints: e[c])
             row = {"condition": name, "target": target.tolist(), **cmp.row(),
+                   "state_trials": len(state.history), "state_success": state.best_score >= -0.05,
                    "success": cmp.ite.best >= -0.05, "oracle_success": cmp.oracle.best >= -0.05,
                    "random_success": cmp.random.best >= -0.05, "zero_prior_success": cmp.zero_prior.best >= -0.05}
             if r < args.arm_hal:
@@ -180,14 +188,16 @@ def plot_arm(rows: list[dict[str, Any]], out: Path) -> str:
     names = list(ARM_CONDITIONS)
     fig, ax = plt.subplots(figsize=(11, 4))
     width = 0.2
-    for k, (key, label) in enumerate([("success", "IT&E"), ("zero_prior_success", "BO, zero prior"),
-                                      ("random_success", "random elites"), ("oracle_success", "oracle")]):
+    width = 0.16
+    for k, (key, label) in enumerate([("success", "IT&E"), ("state_success", "state-based IT&E"),
+                                      ("zero_prior_success", "BO, zero prior"), ("random_success", "random elites"),
+                                      ("oracle_success", "oracle")]):
         rate = [np.mean([r[key] for r in rows if r["condition"] == n]) for n in names]
-        ax.bar(np.arange(len(names)) + (k - 1.5) * width, rate, width, label=label)
+        ax.bar(np.arange(len(names)) + (k - 2) * width, rate, width, label=label)
     ax.set_xticks(range(len(names)), names, rotation=35, ha="right", fontsize=8)
     ax.set_ylabel("success rate (within 5 cm)")
     ax.set_ylim(0, 1.05)
-    ax.legend(fontsize=8, ncol=4)
+    ax.legend(fontsize=8, ncol=5)
     ax.set_title("Arm: success within 5 cm, 14 damage conditions (baselines at IT&E's budget)")
     fig.tight_layout()
     path = out / "ite-arm.png"
@@ -222,8 +232,8 @@ def hexapod_table(rows: list[dict[str, Any]]) -> list[str]:
 def arm_table(rows: list[dict[str, Any]]) -> list[str]:
     lines = ["| condition | runs | oracle success | IT&E success (where the oracle succeeds) | IT&E trials | "
              "robot seconds | best distance (cm) | random success | zero-prior BO success | "
-             "HAL runs: success, trials |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "state-based IT&E: success, trials | HAL runs: success, trials |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     groups = [(n, [r for r in rows if r["condition"] == n]) for n in ARM_CONDITIONS]
     groups.append(("all", rows))
     for name, rs in groups:
@@ -236,7 +246,9 @@ def arm_table(rows: list[dict[str, Any]]) -> list[str]:
             f"({sum(r['success'] for r in feasible)}/{len(feasible)}) | "
             f"{format_spread([r['trials'] for r in rs])} | {format_spread([r['seconds'] for r in rs], 0)} | "
             f"{format_spread([-100 * r['ite_best'] for r in rs])} | {sum(r['random_success'] for r in rs)}/{len(rs)} | "
-            f"{sum(r['zero_prior_success'] for r in rs)}/{len(rs)} | {hal_text} |")
+            f"{sum(r['zero_prior_success'] for r in rs)}/{len(rs)} | "
+            f"{sum(r['state_success'] for r in rs)}/{len(rs)}, {format_spread([r['state_trials'] for r in rs])} | "
+            f"{hal_text} |")
     return lines
 
 
@@ -250,12 +262,12 @@ def write_report(args: argparse.Namespace, hexa: list[dict[str, Any]], arm: list
         "# Intelligent Trial and Error: the thesis table in simulation",
         "",
         "Regenerate with `.venv/bin/python bench/ite_report.py "
-        f"--replicates {args.replicates} --elites {args.elites} --arm-runs {args.arm_runs} --seed {args.seed}` "
+        f"--map {args.map_label} --replicates {args.replicates} --elites {args.elites} --arm-runs {args.arm_runs} --seed {args.seed}` "
         f"({elapsed / 60:.0f} min on two shared cores); the raw rows are in `docs/ite-report.json`.",
         "",
         "## Setup",
         "",
-        f"- Hexapod map: `sim/maps/hexapod-duty.npz` as shipped when this ran: {len(full)} elites, "
+        f"- Hexapod map: `{Path(args.map).name}` ({meta.get('written', 'undated')}): {len(full)} elites, "
         f"{meta.get('evaluations')} evaluations, best {full.performance.max():.2f} m in 5 s "
         "(the original maps: about 13,000 elites, 2.1-2.3 m, from 40 M evaluations).",
         f"- Each hexapod scenario draws its damaged leg(s), a reality gap (`sim.RealityGap`: friction, masses, "
@@ -306,11 +318,13 @@ def main() -> None:
     parser.add_argument("--hal", type=int, default=1, help="hexapod scenarios per condition also run on the HAL")
     parser.add_argument("--arm-runs", type=int, default=10, help="targets per arm condition")
     parser.add_argument("--arm-hal", type=int, default=2, help="arm targets per condition also run on the HAL")
+    parser.add_argument("--map", default=str(HEXAPOD_MAP), help="hexapod duty-factor map")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=str(ROOT / "docs"))
     parser.add_argument("--quick", action="store_true", help="smoke run: 1 replicate, 40 elites, 2 arm targets")
     args = parser.parse_args()
+    args.map_label = "sim/maps/hexapod-duty.npz" if Path(args.map) == HEXAPOD_MAP else Path(args.map).name
     if args.quick:
         args.replicates, args.elites, args.arm_runs, args.arm_hal = 1, 40, 2, 1
     out = Path(args.out)
@@ -318,7 +332,7 @@ def main() -> None:
     start = time.perf_counter()
     args.bench_line = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_mboa.py")], capture_output=True,
                                      text=True, check=True).stdout.strip()
-    hexapod_map = load(HEXAPOD_MAP)  # once: a map still being built is replaced on disk as it grows
+    hexapod_map = load(args.map)  # once: a map still being built is replaced on disk as it grows
     arm, arm_figs = arm_section(args, out)
     hexa, hexa_figs = hexapod_section(args, out, hexapod_map)
     path = write_report(args, hexa, arm, hexa_figs + arm_figs, out, time.perf_counter() - start, hexapod_map)
