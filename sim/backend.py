@@ -12,6 +12,7 @@ from hal.robot import Robot
 from hal.types import CameraIntrinsics, Frame, JointState, Pose2D
 from sim import arm, hexapod
 from sim.damage import DamageLike
+from sim.descriptors import planar_displacement
 from sim.model import build
 from sim.physics import FAST, PhysicsSettings
 from sim.reality_gap import RealityGap
@@ -76,11 +77,9 @@ class SimOdometry(Odometry):
         self._origin = self.world.planar_pose()
 
     def pose(self) -> Pose2D:
-        x, y, yaw = self.world.planar_pose()
-        ox, oy, oyaw = self._origin
-        c, s = np.cos(oyaw), np.sin(oyaw)
-        dx, dy = x - ox, y - oy
-        rel = np.array([c * dx + s * dy, -s * dx + c * dy, np.angle(np.exp(1j * (yaw - oyaw)))])
+        pose = self.world.planar_pose()
+        xy = planar_displacement(self._origin, self._origin[2], pose[None])[0]
+        rel = np.array([xy[0], xy[1], np.angle(np.exp(1j * (pose[2] - self._origin[2])))])
         sig = np.array([self.position_sigma, self.position_sigma, self.yaw_sigma])
         if sig.any():
             rel = rel + self._rng.normal(0.0, 1.0, 3) * sig

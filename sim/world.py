@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from sim import hexapod
-from sim.descriptors import quat_relative, quat_to_rpy
+from sim.descriptors import planar_displacement, quat_relative, quat_to_rpy
 from sim.model import SimModel, reset_data
 
 _STEP_EPS = 1e-9
@@ -187,11 +187,9 @@ class SimWorld:
 
     def planar_pose(self) -> np.ndarray:
         """(x, y, yaw) of the body relative to its start, x along the start heading."""
-        rpy = self.attitude()
         yaw0 = quat_to_rpy(self._start_quat)[2]
-        d = self.data.qpos[:2] - self._start_pos[:2]
-        c, s = math.cos(yaw0), math.sin(yaw0)
-        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], rpy[2]])
+        xy = planar_displacement(self._start_pos, yaw0, self.data.qpos[None, :3])[0]
+        return np.array([xy[0], xy[1], self.attitude()[2]])
 
     def attitude(self) -> np.ndarray:
         """Roll, pitch, yaw of the body relative to its start attitude."""
