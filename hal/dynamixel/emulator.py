@@ -390,7 +390,8 @@ class ServoChain:
     @classmethod
     def from_description(cls, description: RobotDescription, protocol: float | None = None,
                          plant: Plant | None = None, return_delay: int | None = None,
-                         **kwargs: object) -> ServoChain:
+                         clock: Callable[[], float] = time.monotonic, faults: Faults | None = None,
+                         boot_time: float = 0.05) -> ServoChain:
         """The chain of a robot description: its models (with the protocol's firmware), ids and baud.
 
         Joints start at their calibrated zero; ``return_delay`` (register units of 2 us) overrides
@@ -404,7 +405,7 @@ class ServoChain:
         ]
         if plant is None:
             plant = KinematicPlant(len(servos), initial=[float(j.to_servo(0.0)) for j in description.joints])
-        return cls(servos, plant=plant, **kwargs)  # type: ignore[arg-type]
+        return cls(servos, plant=plant, clock=clock, faults=faults, boot_time=boot_time)
 
     # -- lookup and faults ----------------------------------------------------------------------
     def servo(self, servo_id: int) -> EmulatedServo:

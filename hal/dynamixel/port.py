@@ -90,9 +90,10 @@ class DynamixelPort:
         self._read_packets: dict[tuple[int, int, tuple[int, ...], str], bytes] = {}
 
     @classmethod
-    def open(cls, port: str, baud: int = 1_000_000, protocol: float = 2.0, **kwargs: float) -> DynamixelPort:
+    def open(cls, port: str, baud: int = 1_000_000, protocol: float = 2.0, retries: int = 3,
+             margin: float = 0.015) -> DynamixelPort:
         """Open a serial port (``PortNotFound`` / ``PortPermissionDenied`` name what is wrong)."""
-        return cls(SerialTransport(port, baud), protocol, **kwargs)  # type: ignore[arg-type]
+        return cls(SerialTransport(port, baud), protocol, retries=retries, margin=margin)
 
     @property
     def name(self) -> str:
