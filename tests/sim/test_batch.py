@@ -93,3 +93,19 @@ def test_hal_path_and_batched_path_agree(damage, gap, controller, params):
     np.testing.assert_array_equal(got.contacts, expected.contacts)
     np.testing.assert_array_equal(got.duty_factor, expected.duty_factor)
     np.testing.assert_array_equal(got.valid, expected.valid)
+
+
+def _evaluate_forward(simulator: sim.BatchSimulator, params: np.ndarray) -> np.ndarray:
+    return simulator.evaluate(params).forward
+
+
+@pytest.mark.slow
+def test_process_pool_workers_give_the_same_results(random_params):
+    import concurrent.futures
+    import multiprocessing
+
+    simulator = sim.BatchSimulator(nthread=1)
+    expected = simulator.evaluate(random_params[:8]).forward
+    with concurrent.futures.ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        parts = list(pool.map(_evaluate_forward, [simulator] * 2, [random_params[:4], random_params[4:8]]))
+    np.testing.assert_array_equal(np.concatenate(parts), expected)
