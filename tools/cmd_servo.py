@@ -134,10 +134,6 @@ def _ids(port: DynamixelPort, ids: list[int] | None) -> list[int]:
     return found
 
 
-def _model(port: DynamixelPort, servo_id: int, name: str | None) -> Model:
-    return port.model_of(servo_id, name)
-
-
 def _fmt_si(reg: Register, raw: int, model: Model) -> tuple[Any, str]:
     if reg.name == "baud_rate":
         return model.baud_of(raw), "bps"
@@ -187,14 +183,14 @@ def cmd_read(args: argparse.Namespace) -> Result:
     with open_port(args) as (port, notes):
         ids = _ids(port, args.ids)
         if args.list:
-            model = _model(port, ids[0], args.model)
+            model = port.model_of(ids[0], args.model)
             return _table_of(model)
         if not args.registers:
             raise ConfigurationError("adapt servo read", "REGISTER", None, "one or more register names or addresses",
                                      "e.g. `present_position present_temperature`, or --list for the table")
         values = []
         for servo_id in ids:
-            model = _model(port, servo_id, args.model)
+            model = port.model_of(servo_id, args.model)
             for key in args.registers:
                 reg = model.register(key)
                 raw = port.read_register(servo_id, reg.name, model)
@@ -240,7 +236,7 @@ def cmd_write(args: argparse.Namespace) -> Result:
         ids = _ids(port, args.ids)
         plan = []
         for servo_id in ids:  # check every value before writing any
-            model = _model(port, servo_id, args.model)
+            model = port.model_of(servo_id, args.model)
             reg = model.register(args.register)
             if not reg.writable:
                 raise RegisterError(f"{reg.name} is read-only", "choose a writable register (`adapt servo read --list`)")
@@ -260,7 +256,7 @@ def cmd_torque(args: argparse.Namespace) -> Result:
     with open_port(args) as (port, notes):
         ids = _ids(port, args.ids)
         for servo_id in ids:
-            port.write_register(servo_id, "torque_enable", int(on), _model(port, servo_id, args.model))
+            port.write_register(servo_id, "torque_enable", int(on), port.model_of(servo_id, args.model))
     return Result({"port": args.port, "ids": ids, "torque": on, "warnings": notes},
                   f"torque {args.state} on servo(s) {', '.join(map(str, ids))}")
 
@@ -271,7 +267,7 @@ def cmd_move(args: argparse.Namespace) -> Result:
     target = math.radians(args.position) if args.deg else args.position
     with open_port(args) as (port, notes):
         ids = _ids(port, args.ids)
-        models = {i: _model(port, i, args.model) for i in ids}
+        models = {i: port.model_of(i, args.model) for i in ids}
         goals = {}
         for servo_id, model in models.items():
             reg = model.register("goal_position")
@@ -320,7 +316,7 @@ def _single(args: argparse.Namespace, port: DynamixelPort) -> int:
 def cmd_set_id(args: argparse.Namespace) -> Result:
     with open_port(args) as (port, notes):
         servo_id = _single(args, port)
-        model = _model(port, servo_id, args.model)
+        model = port.model_of(servo_id, args.model)
         reg = model.register("id")
         reg.check(args.new_id)
         if args.new_id != servo_id:
@@ -341,7 +337,7 @@ def cmd_set_id(args: argparse.Namespace) -> Result:
 def cmd_set_baud(args: argparse.Namespace) -> Result:
     with open_port(args) as (port, notes):
         servo_id = _single(args, port)
-        model = _model(port, servo_id, args.model)
+        model = port.model_of(servo_id, args.model)
         code = model.baud_code(args.new_baud)
         port.write_register(servo_id, "torque_enable", 0, model)
         port.write_register(servo_id, "baud_rate", code, model)
@@ -362,7 +358,7 @@ def cmd_monitor(args: argparse.Namespace) -> Result:
         if not found:
             raise MissingServo(args.ids[0] if args.ids else 1, port.name,
                                "no servo answered: check power, --baud and --protocol (`adapt servo scan --all-bauds`)")
-        joints = [JointConfig(f"id{p.id}", p.id, _model(port, p.id, None).name) for p in found]
+        joints = [JointConfig(f"id{p.id}", p.id, port.model_of(p.id, None).name) for p in found]
         bus = DynamixelBus(port, joints, torque_off_on_close=False, source="adapt servo monitor")
         period, start = 1.0 / args.rate, time.monotonic()
         tty = sys.stdout.isatty() and not args.json
