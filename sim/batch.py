@@ -9,6 +9,7 @@ the split into chunks or the number of threads.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass, fields
 
@@ -127,8 +128,6 @@ class BatchSimulator:
     @property
     def model_hash(self) -> str:
         """Short hash of the compiled model, damage, reality gap and episode settings (for map metadata)."""
-        import hashlib
-
         extra = f"{self.sim.model_hash}|{self.controller}|{self.duration}|{self.period}"
         return hashlib.sha256(extra.encode()).hexdigest()[:12]
 
