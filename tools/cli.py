@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
@@ -55,7 +56,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     if result is None:
         result = Result({})
-    emit(result, getattr(args, "json", False))
+    try:
+        emit(result, getattr(args, "json", False))
+    except BrokenPipeError:  # `adapt ... | head`: the reader left; not an error of ours
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return result.exit_code
 
 
