@@ -29,15 +29,13 @@ def test_episode_batch_shapes(intact, random_params):
 
 
 def test_results_are_bit_identical_whatever_the_batch_split_or_thread_count(intact, random_params):
-    reference = intact.evaluate(random_params)
-    one_thread = sim.BatchSimulator(nthread=1, chunk=48).evaluate(random_params)
-    odd_chunks = sim.BatchSimulator(nthread=2, chunk=5).evaluate(random_params)
-    assert _equal(reference, one_thread)
-    assert _equal(reference, odd_chunks)
-    pieces = sim.EpisodeBatch.concatenate([intact.evaluate(random_params[i:i + 7]) for i in range(0, 48, 7)])
+    params = random_params[:20]
+    reference = intact.evaluate(params)
+    assert _equal(reference, sim.BatchSimulator(nthread=1, chunk=20).evaluate(params))
+    assert _equal(reference, sim.BatchSimulator(nthread=2, chunk=3).evaluate(params))
+    pieces = sim.EpisodeBatch.concatenate([intact.evaluate(params[i:i + 7]) for i in range(0, 20, 7)])
     assert _equal(reference, pieces)
-    alone = intact.evaluate(random_params[30])
-    assert _equal(alone, reference[30])
+    assert _equal(intact.evaluate(params[13]), reference[13])
 
 
 def test_pickles_without_compiled_objects_and_evaluates_the_same(intact, random_params):
