@@ -42,6 +42,31 @@ HEXAPOD_MAP = ROOT / "sim" / "maps" / "hexapod-duty.npz"
 ARM_MAP = ROOT / "sim" / "maps" / "arm.npz"
 HEXAPOD_CONDITIONS = ("C1", "C2", "C3", "C4", "C5", "C6")
 SETTLE = 1.0  # s at the neutral pose between trials, counted in the robot seconds
+NOTES = """## Discussion (of the run of 2026-12-15 on the 30,200-evaluation map)
+
+- **Hexapod, against the targets.** Median 3 trials over C2-C5 (target <= 8) and 89% of the oracle (target
+  >= 80%); every run stopped by the alpha rule, none by the cap. Per condition, C5 (two legs missing) is the
+  exception: 66% [56; 87] of the oracle in 4 [4; 7] trials, and random search at the same budget does better
+  there (83%): with two legs gone, the intact map's ranking carries little information about the damaged robot.
+- **Why fewer trials than the thesis (3 vs 8).** The map is young (2,500 elites, best 0.79 m, against about
+  13,000 elites and 2.2 m for the original maps) and each scenario uses 200 of its elites, so few cells promise
+  much more than the first trials measure: the alpha rule (best >= 0.9 x max predicted) trips early. The numbers
+  say M-BOA works as specified on this map, not that the thesis' figures are reproduced; rerun on the finished
+  shipped map with `--elites 0` (about 40 ms of two cores per elite and scenario for the oracle) for that.
+- **Through the HAL.** The end-to-end runs on `sim.make_robot` (odometry noise, each trial starting where the
+  previous one left the robot) agree with the batched-simulator table: 2.5 [1.1; 3.8] trials, 96% of the oracle.
+- **Trial-to-trial noise.** The damaged hexapod's contact dynamics are chaotic: a one-tick (0.088 degree) change
+  of the goals changed the 5-s displacement of a damaged tripod gait by about 40 cm
+  (`tests/learning/test_ite_emulated.py` compares the emulated robot with the simulated one at the servos'
+  resolution for that reason). A single trial is one sample of a wide distribution, which the 0.001 noise of
+  the thesis' GP does not model.
+- **Arm.** 41 of the 140 targets cannot be reached within 5 cm by any elite of the map on the damaged arm (the
+  oracle fails); IT&E succeeds in 78 of the 99 others (79%), median 18 trials, often at the cap. Random search
+  (6/140) and BO with a zero prior (14/140) at IT&E's budget show how much of the speed comes from the map. The
+  state-based variant (spec 7.1, modelling the end-effector position) does about as well (76/140). Through the
+  HAL with a reality gap the arm succeeds less often (11/28): with latency and backlash the simulated arm keeps
+  oscillating about 2 cm (up to 6 cm) around its posture, so what a trial measures differs from the kinematics.
+""".splitlines()
 THESIS = {  # physical hexapod, median [5th; 95th] (spec 4)
     "C1": "3 [2; 5] trials, 24 [16; 41] s", "C6": "3.5 [2; 10] trials",
     "damaged": "8 [3; 16] trials, 66 [24; 134] s over the five damage conditions",
@@ -252,9 +277,17 @@ def arm_table(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def write_report(args: argparse.Namespace, hexa: list[dict[str, Any]], arm: list[dict[str, Any]],
-                 figures: list[str], out: Path, elapsed: float, full: Any) -> Path:
+def map_info(args: argparse.Namespace, full: Any) -> dict[str, Any]:
+    """What the report says about the run and the hexapod map (kept in the JSON so it can be re-rendered)."""
     meta = full.metadata
+    return {"map": args.map_label, "map_written": meta.get("written", "undated"), "map_elites": len(full),
+            "map_evaluations": meta.get("evaluations"), "map_best": float(full.performance.max()),
+            "replicates": args.replicates, "elites": args.elites, "hal": args.hal, "arm_runs": args.arm_runs,
+            "arm_hal": args.arm_hal, "seed": args.seed, "bench_line": args.bench_line}
+
+
+def write_report(info: dict[str, Any], hexa: list[dict[str, Any]], arm: list[dict[str, Any]],
+                 figures: list[str], out: Path) -> Path:
     damaged = [r for r in hexa if r["condition"] in ("C2", "C3", "C4", "C5")]
     med_trials = spread([r["trials"] for r in damaged])[0]
     med_ratio = spread([r["ite_ratio"] for r in damaged])[0]
@@ -262,20 +295,21 @@ def write_report(args: argparse.Namespace, hexa: list[dict[str, Any]], arm: list
         "# Intelligent Trial and Error: the thesis table in simulation",
         "",
         "Regenerate with `.venv/bin/python bench/ite_report.py "
-        f"--map {args.map_label} --replicates {args.replicates} --elites {args.elites} --arm-runs {args.arm_runs} --seed {args.seed}` "
-        f"({elapsed / 60:.0f} min on two shared cores); the raw rows are in `docs/ite-report.json`.",
+        f"--map {info['map']} --replicates {info['replicates']} --elites {info['elites']} "
+        f"--arm-runs {info['arm_runs']} --seed {info['seed']}` ({info['elapsed'] / 60:.0f} min on two shared cores); "
+        "the raw rows are in `docs/ite-report.json` (`--render` rewrites this page from them).",
         "",
         "## Setup",
         "",
-        f"- Hexapod map: `{Path(args.map).name}` ({meta.get('written', 'undated')}): {len(full)} elites, "
-        f"{meta.get('evaluations')} evaluations, best {full.performance.max():.2f} m in 5 s "
+        f"- Hexapod map: `{info['map']}` (written {info['map_written']}): {info['map_elites']} elites, "
+        f"{info['map_evaluations']} evaluations, best {info['map_best']:.2f} m in 5 s "
         "(the original maps: about 13,000 elites, 2.1-2.3 m, from 40 M evaluations).",
         f"- Each hexapod scenario draws its damaged leg(s), a reality gap (`sim.RealityGap`: friction, masses, "
-        f"servo gains, backlash, latency) and a subset of {args.elites} elites of the map, so that the oracle "
+        f"servo gains, backlash, latency) and a subset of {info['elites']} elites of the map, so that the oracle "
         "(every elite measured on the damaged robot with the batched simulator) fits two cores. IT&E and the "
         "baselines run on that table; the baselines get IT&E's trial count as their budget (random search: "
         "elites drawn without replacement; BO with a zero prior: same kernel, noise and kappa, no alpha rule).",
-        f"- {args.hal} scenario(s) per condition also ran end to end on `sim.make_robot` (HAL episodes with "
+        f"- {info['hal']} scenario(s) per condition also ran end to end on `sim.make_robot` (HAL episodes with "
         "odometry noise, each trial starting where the previous one left the robot): the `HAL runs` column.",
         f"- M-BOA: the thesis values, hexapod rho {HEXAPOD.length_scale}, noise {HEXAPOD.noise}, "
         f"kappa {HEXAPOD.kappa}, alpha {HEXAPOD.alpha}, at most {HEXAPOD.max_trials} trials; arm rho "
@@ -300,14 +334,17 @@ def write_report(args: argparse.Namespace, hexa: list[dict[str, Any]], arm: list
         "",
         f"![arm]({figures[1]})",
         "",
+        *NOTES,
+        "",
         "## M-BOA iteration time",
         "",
-        f"`{args.bench_line}` (bench/bench_mboa.py: GP update + UCB over a 15,625-cell map; target <= 10 ms).",
+        f"`{info['bench_line']}` (bench/bench_mboa.py: GP update + UCB over a 15,625-cell map; target <= 10 ms).",
         "",
     ]
     path = out / "ite-report.md"
     path.write_text("\n".join(text) + "\n")
-    (out / "ite-report.json").write_text(json.dumps({"hexapod": hexa, "arm": arm}, indent=1, default=float) + "\n")
+    (out / "ite-report.json").write_text(json.dumps({"info": info, "hexapod": hexa, "arm": arm}, indent=1,
+                                                    default=float) + "\n")
     return path
 
 
@@ -323,11 +360,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=str(ROOT / "docs"))
     parser.add_argument("--quick", action="store_true", help="smoke run: 1 replicate, 40 elites, 2 arm targets")
+    parser.add_argument("--render", action="store_true", help="rewrite the page and plots from --out's JSON")
     args = parser.parse_args()
+    out = Path(args.out)
+    if args.render:
+        saved = json.loads((out / "ite-report.json").read_text())
+        figures = [plot_hexapod(saved["hexapod"], out), plot_arm(saved["arm"], out)]
+        print(f"wrote {write_report(saved['info'], saved['hexapod'], saved['arm'], figures, out)}")
+        return
     args.map_label = "sim/maps/hexapod-duty.npz" if Path(args.map) == HEXAPOD_MAP else Path(args.map).name
     if args.quick:
         args.replicates, args.elites, args.arm_runs, args.arm_hal = 1, 40, 2, 1
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     args.bench_line = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_mboa.py")], capture_output=True,
@@ -335,7 +378,9 @@ def main() -> None:
     hexapod_map = load(args.map)  # once: a map still being built is replaced on disk as it grows
     arm, arm_figs = arm_section(args, out)
     hexa, hexa_figs = hexapod_section(args, out, hexapod_map)
-    path = write_report(args, hexa, arm, hexa_figs + arm_figs, out, time.perf_counter() - start, hexapod_map)
+    info = map_info(args, hexapod_map)
+    info["elapsed"] = time.perf_counter() - start
+    path = write_report(info, hexa, arm, hexa_figs + arm_figs, out)
     print(f"wrote {path}")
 
 
