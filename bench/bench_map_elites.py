@@ -72,7 +72,9 @@ def bench_ribs(evals: int, task_name: str = "arm", batch: int = 400, seed: int =
     assert isinstance(grid, GridArchive)
     rows = []
 
-    # this package (the plain better-wins rule, as pyribs has no other)
+    # this package (the plain better-wins rule, as pyribs has no other); tqdm imported before the clock
+    import tqdm  # noqa: F401
+
     archive = GridArchive(grid.bins, grid.low, grid.high, task.param_dim)
     driver = MapElites(archive, IsoLineDD(), seed=seed, batch_size=batch, initial=batch)
     start = time.perf_counter()

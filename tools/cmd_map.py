@@ -20,6 +20,7 @@ import numpy as np
 
 from hal.errors import AdaptError, ConfigurationError
 from learning import mapfile
+from learning.archive import Archive, CVTArchive, GridArchive
 from learning.evaluation import make_evaluator
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
@@ -45,6 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     where.add_argument("--dask", metavar="ADDR", help="tcp://HOST:PORT of a Dask scheduler, or local:N")
     p.add_argument("--batch", type=int, default=None, metavar="B", help="offspring per batch (default 400)")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default 0)")
+    p.add_argument("--cvt", type=int, default=None, metavar="CELLS",
+                   help="a CVT archive of CELLS cells over the task's descriptor ranges instead of its grid")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
     p.add_argument("--checkpoint-every", type=int, default=10_000, metavar="K",
@@ -94,7 +97,8 @@ def cmd_new(args: argparse.Namespace) -> Result:
     elif out.exists() and not args.force:
         raise AdaptError(f"{out} exists", "pass --resume to continue its run, or --force to start over")
     else:
-        driver = MapElites(task.archive(), task.variation(), seed=0 if args.seed is None else args.seed,
+        seed = 0 if args.seed is None else args.seed
+        driver = MapElites(_archive(task, args.cvt, seed), task.variation(), seed=seed,
                            batch_size=args.batch or task.batch_size, initial=task.initial_batch)
     workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
     checkpoint = Checkpoint(out, args.checkpoint_every, lambda d: run_metadata(task, d, args.evals))
@@ -116,6 +120,17 @@ def cmd_new(args: argparse.Namespace) -> Result:
     doc["timing"] = {"total_s": driver.timing.total, "simulate_s": driver.timing.simulate,
                      "overhead_fraction": driver.timing.overhead_fraction(evaluator.workers)}
     return Result(doc, _summary_text(doc))
+
+
+def _archive(task: Task, cvt_cells: int | None, seed: int) -> Archive:
+    """The task's grid, or a CVT with as many cells over the same ranges and the same rule and extras."""
+    grid = task.archive()
+    if not cvt_cells:
+        return grid
+    if not isinstance(grid, GridArchive):
+        raise AdaptError(f"task {task.name} has no descriptor ranges to cover with a CVT")
+    return CVTArchive.build(cvt_cells, grid.low, grid.high, task.param_dim, seed=seed,
+                            extra_fields=grid.extra_fields, replacement=grid.replacement)
 
 
 def _resume(out: Path, task: Task, args: argparse.Namespace) -> MapElites:
