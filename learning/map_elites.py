@@ -27,9 +27,9 @@ from learning.variation import Variation, from_config
 
 @dataclass
 class Timing:
-    """Where a run's wall time went: ``evaluate`` (waiting for the evaluator), ``simulate`` (inside the
-    task, summed over workers), ``total`` (the whole loop). Overhead = total - evaluate + (evaluate -
-    simulate / workers): everything that is not simulation."""
+    """Where a run's wall time went: ``total`` (the whole loop), ``evaluate`` (waiting for the
+    evaluator), ``simulate`` (inside the task, summed over workers). The framework's overhead is
+    everything that is not simulation: total - simulate / workers."""
 
     total: float = 0.0
     evaluate: float = 0.0
