@@ -136,7 +136,7 @@ def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = 
         color = f"C{i % 10}"
         single = len(results) == 1
         ax.plot(t, measured, "o", color=color, alpha=0.6, markersize=4, label="measured" if single else None)
-        ax.plot(t, best, "-", color=color, label="best so far" if single else f"run {i}")
+        ax.plot(t, best, "-", color=color, drawstyle="steps-post", label="best so far" if single else f"run {i}")
         ax.plot(t, [r.predicted for r in res.trials], "x", color=color, alpha=0.5, markersize=5,
                 label="predicted" if single else None)
     if oracle is not None and math.isfinite(oracle):

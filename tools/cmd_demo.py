@@ -1,7 +1,8 @@
 """``adapt demo``: a hexapod loses a leg and finds a new way to walk in a few trials.
 
 1. Load the shipped duty-factor map (``sim/maps/hexapod-duty.npz``, or ``--map``).
-2. Run the map's best gait on the simulated hexapod (reality gap on) intact, then with a leg removed: it fails.
+2. Run the map's best gait on the simulated hexapod (reality gap on) intact, then with a leg removed (by
+   default the leg whose loss hurts that gait most): it fails.
 3. Run Intelligent Trial and Error on the damaged robot, one line per trial.
 4. Measure every elite on the damaged robot (the oracle, with the batched simulator) and compare.
 5. Save a plot of the recovery.
@@ -34,7 +35,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "demo", "a simulated hexapod loses a leg and recovers with Intelligent Trial and Error",
                     run, description=__doc__)
     p.add_argument("--map", default=str(SHIPPED_MAP), help="duty-factor map (default: the shipped one)")
-    p.add_argument("--leg", type=int, default=2, help="the leg to remove (0-5; default 2, rear left)")
+    p.add_argument("--leg", type=int, default=None,
+                   help="the leg to remove (0-5; default: the one whose loss hurts the map's best gait most)")
     p.add_argument("--seed", type=int, default=0, help="seeds the subset, the reality gap and the noise")
     p.add_argument("--elites", type=int, default=600, help="elites of the map to use (0: all)")
     p.add_argument("--max-trials", type=int, default=None, help="trial cap (default: the thesis' 20)")
@@ -55,6 +57,20 @@ def select(repertoire: Repertoire, count: int, seed: int) -> tuple[Repertoire, n
     return repertoire.subset(rows), rows
 
 
+def worst_leg(params: np.ndarray, reality_gap: int, duration: float) -> int:
+    """The leg whose removal shortens this gait's walk the most (six batched episodes)."""
+    import sim
+
+    forward = []
+    for leg in range(6):
+        batch = sim.BatchSimulator(damage=f"C4:{leg}", reality_gap=reality_gap, duration=duration)
+        try:
+            forward.append(float(batch.evaluate(params[None]).forward[0]))
+        finally:
+            batch.close()
+    return int(np.argmin(forward))
+
+
 def run(args: argparse.Namespace) -> Result:
     import sim
 
@@ -62,20 +78,23 @@ def run(args: argparse.Namespace) -> Result:
     elites = QUICK_ELITES if quick else args.elites
     max_trials = QUICK_TRIALS if quick and args.max_trials is None else args.max_trials
     full, metadata = load_repertoire(args.map)
+    repertoire, rows = select(full, elites, args.seed)
+    gap = args.seed
+    best_row = int(np.argmax(repertoire.performance))
     scenario = argparse.Namespace(robot="hexapod", damage="C4", leg=[args.leg], map=args.map, target=None)
     task = make_task(scenario, metadata)
     assert isinstance(task, Walk)
+    if args.leg is None:
+        args.leg = worst_leg(repertoire.params[best_row], gap, task.duration)
+        scenario.leg = [args.leg]
     damage = damage_of(scenario)
-    repertoire, rows = select(full, elites, args.seed)
     config = task.config if max_trials is None else task.config.with_(max_trials=max_trials)
-    gap = args.seed
     live = not args.json
 
     def show(line: str = "") -> None:
         if live:
             print(line, flush=True)
 
-    best_row = int(np.argmax(repertoire.performance))
     show(f"map {args.map}: {len(full)} elites, using {len(repertoire)} (seed {args.seed}); its best gait walks "
          f"{repertoire.performance[best_row]:.2f} m in {task.duration:g} s in the map")
     show(f"robot: simulated hexapod with reality gap {gap}; damage: leg {args.leg} removed (C4)")
