@@ -83,7 +83,8 @@ def final(rep: Repertoire) -> dict[str, Any]:
 # --- A: simulation only -----------------------------------------------------------------------------------
 
 
-def map_elites_endpoint(evals: int, seed: int, nthread: int, every: int) -> tuple[Repertoire, dict[str, list]]:
+def map_elites_endpoint(evals: int, seed: int, nthread: int) -> tuple[Repertoire, dict[str, list]]:
+    """The endpoint map of MAP-Elites (spec 3.3) as a repertoire, measured after every batch."""
     sim24 = simulator(nthread)
     task = HexapodEndpointTask(sim24, contact_steps=len(tick_schedule(sim24.duration, sim24.period)[1]))
     driver = MapElites(task.archive(), task.variation(), seed=seed, batch_size=task.batch_size,
@@ -91,8 +92,6 @@ def map_elites_endpoint(evals: int, seed: int, nthread: int, every: int) -> tupl
     points: dict[str, list] = {"evaluations": [], "controllers": [], "sparseness_cm": [], "orientation_error_deg": []}
 
     def record(d: MapElites, _result: Any) -> None:
-        if d.evaluations % every and d.evaluations < evals:
-            return
         a = d.archive
         e, yaw = a.descriptors[a.filled], a.extras["yaw"][a.filled]
         points["evaluations"].append(d.evaluations)
@@ -107,33 +106,51 @@ def map_elites_endpoint(evals: int, seed: int, nthread: int, every: int) -> tupl
     return rep, points
 
 
+ALGORITHMS_A = ("MAP-Elites", "TBR-Evolution", "NS", "NSLC", "per-target")
+
+
 def part_a(args: argparse.Namespace, results: dict[str, Any]) -> None:
+    """Each algorithm's repertoire goes to ``--cache`` so that a subset can be rerun and still be plotted."""
     evals, pop = args.evals, args.pop_size
     gens = evals // pop - 1
-    out: dict[str, Any] = {"evaluations": evals, "pop_size": pop, "generations": gens, "curves": {}, "final": {}}
-    reps: dict[str, Repertoire] = {}
-    log(f"A: MAP-Elites, {evals} evaluations")
-    reps["MAP-Elites"], out["curves"]["MAP-Elites"] = map_elites_endpoint(evals, args.seed, args.nthread, 400)
-    populations: dict[str, Any] = {}
+    cache = Path(args.cache)
+    cache.mkdir(parents=True, exist_ok=True)
+    out: dict[str, Any] = results.get("A") or {}
+    if out.get("evaluations") != evals:
+        out = {}
+    out.update(evaluations=evals, pop_size=pop, generations=gens)
+    for key in ("curves", "final", "populations"):
+        out.setdefault(key, {})
+    todo = args.algorithms
+    if "MAP-Elites" in todo:
+        log(f"A: MAP-Elites, {evals} evaluations")
+        rep, out["curves"]["MAP-Elites"] = map_elites_endpoint(evals, args.seed, args.nthread)
+        rep.save(cache / "A-MAP-Elites.npz")
     for name, variant in (("TBR-Evolution", "tbr-sim"), ("NS", "ns"), ("NSLC", "nslc")):
+        if name not in todo:
+            continue
         log(f"A: {name}, {gens} generations of {pop}")
         res = run_variant(variant, simulator(args.nthread), pop_size=pop, generations=gens, seed=args.seed,
                           record_every=max(1, gens // 15))
-        reps[name] = res.repertoire
+        res.repertoire.save(cache / f"A-{name}.npz")
         out["curves"][name] = curve(res.history)
         last = res.history[-1]
-        populations[name] = {"sparseness_cm": last.population_sparseness_cm,
-                             "orientation_error_deg": last.population_orientation_error_deg}
-    targets = kmeans_targets(args.targets, seed=args.seed)
-    log(f"A: per-target controls, {args.targets} targets")
-    ctl = per_target_controls(simulator(args.nthread), targets, evals, pop_size=args.target_pop, seed=args.seed,
-                              record_every=5)
-    reps["nearest"], reps["orientation"] = ctl.nearest, ctl.orientation
-    out["curves"]["nearest"] = curve(ctl.history["nearest"])
-    out["curves"]["orientation"] = curve(ctl.history["orientation"])
-    out["targets"] = targets
+        out["populations"][name] = {"sparseness_cm": last.population_sparseness_cm,
+                                    "orientation_error_deg": last.population_orientation_error_deg}
+    if "per-target" in todo:
+        targets = kmeans_targets(args.targets, seed=args.seed)
+        log(f"A: per-target controls, {args.targets} targets")
+        ctl = per_target_controls(simulator(args.nthread), targets, evals, pop_size=args.target_pop, seed=args.seed,
+                                  record_every=5)
+        ctl.nearest.save(cache / "A-nearest.npz")
+        ctl.orientation.save(cache / "A-orientation.npz")
+        out["curves"]["nearest"] = curve(ctl.history["nearest"])
+        out["curves"]["orientation"] = curve(ctl.history["orientation"])
+        out["targets"] = targets
+    names = ("MAP-Elites", "TBR-Evolution", "NS", "NSLC", "nearest", "orientation")
+    reps = {n: Repertoire.load(cache / f"A-{n}.npz") for n in names if (cache / f"A-{n}.npz").is_file()}
     out["final"] = {k: final(v) for k, v in reps.items()}
-    out["populations"] = populations
+    out["curves"] = {n: out["curves"][n] for n in names if n in out["curves"]}
     results["A"] = out
     plot_part_a(reps, out, Path(args.out))
 
@@ -258,7 +275,16 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
         five = RobotEpisodes(lambda damage=damage: sim.make_robot("hexapod", damage=damage), Hexapod24,
                              duration=5.0)(tres.best_params).forward
         first = tres.tests[0]
-        row: dict[str, Any] = {"legs": legs, "t_resilience": {
+        # what the same search gives without learning from tests: one test, at its end, of the
+        # self-model's fastest gait (T^ is constant before any data)
+        ref = TResilience(simulator(args.nthread), robot, TResilienceConfig(
+            budget=1, pop_size=args.tres_pop, generations=args.tres_generations, seed=args.seed)).run()
+        ref_five = RobotEpisodes(lambda damage=damage: sim.make_robot("hexapod", damage=damage), Hexapod24,
+                                 duration=5.0)(ref.best_params).forward
+        row: dict[str, Any] = {"legs": legs, "self_model_best": {"simulated_3s_m": ref.tests[0].simulated,
+                                                                   "measured_3s_m": ref.best_measured,
+                                                                   "measured_5s_m": ref_five},
+                               "t_resilience": {
             "tests": len(tres.tests), "best_3s_m": tres.best_measured, "best_5s_m": five,
             "first_test_3s_m": first.measured, "robot_seconds": tres.robot_seconds,
             "best_found_at_test": tres.best_test.index + 1, "curve_3s_m": tres.best_so_far()}}
@@ -318,13 +344,14 @@ def tables(results: dict[str, Any]) -> str:
         lines += [f"T-Resilience (budget {c['budget']}, population {c['pop_size']}, {c['generations']} "
                   f"generations, 3-s tests) vs IT&E (map {c['duty_map']}, {c['duty_map_elites']} elites, "
                   "5-s trials); forward displacement of the returned gait in 5 s on the damaged robot:", "",
-                  "| condition | T-Res tests | T-Res best (m / 5 s) | T-Res first test (m / 3 s) | IT&E trials | "
-                  "IT&E best (m / 5 s) | IT&E first trial (m / 5 s) |", "|---|---|---|---|---|---|---|"]
+                  "| condition | self-model's best gait | T-Res tests | T-Res best (test no.) | IT&E trials | "
+                  "IT&E best | IT&E first trial |", "|---|---|---|---|---|---|---|"]
         for cond, row in c["conditions"].items():
             t, i = row["t_resilience"], row.get("ite", {})
-            lines.append(f"| {cond} {row['legs'] or ''} | {t['tests']} | {_f(t['best_5s_m'])} | "
-                         f"{_f(t['first_test_3s_m'])} | {i.get('trials', '-')} | {_f(i.get('best_5s_m'))} | "
-                         f"{_f(i.get('first_trial_5s_m'))} |")
+            ref = row.get("self_model_best", {})
+            lines.append(f"| {cond} {row['legs'] or ''} | {_f(ref.get('measured_5s_m'))} | {t['tests']} | "
+                         f"{_f(t['best_5s_m'])} ({t['best_found_at_test']}) | {i.get('trials', '-')} | "
+                         f"{_f(i.get('best_5s_m'))} | {_f(i.get('first_trial_5s_m'))} |")
         lines.append("")
     if "seconds" in results:
         lines.append("Wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items()))
@@ -348,6 +375,9 @@ def main() -> int:
     p.add_argument("--tres-pop", type=int, default=20)
     p.add_argument("--tres-generations", type=int, default=100)
     p.add_argument("--duty-map", default="sim/maps/hexapod-duty.npz")
+    p.add_argument("--algorithms", nargs="+", choices=ALGORITHMS_A, default=list(ALGORITHMS_A),
+                   help="which searches of part A to (re)run; the others are read from --cache")
+    p.add_argument("--cache", default="/tmp/tbr-validation", help="repertoires of part A, for the plots")
     p.add_argument("--tables", action="store_true", help="print the report's tables from the results and exit")
     args = p.parse_args()
     where = Path(args.out)
