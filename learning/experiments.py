@@ -49,24 +49,26 @@ def format_spread(values: Sequence[float], digits: int = 1) -> str:
 
 def recover_on_robot(robot: Robot, repertoire: Repertoire, task: Task, config: MBOAConfig | None = None,
                      seed: int = 0, settle: float = 1.0, on_trial: OnTrial | None = None,
-                     episode: Episode | None = None) -> Recovery:
-    """One IT&E recovery on ``robot`` (trials through its bus, clock and odometry), torque on first."""
+                     episode: Episode | None = None, **options: Any) -> Recovery:
+    """One IT&E recovery on ``robot`` (trials through its bus, clock and odometry), torque on first;
+    ``options`` go to ``learning.ite.recover`` (``model``, ``refit``, ``prior``)."""
     trials = RobotTrials(robot, repertoire, task, settle=settle, episode=episode)
     robot.enable()  # servos boot limp on hardware and on the emulated robot
     trials.rest()  # start from the neutral pose, settled
-    return recover(trials, repertoire, task, config=config, seed=seed, on_trial=on_trial)
+    return recover(trials, repertoire, task, config=config, seed=seed, on_trial=on_trial, **options)
 
 
 def repeated_recoveries(make_robot: Callable[[int], Robot], repertoire: Repertoire, task: Task, runs: int,
                         seed: int = 0, config: MBOAConfig | None = None, settle: float = 1.0,
                         on_trial: Callable[[int, Any], None] | None = None,
-                        episode: Episode | None = None) -> list[Recovery]:
+                        episode: Episode | None = None, **options: Any) -> list[Recovery]:
     """``runs`` recoveries, run ``r`` on a fresh ``make_robot(seed + r)``, closed afterwards."""
     results = []
     for r in range(runs):
         with make_robot(seed + r) as robot:
             log = None if on_trial is None else (lambda rec, r=r: on_trial(r, rec))
-            results.append(recover_on_robot(robot, repertoire, task, config, seed + r, settle, log, episode))
+            results.append(recover_on_robot(robot, repertoire, task, config, seed + r, settle, log, episode,
+                                            **options))
     return results
 
 

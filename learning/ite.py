@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from hal.robot import Robot
-from learning.mboa import DEFAULTS, MBOA, MBOAConfig, Step
+from learning.gp import GaussianProcess, MapMean, ZeroMean
+from learning.mboa import DEFAULTS, MBOA, DistanceToTarget, MBOAConfig, Step
 
 # --- maps and tasks -------------------------------------------------------------------------------
 
@@ -72,6 +73,18 @@ class Task(ABC):
     @abstractmethod
     def prior(self, repertoire: Repertoire) -> np.ndarray:
         """What the map predicts each elite scores on the intact robot (the M-BOA prior mean)."""
+
+    def outcome(self, trajectory: Any) -> np.ndarray | None:
+        """The state a state-based model learns (spec 7.1); ``None`` for tasks that model the score only."""
+        return None
+
+    def outcome_prior(self, repertoire: Repertoire) -> np.ndarray | None:
+        """The map's prediction of that state per elite (``None``: no state model)."""
+        return None
+
+    def aggregator(self) -> Callable[[np.ndarray], np.ndarray]:
+        """State -> score, consistent with ``score``."""
+        raise ValueError(f"the {self.name} task has no state model")
 
     @property
     def config(self) -> MBOAConfig:
@@ -132,6 +145,15 @@ class Reach(Task):
     def prior(self, repertoire: Repertoire) -> np.ndarray:
         return -np.linalg.norm(repertoire.descriptors[:, :2] - self.target, axis=1)
 
+    def outcome(self, trajectory: Any) -> np.ndarray:
+        return end_effector(trajectory)
+
+    def outcome_prior(self, repertoire: Repertoire) -> np.ndarray:
+        return repertoire.descriptors[:, :2]
+
+    def aggregator(self) -> Callable[[np.ndarray], np.ndarray]:
+        return DistanceToTarget(tuple(float(v) for v in self.target))
+
 
 def end_effector(trajectory: Any) -> np.ndarray:
     """Final end-effector (x, y) of an episode: the odometry's when it has one, else the sensed one (NaN:
@@ -155,6 +177,7 @@ class TrialResult:
     score: float
     robot_seconds: float
     wall_seconds: float
+    outcome: np.ndarray | None = None  # the measured state of a state-based task (e.g. end-effector position)
 
 
 Episode = Callable[[Robot, Callable[[float], np.ndarray], float, float], Any]
@@ -195,8 +218,9 @@ class RobotTrials:
         controller = self.task.controller(self.repertoire.params[cell])
         traj = episode(self.robot, controller, self.task.duration, self.task.period)
         score = self.task.score(traj)
+        outcome = self.task.outcome(traj)
         self.rest()
-        result = TrialResult(score, clock.now() - start, time.perf_counter() - wall)
+        result = TrialResult(score, clock.now() - start, time.perf_counter() - wall, outcome)
         self.results.append(result)
         return result
 
@@ -279,13 +303,19 @@ def _log(result: Recovery, step: Step, trial: TrialResult, on_trial: OnTrial | N
 
 def recover(evaluate: Evaluate, repertoire: Repertoire, task: Task | None = None, config: MBOAConfig | None = None,
             prior: str | np.ndarray = "map", seed: int = 0, on_trial: OnTrial | None = None,
-            episode_seconds: float | None = None) -> Recovery:
+            episode_seconds: float | None = None, model: str = "score",
+            refit: Callable[[GaussianProcess], object] | None = None) -> Recovery:
     """IT&E: M-BOA over the map's elites until its stopping rule fires; returns the best tested behaviour.
 
     ``prior`` is ``"map"`` (the task's prior from the map: IT&E), ``"zero"`` (plain BO, the baseline) or an
     array of prior scores. ``config`` defaults to the task's thesis values. ``episode_seconds`` is the robot
-    time counted per trial when ``evaluate`` returns a bare score.
+    time counted per trial when ``evaluate`` returns a bare score. ``model="state"`` makes the GP learn the
+    task's state (its ``outcome``, e.g. the end-effector position, with the map's prediction of it as prior)
+    and score it with the task's aggregator (spec 7.1); ``refit`` re-learns hyperparameters after each trial
+    (e.g. ``learning.mboa.learned_prior()``, spec 7.3).
     """
+    if model not in ("score", "state"):
+        raise ValueError(f"model must be 'score' or 'state', got {model!r}")
     if config is None:
         if task is None:
             raise ValueError("recover needs a task or a config")
@@ -299,13 +329,23 @@ def recover(evaluate: Evaluate, repertoire: Repertoire, task: Task | None = None
         method = "it&e" if prior == "map" else "bo-zero-prior"
     else:
         values, method = np.asarray(prior, dtype=float), "bo-custom-prior"
-    mboa = MBOA.from_config(config, repertoire.descriptors, values, seed=seed)
+    if model == "state":
+        if task is None or task.outcome_prior(repertoire) is None:
+            raise ValueError("a state model needs a task with an outcome prior (e.g. Reach)")
+        states = np.asarray(task.outcome_prior(repertoire), dtype=float)
+        mean: Any = ZeroMean(states.shape[1]) if prior == "zero" else MapMean(repertoire.descriptors, states)
+        mboa = MBOA.from_config(config, repertoire.descriptors, mean, aggregator=task.aggregator(), seed=seed,
+                                refit=refit)
+        method += "-state"
+    else:
+        mboa = MBOA.from_config(config, repertoire.descriptors, values, seed=seed, refit=refit)
     result = Recovery(method)
     reason = None
     while reason is None:
         cell = mboa.ask()
         trial = measure(evaluate, cell, episode_seconds)
-        _log(result, mboa.tell(cell, trial.score), trial, on_trial)
+        told = trial.score if model == "score" else trial.outcome
+        _log(result, mboa.tell(cell, told), trial, on_trial)
         reason = mboa.stop_reason()
     best = mboa.best
     result.best_cell = None if best is None else best.cell

@@ -259,7 +259,7 @@ class MBOA:
     @classmethod
     def from_config(cls, config: MBOAConfig, descriptors: np.ndarray, prior: np.ndarray | MeanFunction | None,
                     aggregator: Aggregator | Callable[[np.ndarray], np.ndarray] = first_output,
-                    seed: int | None = None) -> MBOA:
+                    seed: int | None = None, refit: Callable[[GaussianProcess], object] | None = None) -> MBOA:
         """M-BOA with ``config``'s numbers; ``prior`` is the map's value per cell, a mean function, or ``None``
         for a zero prior (plain BO)."""
         descriptors = np.atleast_2d(np.asarray(descriptors, dtype=float))
@@ -271,7 +271,7 @@ class MBOA:
             mean = MapMean(descriptors, prior)
         return cls(descriptors, mean, kernel_name=config.kernel, length_scale=config.length_scale,
                    noise=config.noise, acquisition=UCB(config.kappa), stopping=config.stopping_rule(),
-                   aggregator=aggregator, seed=seed)
+                   aggregator=aggregator, seed=seed, refit=refit)
 
     # --- model --------------------------------------------------------------------------------
 

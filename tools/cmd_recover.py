@@ -18,7 +18,7 @@ from hal.errors import ConfigurationError
 from hal.robot import Robot
 from learning.experiments import format_spread, plot_recoveries, repeated_recoveries
 from learning.ite import Reach, Recovery, Repertoire, Task, TrialRecord, Walk
-from learning.mboa import DEFAULTS
+from learning.mboa import DEFAULTS, learned_prior
 from tools.common import Result, add_command, table
 
 DEFAULT_TARGET = (0.35, 0.35)  # [choose] a point 0.49 m from the arm's base, inside its 0.62 m reach
@@ -37,6 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--port", help="serial port overriding the description's (hardware)")
     p.add_argument("--runs", type=int, default=1, help="independent runs (run r uses seed S + r)")
     p.add_argument("--plot", help="save a plot of the runs to this PNG file")
+    p.add_argument("--model", choices=("score", "state"), default="score",
+                   help="what the GP learns: the score (spec 4), or the arm's end-effector position (spec 7.1)")
+    p.add_argument("--learn-prior", action="store_true",
+                   help="learn an affine correction of the map's prior after each trial (spec 7.3)")
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
@@ -144,14 +148,18 @@ def run(args: argparse.Namespace) -> Result:
     task = make_task(args, metadata)
     config = task.config if args.max_trials is None else task.config.with_(max_trials=args.max_trials)
     show = None if args.json else trial_printer()
+    if args.model == "state" and args.robot != "arm":
+        raise ConfigurationError("adapt recover", "--model", "state", "--robot arm (the state is its end effector)")
+    refit = learned_prior(seed=args.seed) if args.learn_prior else None
     results = repeated_recoveries(robot_factory(args, args.backend), repertoire, task, args.runs, seed=args.seed,
-                                  config=config, settle=args.settle, on_trial=show)
+                                  config=config, settle=args.settle, on_trial=show, model=args.model, refit=refit)
     simulated = args.backend != "hardware"  # a real robot's damage and reality are what they are
     gap = None if args.no_reality_gap else (args.reality_gap if args.reality_gap is not None else "seed")
     doc: dict[str, Any] = {
         "map": str(args.map), "robot": args.robot, "damage": (args.damage or "C1") if simulated else None,
         "legs": args.leg if simulated else [], "backend": args.backend, "seed": args.seed,
         "elites": len(repertoire), "reality_gap": gap if simulated else None,
+        "model": args.model, "learn_prior": args.learn_prior,
         "config": vars(config), "runs": [r.summary() for r in results],
     }
     if args.robot == "arm":

@@ -201,3 +201,24 @@ def test_reach_task_scores_the_end_effector() -> None:
     elites = Repertoire(np.array([[0.3, 0.2], [0.0, 0.0]]), np.zeros(2), np.full((2, 8), 0.5))
     np.testing.assert_allclose(task.prior(elites), [0.0, -math.hypot(0.3, 0.2)])
     assert task.config.threshold == -0.05
+
+
+def test_state_model_recovery_matches_m_boa_on_positions() -> None:
+    from learning.gp import MapMean
+    from learning.ite import TrialResult
+    from learning.mboa import ARM, MBOA, UCB, DistanceToTarget
+
+    rng = np.random.default_rng(3)
+    intact = rng.uniform(-0.5, 0.5, (300, 2))
+    real = intact + np.array([0.06, -0.04]) + 0.02 * np.sin(5 * intact)
+    rep = Repertoire(intact, np.zeros(300), np.full((300, 8), 0.5))
+    task = Reach((0.2, 0.1))
+    score = -np.linalg.norm(real - task.target, axis=1)
+    result = recover(lambda c: TrialResult(float(score[c]), 4.0, 0.0, real[c]), rep, task, model="state")
+    direct = MBOA(intact, MapMean(intact, intact), length_scale=ARM.length_scale, noise=ARM.noise,
+                  acquisition=UCB(ARM.kappa), stopping=ARM.stopping_rule(), aggregator=DistanceToTarget((0.2, 0.1)))
+    direct.run(lambda c: real[c])
+    assert [t.cell for t in result.trials] == [s.cell for s in direct.history]
+    assert result.method == "it&e-state" and result.best == pytest.approx(direct.best_score)
+    with pytest.raises(ValueError, match="state model"):
+        recover(lambda c: 0.0, rep, Posture(), model="state")

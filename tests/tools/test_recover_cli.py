@@ -74,3 +74,15 @@ def test_map_of_another_robot_is_refused(capsys: pytest.CaptureFixture[str]) -> 
     code, _, err = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "hexapod", "--damage", "C4",
                            "--leg", "1")
     assert code == 2 and "arm" in err
+
+
+def test_state_model_with_learned_prior_on_the_arm(capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "arm", "--damage", "offset3",
+                           "--model", "state", "--learn-prior", "--no-reality-gap", "--json")
+    assert code == 0
+    doc = json.loads(out)
+    (run,) = doc["runs"]
+    assert doc["model"] == "state" and doc["learn_prior"] and run["method"] == "it&e-state"
+    assert run["best"] >= -0.05 or run["trials"] == 20
+    code, _, err = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "hexapod", "--model", "state")
+    assert code == 2 and "arm" in err
