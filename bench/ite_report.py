@@ -31,10 +31,9 @@ import numpy as np
 
 import sim
 from learning.experiments import compare_on_table, format_spread, recover_on_robot, spread
-from learning.gp import MapMean
-from learning.ite import Reach, Repertoire, Walk
+from learning.ite import Reach, Repertoire, TrialResult, Walk, recover
 from learning.mapfile import load
-from learning.mboa import ARM, HEXAPOD, MBOA, UCB, DistanceToTarget
+from learning.mboa import ARM, HEXAPOD
 from sim.damage import ARM_CONDITIONS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -146,12 +145,11 @@ def arm_section(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any
             seed = args.seed + 100 * ci + r
             table = -np.linalg.norm(endpoints - target, axis=1)
             cmp = compare_on_table(table, rep, task, seed=seed, episode_seconds=task.duration + SETTLE)
-            state = MBOA(rep.descriptors, MapMean(rep.descriptors, rep.descriptors), length_scale=ARM.length_scale,
-                         noise=ARM.noise, acquisition=UCB(ARM.kappa), stopping=ARM.stopping_rule(),
-                         aggregator=DistanceToTarget(tuple(target)), seed=seed)
-            state.run(lambda c, e=endpoints: e[c])
+            seconds = task.duration + SETTLE
+            state = recover(lambda c, e=endpoints, t=table, s=seconds: TrialResult(float(t[c]), s, 0.0, e[c]),
+                            rep, task, seed=seed, model="state")
             row = {"condition": name, "target": target.tolist(), **cmp.row(),
-                   "state_trials": len(state.history), "state_success": state.best_score >= -0.05,
+                   "state_trials": state.count, "state_success": state.best >= -0.05,
                    "success": cmp.ite.best >= -0.05, "oracle_success": cmp.oracle.best >= -0.05,
                    "random_success": cmp.random.best >= -0.05, "zero_prior_success": cmp.zero_prior.best >= -0.05}
             if r < args.arm_hal:
