@@ -114,13 +114,15 @@ class Archive(ABC):
         self.params = np.zeros((self.cells, self.param_dim))
         self.extras = {name: np.zeros((self.cells, *shape), dtype=dtype)
                        for name, (shape, dtype) in self.extra_fields.items()}
-        self._centre_distance = np.full(self.cells, np.inf)
+        self._centre_sq = np.full(self.cells, np.inf)
+        self._ones = np.ones(self.descriptor_dim)
 
     # --- the two things an archive kind defines ---------------------------------------------------
 
     @abstractmethod
     def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        """Cell of each descriptor (N, D) -> (N,) int64 and, if asked, its distance to the cell's centre."""
+        """Cell of each descriptor (N, D) -> (N,) int64 and, if asked, a monotone measure of its distance
+        to the cell's centre (the squared distance: it is only ever compared)."""
 
     def index(self, descriptors: np.ndarray) -> np.ndarray:
         """Cell of each descriptor (N, D) -> (N,) int64."""
@@ -154,7 +156,7 @@ class Archive(ABC):
         if extras.keys() != self.extra_fields.keys():
             raise ValueError(f"extra fields {sorted(extras)} given, archive stores {sorted(self.extra_fields)}")
         # a row sum is finite only if every entry is (NaN and inf propagate): cheaper than all(axis=1)
-        ok = np.isfinite(performance) & np.isfinite(descriptors @ np.ones(self.descriptor_dim))
+        ok = np.isfinite(performance) & np.isfinite(descriptors @ self._ones)
         if valid is not None:
             ok &= np.asarray(valid, dtype=bool).reshape(-1)
         status = np.zeros(n, dtype=np.int8)
@@ -174,7 +176,7 @@ class Archive(ABC):
             empty = ~self.filled[c]
             wins = empty | self.replacement.beats(performance[i], None if dist is None else dist[i],
                                                   self.performance[c],
-                                                  None if dist is None else self._centre_distance[c])
+                                                  None if dist is None else self._centre_sq[c])
             cand_status[i] = np.where(empty, NEW, np.where(wins, IMPROVED, REJECTED))
             i, c = i[wins], c[wins]
             self.filled[c] = True
@@ -182,7 +184,7 @@ class Archive(ABC):
             self.descriptors[c] = descriptors[i]
             self.params[c] = params[i]
             if dist is not None:
-                self._centre_distance[c] = dist[i]
+                self._centre_sq[c] = dist[i]
             for name, store in self.extras.items():
                 store[c] = extras[name][i]
         status[cand] = cand_status
@@ -222,7 +224,7 @@ class Archive(ABC):
         """Put back elites read from a file (replacing the content)."""
         self.filled[:] = False
         self.performance[:] = -np.inf
-        self._centre_distance[:] = np.inf
+        self._centre_sq[:] = np.inf
         c = np.asarray(elites.cells, dtype=np.int64)
         self.filled[c] = True
         self.performance[c] = elites.performance
@@ -231,7 +233,7 @@ class Archive(ABC):
         for name, store in self.extras.items():
             store[c] = elites.extras[name]
         if self.replacement.prefer_centre and c.size:
-            self._centre_distance[c] = self.locate(elites.descriptors, True)[1]
+            self._centre_sq[c] = self.locate(elites.descriptors, True)[1]
 
     def _base_definition(self) -> dict[str, Any]:
         return {"kind": self.kind, "cells": self.cells, "descriptor_dim": self.descriptor_dim,
@@ -281,6 +283,9 @@ class GridArchive(Archive):
         super().__init__(int(np.prod(self.bins)), len(self.bins), param_dim, extra_fields=extra_fields,
                          replacement=replacement)
         self._scale = self.bins / (self.high - self.low)
+        self._width = 1.0 / self._scale
+        self._first_centre = self.low + 0.5 * self._width
+        self._last = (self.bins - 1).astype(float)
         self._strides = np.array([int(np.prod(self.bins[i + 1:])) for i in range(len(self.bins))], dtype=np.int64)
 
     @classmethod
@@ -295,16 +300,20 @@ class GridArchive(Archive):
 
     def grid_index(self, descriptors: np.ndarray) -> np.ndarray:
         """Per-dimension bin of each descriptor: (N, D) int64."""
-        idx = np.floor((np.asarray(descriptors, dtype=float) - self.low) * self._scale).astype(np.int64)
-        return np.clip(idx, 0, self.bins - 1)
+        # clipped in floating point first (so huge values cannot overflow the integers), after which
+        # truncation equals floor
+        x = (np.asarray(descriptors, dtype=float) - self.low) * self._scale
+        np.maximum(x, 0.0, out=x)
+        np.minimum(x, self._last, out=x)
+        return x.astype(np.int64)
 
     def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         bins = self.grid_index(descriptors)
         cells = bins @ self._strides
         if not distance:
             return cells, None
-        offset = descriptors - (self.low + (bins + 0.5) / self._scale)
-        return cells, np.sqrt(np.einsum("ij,ij->i", offset, offset))
+        offset = descriptors - self._first_centre - bins * self._width
+        return cells, np.einsum("ij,ij->i", offset, offset)
 
     def unravel(self, cells: np.ndarray) -> np.ndarray:
         """Per-dimension bins of flat cell numbers: (N,) -> (N, D)."""
@@ -356,7 +365,7 @@ class CVTArchive(Archive):
 
     def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         dist, nearest = self._tree.query(np.asarray(descriptors, dtype=float))
-        return np.asarray(nearest, dtype=np.int64), (np.asarray(dist) if distance else None)
+        return np.asarray(nearest, dtype=np.int64), (np.square(dist) if distance else None)
 
     def centres(self, cells: np.ndarray) -> np.ndarray:
         return self.centroids[np.asarray(cells, dtype=np.int64)]

@@ -22,9 +22,9 @@ def _grid(**kwargs) -> GridArchive:
 
 def test_grid_cells_are_c_ordered_and_clip_at_the_edges():
     archive = _grid()
-    d = np.array([[0.5, 0.2], [2.9, 1.9], [1.0, 0.5], [-5.0, 9.0], [1.2, 1.3]])
+    d = np.array([[0.5, 0.2], [2.9, 1.9], [1.0, 0.5], [-5.0, 9.0], [1.2, 1.3], [1e300, -1e300], [-0.4, 0.0]])
     # bins are 1.0 wide in x and 0.5 wide in y; cell = 4 * ix + iy
-    assert archive.index(d).tolist() == [0, 11, 5, 3, 6]
+    assert archive.index(d).tolist() == [0, 11, 5, 3, 6, 8, 0]
     assert archive.centres(np.array([6])).tolist() == [[1.5, 1.25]]
     assert archive.unravel(np.array([11])).tolist() == [[2, 3]]
 
