@@ -233,6 +233,8 @@ class HexapodEndpointTask(_HexapodTask):
         return GridArchive(self.bins, self.low, self.high, self.param_dim, extra_fields=self.extra_fields)
 
     def variation(self) -> Variation:
+        """[choose] The thesis does not name this map's operator: polynomial mutation (eta 10) of one
+        gene in 24 on average, the arm map's operator scaled to the longer genome."""
         return PolynomialMutation(eta=10.0, rate=1.0 / self.param_dim)
 
 
