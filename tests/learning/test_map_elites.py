@@ -9,13 +9,14 @@ import subprocess
 import sys
 import textwrap
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from learning import mapfile
-from learning.evaluation import Evaluator, dask_cluster, local_pool
+from learning.evaluation import Evaluator, ExecutorEvaluator, dask_cluster, local_pool
 from learning.map_elites import Checkpoint, MapElites, run_metadata
 from learning.metrics import archive_summary
 from learning.tasks import ArmTask, HexapodDutyTask
@@ -76,6 +77,15 @@ def test_a_process_pool_gives_the_map_of_the_serial_run():
     with local_pool(task, 2) as evaluator:
         pooled.run(2400, evaluator, progress=False)
     assert _same(serial.archive, pooled.archive)
+
+
+def test_any_concurrent_futures_executor_serves_and_chunks_keep_their_order():
+    task, serial = _arm_driver(14)
+    serial.run(2000, Evaluator(task), progress=False)
+    _, threaded = _arm_driver(14)
+    with ExecutorEvaluator(task, ThreadPoolExecutor(max_workers=3), chunks=7) as evaluator:
+        threaded.run(2000, evaluator, progress=False)
+    assert _same(serial.archive, threaded.archive)
 
 
 @pytest.mark.dask
