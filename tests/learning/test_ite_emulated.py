@@ -4,8 +4,9 @@ the simulated robot of the same scenario.
 Tolerances: the emulated robot's goals are the servos' ticks (2 pi / 4096 rad), so it is compared with the
 simulated robot driven by the same tick-quantised goals: its poses and IT&E decisions are then identical (poses
 to 1e-12 m, measured scores to 1e-9), its joint readings within half a tick. Against the unquantised simulated
-robot the arm lands within 1 mm; the walking hexapod's contact dynamics amplify a tick's difference to
-centimetres (see docs/ite-report.md), which is why the hexapod comparison quantises.
+robot the arm's postures land within 1 mm, but a sub-millimetre difference can still flip M-BOA's choice
+between two nearly tied cells, and the walking hexapod's contact dynamics amplify a tick's difference to
+centimetres (see docs/ite-report.md): hence the comparisons at the servos' resolution.
 """
 
 from __future__ import annotations
@@ -73,15 +74,32 @@ def test_hexapod_recovery_takes_the_same_decisions() -> None:
     np.testing.assert_allclose([t.measured for t in b.trials], [t.measured for t in a.trials], rtol=0, atol=1e-9)
 
 
+class TickReach(Reach):
+    """The arm task with goals rounded to servo ticks."""
+
+    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
+        return quantised(super().controller(params))
+
+
 @pytest.mark.slow
 def test_arm_recovery_takes_the_same_decisions() -> None:
     rep = Repertoire.of(load(ARM_MAP))
-    task = Reach((0.3, 0.3))
     results = []
-    for make in (sim.make_robot, make_emulated_robot):
-        with make("arm", damage="stuck3", seed=0) as robot:
+    for make, task in ((sim.make_robot, TickReach((0.3, 0.3))), (make_emulated_robot, Reach((0.3, 0.3)))):
+        with make("arm", damage="offset4", reality_gap=2, seed=0) as robot:
             results.append(recover_on_robot(robot, rep, task, settle=0.5))
     a, b = results
-    assert [t.cell for t in a.trials] == [t.cell for t in b.trials]
-    assert a.stopped.split(":")[0] == b.stopped.split(":")[0] == "threshold"
-    np.testing.assert_allclose([t.measured for t in b.trials], [t.measured for t in a.trials], rtol=0, atol=1e-3)
+    assert [t.cell for t in a.trials] == [t.cell for t in b.trials] and a.stopped == b.stopped
+    np.testing.assert_allclose([t.measured for t in b.trials], [t.measured for t in a.trials], rtol=0, atol=1e-9)
+
+
+def test_arm_postures_land_within_a_millimetre_of_the_unquantised_simulation() -> None:
+    rep = Repertoire.of(load(ARM_MAP))
+    task = Reach((0.3, 0.3))
+    ends = []
+    for make in (sim.make_robot, make_emulated_robot):
+        with make("arm", damage="offset4", seed=0) as robot:
+            robot.enable()
+            ends.append([task.outcome(run_episode(robot, task.controller(rep.params[c]), task.duration))
+                         for c in (10, 2000, 4000)])
+    np.testing.assert_allclose(ends[1], ends[0], rtol=0, atol=1e-3)

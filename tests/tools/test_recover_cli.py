@@ -86,3 +86,40 @@ def test_state_model_with_learned_prior_on_the_arm(capsys: pytest.CaptureFixture
     assert run["best"] >= -0.05 or run["trials"] == 20
     code, _, err = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "hexapod", "--model", "state")
     assert code == 2 and "arm" in err
+
+
+@pytest.mark.slow
+def test_emulated_backend_measures_what_the_simulated_one_does(capsys: pytest.CaptureFixture[str]) -> None:
+    docs = []
+    for backend in ("sim", "emulated"):
+        code, out, _ = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "arm", "--damage", "offset4",
+                               "--backend", backend, "--no-reality-gap", "--settle", "0.5", "--json")
+        assert code == 0
+        docs.append(json.loads(out))
+    sim_log, emu_log = (d["runs"][0]["log"] for d in docs)
+    # the first trial is the map's best on both; later ones can part where two cells are nearly tied, since the
+    # emulated goals are servo ticks (tests/learning/test_ite_emulated.py compares at the servos' resolution)
+    assert emu_log[0]["cell"] == sim_log[0]["cell"]
+    assert emu_log[0]["measured"] == pytest.approx(sim_log[0]["measured"], abs=1e-3)
+
+
+@pytest.mark.slow
+def test_hardware_backend_runs_a_description_on_a_serial_port(capsys: pytest.CaptureFixture[str],
+                                                               tmp_path: Path) -> None:
+    """A real-time trial on the servo emulator's pty (kinematic servos, wall clock) through the hardware path."""
+    from hal.description import shipped
+    from hal.dynamixel import PtyServer, ServoChain
+
+    description = shipped("arm")
+    with PtyServer(ServoChain.from_description(description)) as server:
+        config = tmp_path / "arm.toml"
+        config.write_text(description.to_toml().replace("/dev/ttyUSB0", server.path))
+        code, out, _ = run_cli(capsys, "recover", "--map", str(ARM_MAP), "--robot", "arm", "--backend", "hardware",
+                               "--config", str(config), "--max-trials", "1", "--settle", "0", "--json")
+    assert code == 0
+    doc = json.loads(out)
+    (run,) = doc["runs"]
+    assert doc["damage"] is None and run["trials"] == 1 and run["stopped"] == "cap: 1 trials"
+    # this arm has no end-effector tracker in its description: the trial measured nothing (blacklisted)
+    assert run["best"] is None and run["log"][0]["measured"] is None
+    assert run["log"][0]["elapsed"] == pytest.approx(3.0, abs=0.5)
