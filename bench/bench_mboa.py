@@ -33,21 +33,24 @@ def main() -> None:
     mboa = MBOA.from_config(HEXAPOD.with_(alpha=None, max_trials=args.trials), descriptors, performance)
     setup = time.perf_counter() - start
     cell = mboa.ask()
-    times = []
+    times, cpu = [], []
     for _ in range(args.trials):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         mboa.tell(cell, truth[cell])  # GP update
         cell = mboa.ask()  # posterior over every cell + acquisition + argmax
         mboa.stop_reason()
         times.append(time.perf_counter() - t0)
-    ms = np.array(times) * 1e3
+        cpu.append(time.process_time() - c0)
+    ms, cpu_ms = np.array(times) * 1e3, np.array(cpu) * 1e3
     result = {"cells": len(descriptors), "trials": args.trials, "setup_ms": setup * 1e3,
-              "median_ms": float(np.median(ms)), "max_ms": float(ms.max()), "mean_ms": float(ms.mean())}
+              "median_ms": float(np.median(ms)), "max_ms": float(ms.max()), "mean_ms": float(ms.mean()),
+              "cpu_median_ms": float(np.median(cpu_ms)), "cpu_max_ms": float(cpu_ms.max())}
     if args.json:
         print(json.dumps(result))
     else:
-        print(f"{result['cells']} cells, {args.trials} iterations: median {result['median_ms']:.2f} ms, "
-              f"max {result['max_ms']:.2f} ms per iteration (setup {result['setup_ms']:.1f} ms); target <= 10 ms")
+        print(f"{result['cells']} cells, {args.trials} iterations: wall median {result['median_ms']:.2f} ms, "
+              f"max {result['max_ms']:.2f} ms; CPU median {result['cpu_median_ms']:.2f} ms, max "
+              f"{result['cpu_max_ms']:.2f} ms per iteration (setup {result['setup_ms']:.1f} ms); target <= 10 ms")
 
 
 if __name__ == "__main__":
