@@ -50,8 +50,8 @@ Callback = Callable[["MapElites", AddResult], None]
 class MapElites:
     """MAP-Elites over ``archive`` with ``variation``.
 
-    ``initial`` random individuals first (thesis: 200 for the hexapod, 400 for the arm), then batches of
-    ``batch_size`` offspring (400).
+    ``initial`` random individuals first (thesis: 200 for the hexapod, 400 for the arm; in batches of at
+    most ``batch_size``), then batches of ``batch_size`` offspring (400).
     """
 
     archive: Archive
@@ -75,9 +75,10 @@ class MapElites:
         return self.archive.param_dim
 
     def next_size(self) -> int:
-        """The size of the batch ``ask()`` returns by default: the rest of the random phase, or a batch."""
+        """The size of the batch ``ask()`` returns by default: a batch, or less to end the random phase
+        exactly at ``initial``."""
         if self.evaluations < self.initial:
-            return self.initial - self.evaluations
+            return min(self.initial - self.evaluations, self.batch_size)
         return self.batch_size
 
     def ask(self, n: int | None = None) -> np.ndarray:

@@ -37,10 +37,13 @@ def _same(a, b) -> bool:
 
 
 def test_ask_gives_random_individuals_then_offspring_of_elites():
-    task, driver = _arm_driver(initial=300, batch_size=100)
-    first = driver.ask()
-    assert first.shape == (300, 8)
-    driver.tell(first, task.evaluate(first))
+    task, driver = _arm_driver(initial=250, batch_size=100)
+    sizes = []
+    while driver.evaluations < 250:  # the random phase, in batches of at most batch_size
+        first = driver.ask()
+        sizes.append(len(first))
+        driver.tell(first, task.evaluate(first))
+    assert sizes == [100, 100, 50]
     assert driver.next_size() == 100
     parents = set(map(tuple, driver.archive.params[driver.archive.filled]))
     children = driver.ask()
@@ -57,7 +60,7 @@ def test_run_spends_exactly_the_budget_and_calls_back_every_batch():
     driver.run(1500, Evaluator(task), callbacks=[lambda d, r: seen.append((d.evaluations, len(r.status)))],
                progress=False)
     assert driver.evaluations == 1500
-    assert seen == [(400, 400), (700, 300), (1000, 300), (1300, 300), (1500, 200)]
+    assert seen == [(300, 300), (400, 100), (700, 300), (1000, 300), (1300, 300), (1500, 200)]
     assert driver.timing.total >= driver.timing.evaluate >= 0
 
 
