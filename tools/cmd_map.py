@@ -283,7 +283,8 @@ def _heat_map(ax: Any, m: mapfile.Map, names: list[str]) -> Any:
         step = 0.9 * min((high[0] - low[0]) / bins[0], (high[1] - low[1]) / bins[1])
         yaw = m.extras["yaw"]
         ax.quiver(m.descriptors[:, 0], m.descriptors[:, 1], np.cos(yaw) * step, np.sin(yaw) * step,
-                  angles="xy", scale_units="xy", scale=1, width=0.002, headwidth=3, color="k")
+                  angles="xy", scale_units="xy", scale=1, pivot="middle", width=0.0025, headwidth=4,
+                  headlength=5, color="k")
         ax.plot([0], [0], "r+", markersize=12)
     ax.set_xlim(low[0], high[0])
     ax.set_ylim(low[1], high[1])
