@@ -79,17 +79,18 @@ class ExecutorEvaluator(Evaluator):
         super().__init__(task)
         self.executor = executor
         self._chunks = chunks
+        self.workers = self._count()
         self._submit = submit or (lambda ex, chunk: ex.submit(evaluate_timed, task, chunk))
         self._owned = owned
         self._label = label
 
-    @property
-    def workers(self) -> int:  # type: ignore[override]
+    def _count(self) -> int:
         """Chunks per batch: fixed, or asked of the cluster at each batch (workers may come and go)."""
         return max(1, int(self._chunks() if callable(self._chunks) else self._chunks))
 
     def __call__(self, params: np.ndarray) -> Evaluation:
         params = np.asarray(params, dtype=float)
+        self.workers = self._count()
         pieces = [p for p in np.array_split(params, min(self.workers, len(params))) if len(p)]
         futures = [self._submit(self.executor, piece) for piece in pieces]
         return Evaluation.concat([f.result() for f in futures])

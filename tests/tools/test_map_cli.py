@@ -146,3 +146,18 @@ def test_real_hexapod_map_on_two_processes_matches_the_in_process_run(tmp_path):
     assert a.evaluations == 300 and len(a) > 20
     assert np.array_equal(a.cells, b.cells) and np.array_equal(a.performance, b.performance)
     assert a.metadata["model_hash"] == b.metadata["model_hash"] and a.metadata["controller"] == "36"
+
+
+@pytest.mark.dask
+@pytest.mark.slow
+def test_dask_local_cluster_from_the_command_line_matches_one_worker(capsys, tmp_path):
+    pytest.importorskip("distributed")
+    maps = {}
+    for name, where in (("dask", ["--dask", "local:2"]), ("one", ["--workers", "1"])):
+        path = tmp_path / f"{name}.npz"
+        code, doc, err = _run(capsys, "map", "new", "--task", "arm", "--evals", "2000", "--out", str(path),
+                              *where, "--json")
+        assert code == 0, err
+        maps[name] = mapfile.load(path)
+    assert doc["evaluated_on"] == "in-process"
+    assert np.array_equal(maps["dask"].params, maps["one"].params)
