@@ -4,6 +4,7 @@
     python bench/bench_map_elites.py overhead --evals 2000  # share of wall time that is not simulation
     python bench/bench_map_elites.py ribs --evals 200000    # same task, budget and operator as pyribs
     python bench/bench_map_elites.py ribs --task hexapod-duty --evals 2000
+    python bench/bench_map_elites.py control --task arm --evals 100000   # MAP-Elites vs random sampling
 
 Machines are shared and noisy: compare the figures of one run with each other (ratios), not across runs.
 ``ribs`` needs the ``bench`` extra (``pip install ribs``).
@@ -20,7 +21,7 @@ import numpy as np
 
 from learning.archive import GridArchive, Replacement
 from learning.evaluation import Evaluator
-from learning.map_elites import MapElites
+from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, summary
 from learning.tasks import Task
 from learning.variation import IsoLineDD
@@ -120,6 +121,20 @@ def _ribs_run(task: Task, grid: GridArchive, batch: int, evals: int, seed: int) 
     return _row("pyribs", summary(elites, ribs_archive.cells, task.qd_offset), done, wall, simulate)
 
 
+def bench_control(evals: int, task_name: str = "hexapod-duty", every: int = 10_000, seed: int = 1) -> list[dict[str, Any]]:
+    """The thesis' control experiment, scaled down: MAP-Elites against random sampling (the same driver
+    with every evaluation in its random phase) at the same budget, measured every ``every`` evaluations."""
+    task = _task(task_name)
+    rows = []
+    for name, initial in (("map-elites", task.initial_batch), ("random", evals)):
+        driver = MapElites(task.archive(), task.variation(), seed=seed, batch_size=task.batch_size, initial=initial)
+        log = MetricsLog(every, task.qd_offset)
+        driver.run(evals, Evaluator(task), callbacks=[log], progress=False)
+        rows += [{"method": name, **{k: r[k] for k in ("evaluations", "filled", "coverage", "qd_score", "best", "mean")}}
+                 for r in log.rows]
+    return rows
+
+
 def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float) -> dict[str, Any]:
     return {"library": name, "evaluations": evals, "filled": s["filled"], "coverage": s["coverage"],
             "qd_score": s["qd_score"], "best": s["best"], "mean": s["mean"], "wall_s": wall,
@@ -128,7 +143,7 @@ def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("what", choices=("insert", "overhead", "ribs"))
+    parser.add_argument("what", choices=("insert", "overhead", "ribs", "control"))
     parser.add_argument("--evals", type=int, default=None)
     parser.add_argument("--task", default=None)
     args = parser.parse_args()
@@ -136,6 +151,9 @@ def main() -> None:
         out: Any = bench_insert()
     elif args.what == "overhead":
         out = bench_overhead(args.evals or 2000, args.task or "hexapod-duty")
+    elif args.what == "control":
+        evals = args.evals or 30_000
+        out = bench_control(evals, args.task or "hexapod-duty", every=max(evals // 5, 400))
     else:
         out = bench_ribs(args.evals or 200_000, args.task or "arm")
     print(json.dumps(out, indent=2))
