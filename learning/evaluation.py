@@ -16,10 +16,11 @@ from typing import Any
 
 import numpy as np
 
+from hal.errors import AdaptError
 from learning.tasks import Evaluation, Task
 
 WORKER_WAIT_S = 300.0
-"""How long to wait for the first Dask worker (batch systems may take minutes to start one)."""
+"""How long to wait for a Dask scheduler and its first worker (batch systems may take minutes)."""
 
 _WORKER_TASK: Task | None = None
 """The task a pool worker received once at start-up (so batches do not re-send the simulator)."""
@@ -120,28 +121,30 @@ def dask_cluster(task: Task, address: str) -> ExecutorEvaluator:
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:
-        from hal.errors import AdaptError
-
         raise AdaptError("Dask is not installed", "pip install 'adapt-robotics[cluster]'") from exc
     owned: list[Any] = []
     if address.startswith("local:"):
         import logging
 
-        n = int(address.split(":", 1)[1])
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.WARNING)
+        count = address.split(":", 1)[1]
+        if not count.isdigit() or int(count) < 1:
+            raise AdaptError(f"--dask {address}: expected local:N with N >= 1 workers", "e.g. --dask local:4")
+        cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.WARNING)
         owned.append(cluster)
         client = Client(cluster)
     else:
-        client = Client(address)
+        try:
+            client = Client(address, timeout=WORKER_WAIT_S)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise AdaptError(f"cannot reach a Dask scheduler at {address} ({exc})",
+                             "check the address (tcp://HOST:PORT) and that the scheduler runs") from exc
     owned.insert(0, client)
     try:
         client.wait_for_workers(1, timeout=WORKER_WAIT_S)
     except TimeoutError as exc:
         for resource in owned:
             resource.close()
-        from hal.errors import AdaptError
-
         raise AdaptError(f"no Dask worker joined {address} within {WORKER_WAIT_S:.0f} s",
                          "check that the workers started and can reach the scheduler") from exc
     remote_task = client.scatter(task, broadcast=True)

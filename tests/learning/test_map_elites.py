@@ -217,3 +217,17 @@ def test_the_duty_map_fills_and_respects_dead_runs():
     assert driver.evaluations == 4200 and driver.archive.filled_count > 50
     assert not np.any(driver.archive.params[driver.archive.filled][:, 0] == 1.0)  # dead runs never archived
     assert driver.invalid > 0
+
+
+@pytest.mark.dask
+def test_bad_dask_addresses_are_one_line_errors(monkeypatch):
+    pytest.importorskip("distributed")
+    from hal.errors import AdaptError
+    from learning import evaluation
+
+    task, _ = _arm_driver()
+    with pytest.raises(AdaptError, match="local:N"):
+        dask_cluster(task, "local:many")
+    monkeypatch.setattr(evaluation, "WORKER_WAIT_S", 0.5)
+    with pytest.raises(AdaptError, match="cannot reach a Dask scheduler"):
+        dask_cluster(task, "tcp://127.0.0.1:9")
