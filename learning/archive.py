@@ -159,17 +159,13 @@ class Archive(ABC):
         ok = np.isfinite(performance) & np.isfinite(descriptors @ self._ones)
         if valid is not None:
             ok &= np.asarray(valid, dtype=bool).reshape(-1)
-        status = np.zeros(n, dtype=np.int8)
-        cells = np.full(n, -1, dtype=np.int64)
         cand = np.flatnonzero(ok)
-        if cand.size == 0:
-            return AddResult(status, cells)
         if cand.size < n:  # work on the valid candidates only
+            if cand.size == 0:
+                return AddResult(np.zeros(n, dtype=np.int8), np.full(n, -1, dtype=np.int64))
             params, descriptors, performance = params[cand], descriptors[cand], performance[cand]
             extras = {name: value[cand] for name, value in extras.items()}
-        prefer_centre = self.replacement.prefer_centre
-        cand_cells, dist = self.locate(descriptors, prefer_centre)
-        cells[cand] = cand_cells
+        cand_cells, dist = self.locate(descriptors, self.replacement.prefer_centre)
         cand_status = np.zeros(cand.size, dtype=np.int8)
         for i in _arrival_levels(cand_cells):
             c = cand_cells[i]
@@ -187,7 +183,12 @@ class Archive(ABC):
                 self._centre_sq[c] = dist[i]
             for name, store in self.extras.items():
                 store[c] = extras[name][i]
+        if cand.size == n:
+            return AddResult(cand_status, cand_cells)
+        status = np.zeros(n, dtype=np.int8)
+        cells = np.full(n, -1, dtype=np.int64)
         status[cand] = cand_status
+        cells[cand] = cand_cells
         return AddResult(status, cells)
 
     # --- reading --------------------------------------------------------------------------------------
@@ -250,7 +251,8 @@ def _arrival_levels(cells: np.ndarray) -> list[np.ndarray]:
     vectorised, gives exactly the result of inserting the candidates one at a time.
     """
     m = cells.size
-    order = np.argsort(cells, kind="stable")
+    # cell-major, arrival-minor: unique keys, so the (faster) unstable sort keeps arrival order
+    order = np.argsort(cells * m + np.arange(m))
     sorted_cells = cells[order]
     first = np.ones(m, dtype=bool)
     first[1:] = sorted_cells[1:] != sorted_cells[:-1]
@@ -258,7 +260,8 @@ def _arrival_levels(cells: np.ndarray) -> list[np.ndarray]:
     if starts.size == m:  # no two candidates share a cell: one round
         return [np.arange(m)]
     rank = np.arange(m) - np.repeat(starts, np.diff(np.append(starts, m)))
-    by_rank = order[np.argsort(rank, kind="stable")]
+    small = rank.astype(np.uint16) if rank.max() < 2**16 else rank
+    by_rank = order[np.argsort(small, kind="stable")]  # radix sort on 16-bit keys
     bounds = np.cumsum(np.bincount(rank))[:-1]
     return np.split(by_rank, bounds)
 
@@ -287,6 +290,7 @@ class GridArchive(Archive):
         self._first_centre = self.low + 0.5 * self._width
         self._last = (self.bins - 1).astype(float)
         self._strides = np.array([int(np.prod(self.bins[i + 1:])) for i in range(len(self.bins))], dtype=np.int64)
+        self._strides_f = self._strides.astype(float)
 
     @classmethod
     def centred(cls, bins: Sequence[int], first: Sequence[float], last: Sequence[float], param_dim: int,
@@ -298,18 +302,21 @@ class GridArchive(Archive):
         half = np.where(bins_a > 1, (last_a - first_a) / np.maximum(bins_a - 1, 1) / 2, 0.5)
         return cls(bins, first_a - half, last_a + half, param_dim, **kwargs)
 
-    def grid_index(self, descriptors: np.ndarray) -> np.ndarray:
-        """Per-dimension bin of each descriptor: (N, D) int64."""
-        # clipped in floating point first (so huge values cannot overflow the integers), after which
-        # truncation equals floor
+    def _bins(self, descriptors: np.ndarray) -> np.ndarray:
+        """Per-dimension bins as whole floats: clipped in floating point (huge values cannot overflow
+        an integer), then floored."""
         x = (np.asarray(descriptors, dtype=float) - self.low) * self._scale
         np.maximum(x, 0.0, out=x)
         np.minimum(x, self._last, out=x)
-        return x.astype(np.int64)
+        return np.floor(x, out=x)
+
+    def grid_index(self, descriptors: np.ndarray) -> np.ndarray:
+        """Per-dimension bin of each descriptor: (N, D) int64."""
+        return self._bins(descriptors).astype(np.int64)
 
     def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
-        bins = self.grid_index(descriptors)
-        cells = bins @ self._strides
+        bins = self._bins(descriptors)
+        cells = (bins @ self._strides_f).astype(np.int64)  # exact: cell numbers are far below 2^53
         if not distance:
             return cells, None
         offset = descriptors - self._first_centre - bins * self._width
