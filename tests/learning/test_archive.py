@@ -47,12 +47,20 @@ def test_a_batch_acts_like_one_candidate_at_a_time():
     assert archive.filled_count == 2 and result.new == 1 and result.added == 1
 
 
-@pytest.mark.parametrize("rule", [Replacement(), Replacement.thesis(0.3)])
-def test_batch_insertion_equals_sequential_insertion(rule):
+_CENTROIDS = np.random.default_rng(1).random((9, 2)) * [3, 2]
+
+
+@pytest.mark.parametrize("kind", ["grid", "cvt"])
+@pytest.mark.parametrize("rule", [Replacement(), Replacement(margin=0.2), Replacement.thesis(0.3)])
+def test_batch_insertion_equals_sequential_insertion(rule, kind):
     rng = np.random.default_rng(7)
     n = 600
     params, desc, perf = rng.random((n, 2)), rng.random((n, 2)) * [3, 2], rng.normal(size=n)
-    batched, sequential = _grid(replacement=rule), _grid(replacement=rule)
+
+    def make():
+        return _grid(replacement=rule) if kind == "grid" else CVTArchive(_CENTROIDS, 2, replacement=rule)
+
+    batched, sequential = make(), make()
     status = batched.add(params, desc, perf).status
     one_by_one = [sequential.add(params[i:i + 1], desc[i:i + 1], perf[i:i + 1]).status[0] for i in range(n)]
     assert status.tolist() == one_by_one
