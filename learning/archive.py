@@ -217,10 +217,6 @@ class Archive(ABC):
             raise ValueError("cannot sample from an empty archive")
         return filled[rng.integers(filled.size, size=n)]
 
-    def empty_copy(self) -> Archive:
-        spec, arrays = self.definition()
-        return from_definition(spec, arrays)
-
     def restore(self, elites: Elites) -> None:
         """Put back elites read from a file (replacing the content)."""
         self.filled[:] = False
