@@ -354,6 +354,7 @@ def main() -> None:
     parser.add_argument("--arm-runs", type=int, default=10, help="targets per arm condition")
     parser.add_argument("--arm-hal", type=int, default=2, help="arm targets per condition also run on the HAL")
     parser.add_argument("--map", default=str(HEXAPOD_MAP), help="hexapod duty-factor map")
+    parser.add_argument("--map-label", default=None, help="how the report names the map (default: its path)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=str(ROOT / "docs"))
@@ -366,7 +367,8 @@ def main() -> None:
         figures = [plot_hexapod(saved["hexapod"], out), plot_arm(saved["arm"], out)]
         print(f"wrote {write_report(saved['info'], saved['hexapod'], saved['arm'], figures, out)}")
         return
-    args.map_label = "sim/maps/hexapod-duty.npz" if Path(args.map) == HEXAPOD_MAP else Path(args.map).name
+    if args.map_label is None:
+        args.map_label = "sim/maps/hexapod-duty.npz" if Path(args.map) == HEXAPOD_MAP else Path(args.map).name
     if args.quick:
         args.replicates, args.elites, args.arm_runs, args.arm_hal = 1, 40, 2, 1
     out.mkdir(parents=True, exist_ok=True)
