@@ -116,9 +116,11 @@ def part_a(args: argparse.Namespace, results: dict[str, Any]) -> None:
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
     out: dict[str, Any] = results.get("A") or {}
-    if out.get("evaluations") != evals:
+    if not args.algorithms:  # replot what the cache and the results file hold
+        evals = out.get("evaluations", evals)
+    elif out.get("evaluations") != evals:
         out = {}
-    out.update(evaluations=evals, pop_size=pop, generations=gens)
+    out.update(evaluations=evals, pop_size=pop, generations=evals // pop - 1)
     for key in ("curves", "final", "populations"):
         out.setdefault(key, {})
     todo = args.algorithms
@@ -166,8 +168,8 @@ def plot_part_a(reps: dict[str, Repertoire], out: dict[str, Any], where: Path) -
         s = rep.summary()
         draw_repertoire(ax, rep, title=f"{name}: {s['controllers']} controllers, {s['sparseness_cm']:.2f} cm, "
                                        f"{s['orientation_error_deg']:.1f} deg")
-        ax.set_xlim(-0.6, 0.6)
-        ax.set_ylim(-0.45, 0.45)
+        ax.set_xlim(-0.8, 0.8)
+        ax.set_ylim(-0.6, 0.6)
     fig.suptitle(f"Repertoires after {out['evaluations']} evaluations (endpoints after 3 s; solid: final "
                  "orientation, dashed: desired)")
     fig.tight_layout()
@@ -375,8 +377,8 @@ def main() -> int:
     p.add_argument("--tres-pop", type=int, default=20)
     p.add_argument("--tres-generations", type=int, default=100)
     p.add_argument("--duty-map", default="sim/maps/hexapod-duty.npz")
-    p.add_argument("--algorithms", nargs="+", choices=ALGORITHMS_A, default=list(ALGORITHMS_A),
-                   help="which searches of part A to (re)run; the others are read from --cache")
+    p.add_argument("--algorithms", nargs="*", choices=ALGORITHMS_A, default=list(ALGORITHMS_A),
+                   help="which searches of part A to (re)run; the others are read from --cache (none: replot)")
     p.add_argument("--cache", default="/tmp/tbr-validation", help="repertoires of part A, for the plots")
     p.add_argument("--tables", action="store_true", help="print the report's tables from the results and exit")
     args = p.parse_args()
