@@ -262,10 +262,13 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
     from sim.damage import parse
 
     duty_map = Path(args.duty_map)
-    ite_rep = MapRepertoire.of(mapfile.load(duty_map)) if duty_map.is_file() else None
+    loaded = mapfile.load(duty_map) if duty_map.is_file() else None
+    ite_rep = MapRepertoire.of(loaded) if loaded is not None else None
     out: dict[str, Any] = {"budget": args.budget, "generations": args.tres_generations, "pop_size": args.tres_pop,
                            "duty_map": str(duty_map) if ite_rep else None,
-                           "duty_map_elites": len(ite_rep) if ite_rep else None, "conditions": {}}
+                           "duty_map_elites": len(ite_rep) if ite_rep else None,
+                           "duty_map_evaluations": loaded.evaluations if loaded is not None else None,
+                           "conditions": {}}
     for cond in args.conditions:
         legs = DEFAULT_LEGS.get(cond, [])
         damage = parse(cond, legs=legs)
