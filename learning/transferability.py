@@ -201,32 +201,50 @@ class RobotEpisodes:
 
     ``robot`` is a ``hal.Robot`` reused across episodes (hardware: an operator puts it back at the start),
     or a factory returning a fresh one each time (simulated robots; it is closed after the episode).
+    Torque is enabled before every episode (real and emulated servos boot limp); a reused robot first
+    holds its neutral pose for ``settle`` seconds (default 1 s, as IT&E's trials), a fresh one starts at
+    once (default 0 s) from the pose the batched simulator starts from.
     ``episode(robot, controller, duration, period)`` defaults to ``controllers.run_episode`` and must
     return an object with ``poses`` (T, 3): x, y, yaw relative to the odometry origin.
     """
 
     def __init__(self, robot: Any, controller: Callable[[np.ndarray], Any], duration: float = 3.0,
-                 period: float = 0.03, episode: Callable[..., Any] | None = None):
+                 period: float = 0.03, episode: Callable[..., Any] | None = None, settle: float | None = None):
         self.robot = robot
         self.controller = controller
         self.duration = duration
         self.period = period
         self._episode = episode
+        self.fresh = not isinstance(robot, Robot)
+        self.settle = (0.0 if self.fresh else 1.0) if settle is None else float(settle)
         self.count = 0
 
     def __call__(self, params: np.ndarray) -> Outcome:
         run = self._episode
         if run is None:
             from controllers import run_episode as run  # the HAL loop lives in controllers/
-        fresh = not isinstance(self.robot, Robot)
-        robot = self.robot() if fresh else self.robot
+        robot = self.robot() if self.fresh else self.robot
         try:
+            robot.enable()
+            hold_neutral(robot, self.settle, self.period)
             traj = run(robot, self.controller(np.asarray(params, dtype=float)), self.duration, self.period)
         finally:
-            if fresh:
+            if self.fresh:
                 robot.close()
         self.count += 1
         return outcome_from_poses(np.asarray(traj.poses, dtype=float), self.duration)
+
+
+def hold_neutral(robot: Robot, seconds: float, period: float = 0.03) -> None:
+    """Command the neutral pose (all joints at 0) every ``period`` for ``seconds`` of robot time."""
+    if seconds <= 0:
+        return
+    clock = robot.clock
+    end = clock.now() + seconds
+    neutral = np.zeros(len(robot.joint_names))
+    while clock.now() < end:
+        robot.write_positions(neutral)
+        clock.sleep_until(min(end, clock.now() + period))
 
 
 def outcome_from_poses(poses: np.ndarray, duration: float) -> Outcome:

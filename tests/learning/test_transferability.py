@@ -100,7 +100,7 @@ def test_score_is_minus_the_distance():
 def _fake_robot() -> Robot:
     bus = FakeBus(HEXAPOD_JOINTS)
     n = len(HEXAPOD_JOINTS)
-    return Robot(bus, JointLimits(HEXAPOD_JOINTS, np.full(n, -2.0), np.full(n, 2.0)))
+    return Robot(bus, JointLimits(HEXAPOD_JOINTS, np.full(n, -2.0), np.full(n, 2.0)), clock=bus.clock)
 
 
 def _fake_episode(robot, controller, duration, period):
@@ -124,15 +124,19 @@ def test_robot_episodes_with_a_factory_close_each_robot():
     assert np.allclose(out.endpoint, [0.4, 0.1]) and out.yaw == pytest.approx(0.2)
     transfers(np.array([0.1, 0.0]))
     assert len(made) == 2 and all(r.bus.closed for r in made) and transfers.count == 2
-    assert len(made[0].bus.writes) == 100
+    assert len(made[0].bus.writes) == 100  # no settling on a fresh robot
+    assert all(made[0].bus.torque.values()) is False  # torque was on for the episode, off after close
 
 
 def test_robot_episodes_reuse_one_robot():
     robot = _fake_robot()
-    transfers = RobotEpisodes(robot, controller=lambda p: p, episode=_fake_episode, duration=0.3)
+    transfers = RobotEpisodes(robot, controller=lambda p: p, episode=_fake_episode, duration=0.3, settle=0.3)
     transfers(np.array([0.2]))
     transfers(np.array([0.2]))
-    assert not robot.bus.closed and len(robot.bus.writes) == 20
+    # each episode: torque on, 0.3 s at neutral (10 commands of 30 ms), then the 10 ticks of the episode
+    assert not robot.bus.closed and len(robot.bus.writes) == 40
+    assert all(robot.bus.torque.values())
+    assert RobotEpisodes(robot, controller=lambda p: p).settle == 1.0
 
 
 def test_transferability_refits_and_skips_failed_measurements():
