@@ -41,19 +41,22 @@ HEXAPOD_MAP = ROOT / "sim" / "maps" / "hexapod-duty.npz"
 ARM_MAP = ROOT / "sim" / "maps" / "arm.npz"
 HEXAPOD_CONDITIONS = ("C1", "C2", "C3", "C4", "C5", "C6")
 SETTLE = 1.0  # s at the neutral pose between trials, counted in the robot seconds
-NOTES = """## Discussion (of the run of 2026-12-15 on the 30,200-evaluation map)
+NOTES = """## Discussion (of the run of 2026-12-15 on the shipped map at 90,200 evaluations)
 
-- **Hexapod, against the targets.** Median 3 trials over C2-C5 (target <= 8) and 89% of the oracle (target
-  >= 80%); every run stopped by the alpha rule, none by the cap. Per condition, C5 (two legs missing) is the
-  exception: 66% [56; 87] of the oracle in 4 [4; 7] trials, and random search at the same budget does better
-  there (83%): with two legs gone, the intact map's ranking carries little information about the damaged robot.
-- **Why fewer trials than the thesis (3 vs 8).** The map is young (2,500 elites, best 0.79 m, against about
-  13,000 elites and 2.2 m for the original maps) and each scenario uses 200 of its elites, so few cells promise
-  much more than the first trials measure: the alpha rule (best >= 0.9 x max predicted) trips early. The numbers
-  say M-BOA works as specified on this map, not that the thesis' figures are reproduced; rerun on the finished
-  shipped map with `--elites 0` (about 40 ms of two cores per elite and scenario for the oracle) for that.
+- **Hexapod, against the targets.** Median 3 trials over C2-C5 (target <= 8) and 88% of the oracle (target
+  >= 80%); every run stopped by the alpha rule, none by the cap. Per condition, C5 (two legs missing) falls
+  short: 69% [35; 97] of the oracle in 4 [3; 7] trials; C4 (one leg missing) is at 84%. IT&E beats random search
+  over the elites and BO with a zero prior at the same budget in every condition (22% and 23% of the oracle over
+  C2-C5): the map's prior is what makes a handful of trials enough.
+- **Why fewer trials than the thesis (3 vs 8).** The map is young (4,222 elites, best 1.15 m, against about
+  13,000 elites and 2.2 m for the original maps) and each scenario uses 300 of its elites, so few cells promise
+  much more than the first trials measure, and the alpha rule (best >= 0.9 x max predicted) trips early. The
+  numbers say M-BOA works as specified on this map, not that the thesis' figures are reproduced; rerun on the
+  finished shipped map with `--elites 0` (about 40 ms of two cores per elite and scenario for the oracle) for that.
 - **Through the HAL.** The end-to-end runs on `sim.make_robot` (odometry noise, each trial starting where the
-  previous one left the robot) agree with the batched-simulator table: 2.5 [1.1; 3.8] trials, 96% of the oracle.
+  previous one left the robot) take as many trials as the table runs (2.5 [1.4; 4.3] over C2-C5) and reach 80%
+  [66; 98] of the oracle: the oracle is measured from the settled start pose, a trial from wherever the last one
+  ended, and the damaged robot is sensitive to that.
 - **Trial-to-trial noise.** The damaged hexapod's contact dynamics are chaotic: a one-tick (0.088 degree) change
   of the goals changed the 5-s displacement of a damaged tripod gait by about 40 cm
   (`tests/learning/test_ite_emulated.py` compares the emulated robot with the simulated one at the servos'
@@ -299,7 +302,8 @@ def write_report(info: dict[str, Any], hexa: list[dict[str, Any]], arm: list[dic
         "",
         "## Setup",
         "",
-        f"- Hexapod map: `{info['map']}` (written {info['map_written']}): {info['map_elites']} elites, "
+        f"- Hexapod map: `{info['map']}`{info.get('map_source', '')} (written {info['map_written']}): "
+        f"{info['map_elites']} elites, "
         f"{info['map_evaluations']} evaluations, best {info['map_best']:.2f} m in 5 s "
         "(the original maps: about 13,000 elites, 2.1-2.3 m, from 40 M evaluations).",
         f"- Each hexapod scenario draws its damaged leg(s), a reality gap (`sim.RealityGap`: friction, masses, "
