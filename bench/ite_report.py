@@ -296,7 +296,7 @@ def write_report(info: dict[str, Any], hexa: list[dict[str, Any]], arm: list[dic
         "# Intelligent Trial and Error: the thesis table in simulation",
         "",
         "Regenerate with `.venv/bin/python bench/ite_report.py "
-        f"--map {info['map']} --replicates {info['replicates']} --elites {info['elites']} "
+        f"--map {info['map']} --replicates {info['replicates']} --elites {info['elites']} --hal {info['hal']} "
         f"--arm-runs {info['arm_runs']} --seed {info['seed']}` ({info['elapsed'] / 60:.0f} min on two shared cores); "
         "the raw rows are in `docs/ite-report.json` (`--render` rewrites this page from them).",
         "",
