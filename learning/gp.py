@@ -478,7 +478,8 @@ def learn_hyperparameters(gp: GaussianProcess, learn_length_scale: bool = True, 
 
     Spec 7.3: the prior becomes ``A m(x) + b`` (starting from ``A = I, b = 0``) and ``A, b`` are learned with
     the kernel's length scale after each trial; L-BFGS-B from the current values and ``restarts`` random
-    starts. Updates ``gp`` in place and returns the best log likelihood.
+    starts. The length scale learned is isotropic (an ARD kernel comes back with one scale, the best).
+    Updates ``gp`` in place and returns the best log likelihood.
     """
     rng = np.random.default_rng(seed)
     base = gp.mean.base if isinstance(gp.mean, AffineMean) else gp.mean
