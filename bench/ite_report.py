@@ -98,6 +98,8 @@ def hexapod_section(args: argparse.Namespace, out: Path, hexapod_map: Any) -> tu
     seconds = task.duration + SETTLE
     rows: list[dict[str, Any]] = []
     for ci, condition in enumerate(HEXAPOD_CONDITIONS):
+        if condition not in args.conditions:
+            continue
         for r in range(args.replicates):
             seed = args.seed + 1000 * ci + r
             rng = np.random.default_rng(seed)
@@ -359,6 +361,9 @@ def main() -> None:
     parser.add_argument("--arm-hal", type=int, default=2, help="arm targets per condition also run on the HAL")
     parser.add_argument("--map", default=str(HEXAPOD_MAP), help="hexapod duty-factor map")
     parser.add_argument("--map-label", default=None, help="how the report names the map (default: its path)")
+    parser.add_argument("--conditions", nargs="+", default=list(HEXAPOD_CONDITIONS), choices=HEXAPOD_CONDITIONS,
+                        help="hexapod conditions to run")
+    parser.add_argument("--no-arm", action="store_true", help="skip the arm section")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=str(ROOT / "docs"))
@@ -380,7 +385,7 @@ def main() -> None:
     args.bench_line = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_mboa.py")], capture_output=True,
                                      text=True, check=True).stdout.strip()
     hexapod_map = load(args.map)  # once: a map still being built is replaced on disk as it grows
-    arm, arm_figs = arm_section(args, out)
+    arm, arm_figs = ([], ["ite-arm.png"]) if args.no_arm else arm_section(args, out)
     hexa, hexa_figs = hexapod_section(args, out, hexapod_map)
     info = map_info(args, hexapod_map)
     info["elapsed"] = time.perf_counter() - start
