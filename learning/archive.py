@@ -251,15 +251,19 @@ def _arrival_levels(cells: np.ndarray) -> list[np.ndarray]:
     order = np.argsort(cells * m + np.arange(m))
     sorted_cells = cells[order]
     first = np.ones(m, dtype=bool)
-    first[1:] = sorted_cells[1:] != sorted_cells[:-1]
-    starts = np.flatnonzero(first)
-    if starts.size == m:  # no two candidates share a cell: one round
-        return [np.arange(m)]
-    rank = np.arange(m) - np.repeat(starts, np.diff(np.append(starts, m)))
-    small = rank.astype(np.uint16) if rank.max() < 2**16 else rank
-    by_rank = order[np.argsort(small, kind="stable")]  # radix sort on 16-bit keys
-    bounds = np.cumsum(np.bincount(rank))[:-1]
-    return np.split(by_rank, bounds)
+    np.not_equal(sorted_cells[1:], sorted_cells[:-1], out=first[1:])
+    if first.all():  # no two candidates share a cell: one round
+        return [order]
+    # the first arrival at each cell makes round 0; the (usually few) later arrivals the next rounds
+    position = np.arange(m)
+    rank = position - np.maximum.accumulate(np.where(first, position, 0))
+    later = ~first
+    rest, rest_rank = order[later], rank[later]
+    if rest_rank.max() == 1:
+        return [order[first], rest]
+    by_rank = np.argsort(rest_rank.astype(np.uint16) if rest_rank.max() < 2**16 else rest_rank, kind="stable")
+    bounds = np.cumsum(np.bincount(rest_rank)[1:])[:-1]
+    return [order[first], *np.split(rest[by_rank], bounds)]
 
 
 class GridArchive(Archive):
