@@ -49,10 +49,11 @@ NOTES = """## Discussion (of the run of 2026-12-15 on the shipped map at 90,200 
   over the elites and BO with a zero prior at the same budget in every condition (22% and 23% of the oracle over
   C2-C5): the map's prior is what makes a handful of trials enough.
 - **Why fewer trials than the thesis (3 vs 8).** The map is young (4,222 elites, best 1.15 m, against about
-  13,000 elites and 2.2 m for the original maps) and each scenario uses 300 of its elites, so few cells promise
-  much more than the first trials measure, and the alpha rule (best >= 0.9 x max predicted) trips early. The
-  numbers say M-BOA works as specified on this map, not that the thesis' figures are reproduced; rerun on the
-  finished shipped map with `--elites 0` (about 40 ms of two cores per elite and scenario for the oracle) for that.
+  13,000 elites and 2.2 m for the original maps), so few cells promise much more than the first trials measure,
+  and the alpha rule (best >= 0.9 x max predicted) trips early. The 300-elite subsets are not the reason: on the
+  whole map (`--elites 0 --conditions C4 C5 --replicates 2 --hal 0 --no-arm`, 9 minutes) C4 took 2 and 1 trials
+  (78% and 93% of the oracle), C5 6 and 2 trials (55% and 96%). The numbers say M-BOA works as specified on
+  this map, not that the thesis' figures are reproduced: that needs a map of the original's size and quality.
 - **Through the HAL.** The end-to-end runs on `sim.make_robot` (odometry noise, each trial starting where the
   previous one left the robot) take as many trials as the table runs (2.5 [1.4; 4.3] over C2-C5) and reach 80%
   [66; 98] of the oracle: the oracle is measured from the settled start pose, a trial from wherever the last one
