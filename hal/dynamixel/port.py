@@ -121,10 +121,13 @@ class DynamixelPort:
         wire = (tx_bytes + rx_bytes) * 10.0 / self.transport.baud
         return wire + replies * self.return_delay + 2 * self.transport.latency_s + self.margin
 
-    def exchange(self, packet: bytes, ids: Sequence[int], rx_bytes: int, timeout: float | None = None
-                 ) -> tuple[dict[int, StatusPacket], bool]:
+    def exchange(self, packet: bytes, ids: Sequence[int], rx_bytes: int, timeout: float | None = None,
+                 params: int | None = None) -> tuple[dict[int, StatusPacket], bool]:
         """Send ``packet`` and collect one status packet per id in ``ids`` (in any order).
 
+        With ``params`` set, a reply must carry that many parameter bytes (or report an instruction
+        error): the protocol has no sequence numbers, so this is what keeps a late reply to an earlier,
+        timed-out request from being taken for the answer to this one.
         Returns the packets received and whether anything corrupt or incomplete was seen.
         """
         transport, decoder = self.transport, self._decoder
@@ -141,7 +144,8 @@ class DynamixelPort:
                 data = transport.read(deadline)
                 if data:
                     for p in decoder.feed(data):
-                        if p.id in want:
+                        if p.id in want and (params is None or len(p.params) == params
+                                             or self.codec.instruction_errors(p.error)):
                             got[p.id] = p  # type: ignore[assignment]
                             want.discard(p.id)
                 elif time.monotonic() >= deadline:
@@ -159,7 +163,7 @@ class DynamixelPort:
         rx = (11 if self.protocol >= 2.0 else 6) + rx_params
         corrupt = False
         for _ in range(self.retries + 1):
-            got, bad = self.exchange(packet, (servo_id,), rx)
+            got, bad = self.exchange(packet, (servo_id,), rx, params=rx_params)
             corrupt |= bad
             if servo_id in got:
                 reply = got[servo_id]
@@ -185,7 +189,7 @@ class DynamixelPort:
     # -- instructions ---------------------------------------------------------------------------
     def ping(self, servo_id: int) -> PingReply:
         """PING one servo (on protocol 1.0 its model is then read from its control table)."""
-        reply = self._one(servo_id, self.codec.ping(servo_id), 3, "PING", check=False)
+        reply = self._one(servo_id, self.codec.ping(servo_id), 3 if self.protocol >= 2.0 else 0, "PING", check=False)
         return self.identify(self._ping_reply(reply))
 
     def _ping_reply(self, reply: StatusPacket) -> PingReply:
