@@ -53,9 +53,9 @@ def test_emulated_servos_boot_limp_and_answer_on_the_pty() -> None:
     with make_emulated_robot("arm", seed=0) as robot:
         assert robot.server.path.startswith("/dev/pts/")
         assert robot.world.model.actuator_gainprm[:, 0].max() == 0.0  # torque off until enabled
-        robot.enable()
-        assert robot.world.model.actuator_gainprm[:, 0].min() > 0.0
+        robot.enable()  # a SYNC WRITE: no reply, so only a later reply proves the servos handled it
         np.testing.assert_allclose(robot.read_positions(), robot.world.positions(), atol=TICK / 2 + 1e-12)
+        assert robot.world.model.actuator_gainprm[:, 0].min() > 0.0
 
 
 @pytest.mark.slow
