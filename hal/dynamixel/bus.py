@@ -19,7 +19,7 @@ from hal.description import JointConfig, RobotDescription
 from hal.dynamixel.port import DynamixelPort, SlotReply
 from hal.dynamixel.tables import Model, Register, RegisterError, find_model
 from hal.dynamixel.transport import SerialTransport, Transport
-from hal.errors import ConfigurationError, CorruptPacket, MissingServo
+from hal.errors import ConfigurationError, CorruptPacket, HardwareError, MissingServo
 from hal.interfaces import Clock, ServoBus, WallClock
 from hal.robot import Robot
 from hal.types import JointState
@@ -293,16 +293,27 @@ class DynamixelBus(ServoBus):
         return getattr(self.port.transport, "latency_timer_ms", None)
 
     def close(self) -> None:
-        """Torque off on every joint (sent twice: it gets no reply to confirm it), then release the port."""
+        """Torque off on every joint, confirmed servo by servo, then release the port."""
         if self._closed:
             return
         self._closed = True
         try:
             if self.torque_off_on_close:
                 self.set_torque(False)
-                self.set_torque(False)
+                self._confirm_torque_off()
         finally:
             self.port.close()
+
+    def _confirm_torque_off(self) -> None:
+        """A SYNC WRITE gets no reply, so read each servo's torque back and write it off again where a lost
+        packet left it on. A servo that does not answer cannot be told anything more: it is skipped (each
+        costs the port's bounded retries), so closing never hangs and the others are still turned off."""
+        for servo_id, model in zip(self.ids, self.models, strict=True):
+            try:
+                if self.port.read_register(servo_id, "torque_enable", model):
+                    self.port.write_register(servo_id, "torque_enable", 0, model)
+            except HardwareError:
+                continue
 
 
 def open_robot(description: RobotDescription, port: str | None = None) -> Robot:

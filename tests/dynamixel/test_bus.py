@@ -176,6 +176,17 @@ def test_close_turns_torque_off_and_is_idempotent(hexapod):
     assert not any(s.torque for s in chain.servos)
 
 
+def test_close_confirms_torque_off_when_the_sync_write_is_lost(hexapod):
+    chain, bus = hexapod
+    bus.set_torque(True)
+    send = bus.port.send
+    bus.port.send = lambda packet: None  # the torque-off SYNC WRITE never reaches the chain
+    chain.remove(5)  # and one servo no longer answers at all
+    bus.close()
+    bus.port.send = send
+    assert not any(s.torque for s in chain.servos if s.id != 5)
+
+
 def test_timeout_grows_with_the_reply_and_the_baud(hexapod):
     port = hexapod[1].port
     short, long = port.timeout(14, 14, 1), port.timeout(14, 500, 18)
