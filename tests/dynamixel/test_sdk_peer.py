@@ -19,6 +19,16 @@ def eventually(predicate, timeout=2.0):
     return predicate()
 
 
+def with_retries(call, *args, tries=3):
+    """The SDK's own reply timeout is ~34 ms; a descheduled emulator thread on a busy CI machine can miss
+    it once. Retry as an SDK user would, so the test checks the bytes, not the scheduler."""
+    for _ in range(tries):
+        reply = call(*args)
+        if reply[-2] == OK:
+            break
+    return reply
+
+
 @pytest.fixture(params=[2.0, 1.0], ids=["protocol2", "protocol1"])
 def sdk_port(request):
     protocol = request.param
@@ -55,7 +65,7 @@ def test_sync_write_then_sync_read(sdk_port):
     assert writer.txPacket() == OK
     assert eventually(lambda: [s.get("goal_position") for s in chain.servos] == [2000 + i for i in range(1, 19)])
     if not p2:  # no SYNC READ on 1.0, and SDK 4.1's GroupBulkRead is broken on 1.0: read one by one
-        assert [packets.read2ByteTxRx(port, i, present) for i in range(1, 19)] == [(2048, OK, 0)] * 18
+        assert [with_retries(packets.read2ByteTxRx, port, i, present) for i in range(1, 19)] == [(2048, OK, 0)] * 18
         return
     reader = sdk.GroupSyncRead(port, packets, present, size)
     for i in range(1, 19):
