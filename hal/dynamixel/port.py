@@ -214,6 +214,13 @@ class DynamixelPort:
                                        timeout=self.timeout(14, 14, 1) - self.margin + SCAN_MARGIN)
                 if servo_id in got:
                     found.append(self._ping_reply(got[servo_id]))
+            if ids is not None:  # ids the user named: a slow reply must not pass for an absent servo
+                answered = {p.id for p in found}
+                for servo_id in (i for i in ids if i not in answered):
+                    got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), 14)
+                    if servo_id in got:
+                        found.append(self._ping_reply(got[servo_id]))
+                found.sort(key=lambda p: p.id)
         found = [self.identify(p) for p in found]
         for p in found:
             if p.model is not None:
