@@ -216,7 +216,6 @@ def plot_arm(rows: list[dict[str, Any]], out: Path) -> str:
     plt = _plt()
     names = list(ARM_CONDITIONS)
     fig, ax = plt.subplots(figsize=(11, 4))
-    width = 0.2
     width = 0.16
     for k, (key, label) in enumerate([("success", "IT&E"), ("state_success", "state-based IT&E"),
                                       ("zero_prior_success", "BO, zero prior"), ("random_success", "random elites"),

@@ -29,8 +29,9 @@ class MarkerNotVisible(HardwareError):
     hint = "keep the marker in the camera's view, improve lighting, or fuse with KalmanOdometry to bridge dropouts"
 
 
-def marker_image(marker_id: int, pixels: int = 200, border_bits: int = 1) -> np.ndarray:
-    """The printable marker (uint8, white quiet zone of ``border_bits`` cells around it)."""
+def marker_image(marker_id: int, pixels: int = 200, border_bits: float = 1) -> np.ndarray:
+    """The printable marker, ``pixels`` wide (uint8, a white quiet zone ``border_bits`` cells wide around
+    it). The simulated robots wear the same image, so the detector and the models share one dictionary."""
     dictionary = cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY)
     cells = dictionary.markerSize + 2
     inner = int(round(pixels * cells / (cells + 2 * border_bits)))

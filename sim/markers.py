@@ -2,22 +2,20 @@
 
 from __future__ import annotations
 
-import cv2
 import mujoco
 import numpy as np
 
-MARKER_DICTIONARY = cv2.aruco.DICT_4X4_50
+from hal import markers
+
 HEXAPOD_MARKER_ID = 0
 ARM_MARKER_ID = 1
-_MARKER_PIXELS = 96
-_BORDER_PIXELS = 12  # white quiet zone around the black border, as on a printed marker
+_MARKER_PIXELS = 120
+_QUIET_ZONE_CELLS = 0.75  # white margin around the black border, as on a printed marker
 
 
 def marker_image(marker_id: int) -> np.ndarray:
-    """RGB image (H x W x 3, uint8) of a 4x4 ArUco marker with a white margin."""
-    dictionary = cv2.aruco.getPredefinedDictionary(MARKER_DICTIONARY)
-    gray = cv2.aruco.generateImageMarker(dictionary, marker_id, _MARKER_PIXELS)
-    gray = np.pad(gray, _BORDER_PIXELS, constant_values=255)
+    """RGB image (H x W x 3, uint8) of the HAL's ArUco marker ``marker_id`` with a white margin."""
+    gray = markers.marker_image(marker_id, _MARKER_PIXELS, _QUIET_ZONE_CELLS)
     return np.repeat(gray[:, :, None], 3, axis=2)
 
 
