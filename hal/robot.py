@@ -8,20 +8,26 @@ Safety rules, in order, on every ``write_positions``:
    ``JointLimitError``, as ``on_limit`` says;
 4. with ``max_step`` set, each joint moves at most that far (rad) from the previous command.
 
+With ``max_step`` set, the first command after ``enable()`` (or ever) is limited too: the step is
+measured from where the joints are, read from the bus.
+
 Torque is disabled by ``close()``, by any exception (Ctrl-C included) leaving ``with robot:``, and
-by ``stop()``.
+by ``stop()``. Inside ``with robot:`` SIGTERM and SIGHUP act as Ctrl-C (``hal.signals``), so ``kill``,
+``timeout``, a batch scheduler or a closed terminal leave the servos limp as well.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import ExitStack
 from dataclasses import dataclass
 
 import numpy as np
 
 from hal.description import LIMIT_POLICIES, RobotDescription
-from hal.errors import ConfigurationError, JointLimitError, RobotStopped
+from hal.errors import ConfigurationError, JointLimitError, RobotStopped, SafetyError
 from hal.interfaces import Camera, Clock, Odometry, ServoBus, WallClock
+from hal.signals import terminate_as_interrupt
 from hal.types import Frame, JointState, Pose2D
 
 
@@ -71,6 +77,7 @@ class Robot:
         self._last_command: np.ndarray | None = None
         self._stopped = False
         self._closed = False
+        self._signals = ExitStack()
 
     @classmethod
     def from_description(
@@ -112,10 +119,21 @@ class Robot:
                 i = int(np.argmax(outside))
                 raise JointLimitError(self.joint_names[i], float(targets[i]), self.limits.lower[i], self.limits.upper[i])
             targets = np.clip(targets, self.limits.lower, self.limits.upper)
-        if self.max_step is not None and self._last_command is not None:
+        if self.max_step is not None:
+            if self._last_command is None:
+                self._last_command = self._measured_positions()
             step = np.clip(targets - self._last_command, -self.max_step, self.max_step)
             targets = self._last_command + step
         return targets
+
+    def _measured_positions(self) -> np.ndarray:
+        """Where the joints are: the reference of the first rate-limited step."""
+        measured = np.asarray(self.bus.read_positions(), dtype=float)
+        if not np.isfinite(measured).all():
+            i = int(np.argmax(~np.isfinite(measured)))
+            raise SafetyError(f"joint {self.joint_names[i]} reads {measured[i]}: the step limit has no reference",
+                              "check the servo's feedback (`adapt servo read ... present_position`)")
+        return measured
 
     def write_positions(self, targets: np.ndarray) -> np.ndarray:
         """Send joint targets (rad) through the safety layer; returns what was actually sent."""
@@ -176,8 +194,12 @@ class Robot:
                         device.close()
 
     def __enter__(self) -> Robot:
+        self._signals.enter_context(terminate_as_interrupt())
         return self
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
-        # BaseException included: KeyboardInterrupt (Ctrl-C) must leave the servos limp too.
-        self.close()
+        # BaseException included: KeyboardInterrupt (Ctrl-C, SIGTERM, SIGHUP) must leave the servos limp too.
+        try:
+            self.close()
+        finally:
+            self._signals.close()

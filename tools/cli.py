@@ -4,7 +4,8 @@ Each command group lives in its own module ``tools/cmd_<group>.py`` with a ``reg
 function; this module finds them, so adding a command never touches this file. A command's function
 returns a ``tools.common.Result``: printed as text, or as one JSON document with ``--json``.
 Errors the project raises on purpose (``hal.AdaptError``) become one line on stderr and exit code 2;
-Ctrl-C exits with 130.
+Ctrl-C exits with 130. SIGTERM and SIGHUP take Ctrl-C's path (torque off, checkpoint saved) and exit
+with 128 + the signal's number, whatever the command did with the interrupt.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from collections.abc import Sequence
 
 import tools
 from hal.errors import AdaptError
+from hal.signals import Terminated, terminate_as_interrupt
 from tools.common import Result, emit
 
 DESCRIPTION = """\
@@ -47,13 +49,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if func is None:
         (getattr(args, "parser", None) or parser).print_help()
         return 0 if args.command is None else 2
-    try:
-        result = func(args)
-    except AdaptError as exc:
-        return _fail(args, exc.one_line(), type(exc).__name__)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    with terminate_as_interrupt() as guard:
+        try:
+            result = func(args)
+        except AdaptError as exc:
+            return _fail(args, exc.one_line(), type(exc).__name__)
+        except Terminated as exc:
+            print(str(exc), file=sys.stderr)
+            return exc.exit_code
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
+        if guard is not None and guard.received is not None:  # the command swallowed it as a Ctrl-C
+            print(str(Terminated(guard.received)), file=sys.stderr)
+            return 128 + guard.received
     if result is None:
         result = Result({})
     try:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hal import JointLimitError, Robot, RobotStopped, shipped
+from hal.errors import SafetyError
 from hal.interfaces import WallClock
 from hal.robot import JointLimits
 from tests.hal.fakes import FakeBus, FakeClock, FakeOdometry
@@ -61,6 +62,32 @@ def test_max_step_limits_motion_per_command_towards_the_target():
     np.testing.assert_allclose(bus.writes[-1], [0.25, -0.25, 0.1])
     robot.write_positions(np.array([1.0, -0.5, 0.1]))
     np.testing.assert_allclose(bus.writes[-1], [0.5, -0.5, 0.1])
+
+
+def test_max_step_applies_from_the_first_command_after_enable():
+    robot, bus = make(max_step=0.05)
+    robot.enable()
+    robot.write_positions(np.array([0.6, 0.0, 0.0]))
+    np.testing.assert_allclose(bus.writes[-1], [0.05, 0.0, 0.0])
+
+
+def test_max_step_after_enable_starts_from_where_the_joints_were_moved_to():
+    robot, bus = make(max_step=0.05)
+    robot.enable()
+    robot.write_positions(np.zeros(3))
+    robot.disable()
+    bus.positions = np.array([0.4, -0.3, 1.0])  # moved by hand while limp
+    robot.enable()
+    robot.write_positions(np.array([0.4, 0.0, 1.0]))
+    np.testing.assert_allclose(bus.writes[-1], [0.4, -0.25, 1.0])
+
+
+def test_max_step_refuses_when_the_joints_cannot_be_measured():
+    robot, bus = make(max_step=0.05)
+    bus.positions = np.array([0.0, np.nan, 0.0])
+    with pytest.raises(SafetyError, match="joint b reads nan"):
+        robot.write_positions(np.zeros(3))
+    assert bus.writes == []
 
 
 def test_stop_cuts_torque_and_refuses_commands_until_enable():
