@@ -122,7 +122,8 @@ def make_emulated_robot(robot: str = "hexapod", damage: DamageLike = None,
     """The robot of ``sim.make_robot(robot, damage, reality_gap, seed)``, reached through a serial port.
 
     ``description`` defaults to the shipped one (its ids, models, protocol and baud are emulated); ``link``
-    makes a symlink to the pty (e.g. ``/tmp/hexapod``) for other programs to open.
+    makes a symlink to the pty (e.g. ``/tmp/hexapod``) for other programs to open (refused when the path
+    is taken, see ``PtyServer``).
     """
     description = description or shipped(robot)
     world = SimWorld(build(robot, damage, reality_gap, physics))
@@ -130,11 +131,14 @@ def make_emulated_robot(robot: str = "hexapod", damage: DamageLike = None,
     plant = MujocoPlant(world, description.joints, lock)
     chain = ServoChain.from_description(description, plant=plant)
     plant.set_torque({i: False for i in range(len(description.joints))})  # servos boot limp
-    server = PtyServer(chain, link=link).start()
+    server = None
     try:
+        server = PtyServer(chain, link=link).start()
         bus = DynamixelBus.from_description(description, port=server.path)
-    except BaseException:
-        server.stop()
+    except BaseException:  # e.g. a link path that is taken: nothing may stay open
+        if server is not None:
+            server.stop()
+        world.close()
         raise
     clock = EmulatedClock(world, bus, lock)
     bus.clock = clock

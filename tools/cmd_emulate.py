@@ -29,7 +29,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", required=True, metavar="ROBOT", help="hexapod, arm, or a robot description file")
     p.add_argument("--protocol", type=float, choices=(1.0, 2.0), default=None,
                    help="protocol (default: the description's; 1 gives MX servos their 1.0 firmware)")
-    p.add_argument("--link", default=None, metavar="PATH", help="also make PATH a symlink to the port")
+    p.add_argument("--link", default=None, metavar="PATH",
+                   help="also make PATH a symlink to the port (PATH must not exist, or be a stale link of an "
+                        "earlier emulator; it is removed on exit)")
     p.add_argument("--speed", type=float, default=6.0, metavar="RAD_S", help="joint speed (default 6 rad/s)")
     p.add_argument("--return-delay", type=int, default=None, metavar="UNITS",
                    help="return delay register of every servo, 2 us units (default: factory 250)")

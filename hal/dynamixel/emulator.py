@@ -23,6 +23,7 @@ Mechanics are a ``Plant`` (``hal.dynamixel.plant``); faults come from ``Faults``
 
 from __future__ import annotations
 
+import fcntl
 import math
 import os
 import random
@@ -50,7 +51,7 @@ from hal.dynamixel.codec import (
 )
 from hal.dynamixel.plant import KinematicPlant, Plant, PlantState
 from hal.dynamixel.tables import Model, Register, find_model, same_baud
-from hal.errors import ConfigurationError
+from hal.errors import AdaptError, ConfigurationError
 
 # firmware error kinds -> protocol 2.0 error numbers and protocol 1.0 bits
 _ERRORS_2 = {"result_fail": 1, "instruction": 2, "crc": 3, "range": 4, "length": 5, "limit": 6, "access": 7}
@@ -667,9 +668,11 @@ _SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios)
 class PtyServer:
     """Serves a ``ServoChain`` on a pseudo-terminal: ``path`` is a serial port for any client.
 
-    ``link`` makes a symlink to it (e.g. ``/tmp/hexapod``); ``wire_time`` paces replies as a real line
-    at the client's baud would (10 bits per byte). Use as a context manager, or ``start()``/``stop()``
-    (a thread), or ``serve_forever()`` in the calling thread.
+    ``link`` makes a symlink to it (e.g. ``/tmp/hexapod``): an existing path is refused unless it is a
+    stale link of an earlier emulator (one to a pseudo-terminal that no longer exists), and ``stop``
+    removes the link only while it still points to this server. ``wire_time`` paces replies as a real
+    line at the client's baud would (10 bits per byte). Use as a context manager, or
+    ``start()``/``stop()`` (a thread), or ``serve_forever()`` in the calling thread.
     """
 
     def __init__(self, chain: ServoChain, link: str | os.PathLike[str] | None = None, tick: float = 0.01,
@@ -681,10 +684,13 @@ class PtyServer:
         tty.setraw(self._slave)
         self.path = os.ttyname(self._slave)
         self.link = Path(link) if link is not None else None
+        self._linked = False
         if self.link is not None:
-            if self.link.is_symlink() or self.link.exists():
-                self.link.unlink()
-            self.link.symlink_to(self.path)
+            try:
+                self._make_link(self.link)
+            except BaseException:
+                self._close_pty()
+                raise
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -730,14 +736,68 @@ class PtyServer:
         if self._thread is not None:
             self._thread.join(timeout=2)
             self._thread = None
+        self._remove_link()  # before the pty goes: until then no other emulator may take the link
+        self._close_pty()
+
+    def _close_pty(self) -> None:
         for fd in (self._master, self._slave):
             try:
                 os.close(fd)
             except OSError:
                 pass
         self._master = self._slave = -1
-        if self.link is not None and self.link.is_symlink():
-            self.link.unlink()
+
+    def _make_link(self, link: Path) -> None:
+        """Point ``link`` at the port, replacing nothing but a stale link of an earlier emulator.
+
+        Replacing a file or directory would destroy data, and replacing a link to a port still served
+        would take a running emulator's clients (and that emulator would remove our link on exit).
+        Emulators hold a lock on the link's directory while they check and link, so two starting at
+        once cannot both take the same stale link.
+        """
+        try:
+            directory = os.open(link.parent, os.O_RDONLY)
+        except OSError as exc:
+            raise AdaptError(f"cannot link {link} to the emulated port: {exc.strerror} ({link.parent})",
+                             "create the directory, or choose another link path") from None
+        try:
+            fcntl.flock(directory, fcntl.LOCK_EX)
+            refused = self._link_refusal(link)
+            if refused is not None:
+                raise AdaptError(f"cannot link {link} to the emulated port: {refused[0]}", refused[1])
+            if link.is_symlink():
+                link.unlink()
+            link.symlink_to(self.path)
+            self._linked = True
+        finally:
+            os.close(directory)  # releases the lock
+
+    def _link_refusal(self, link: Path) -> tuple[str, str] | None:
+        """Why ``link`` must not be replaced (cause, fix), or None when it is absent or a stale link."""
+        other = "choose another link path, or remove it if nothing needs it"
+        if not link.is_symlink():
+            if not link.exists():
+                return None
+            return ("it is a directory" if link.is_dir() else "it exists and is not a link"), other
+        target = os.readlink(link)
+        here, there = Path(self.path), Path(os.path.normpath(link.parent / target))
+        if there.parent != here.parent or there.name.rstrip("0123456789") != here.name.rstrip("0123456789"):
+            return f"it links to {target}, which is not a pseudo-terminal", other
+        if there != here and link.exists():  # our own pty may reuse the number of a dead emulator's
+            return (f"it links to {target}, which is still served",
+                    "stop the emulator serving it, or choose another link path")
+        return None
+
+    def _remove_link(self) -> None:
+        """Remove the link we made, unless someone has since pointed it elsewhere."""
+        if not self._linked or self.link is None:
+            return
+        self._linked = False
+        try:
+            if os.readlink(self.link) == self.path:
+                self.link.unlink()
+        except OSError:
+            pass
 
     def __enter__(self) -> PtyServer:
         return self.start()
