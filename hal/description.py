@@ -17,6 +17,7 @@ centre tick. Every error names the file, the key, what was found and what was ex
 
 from __future__ import annotations
 
+import difflib
 import math
 import sys
 from dataclasses import dataclass, field, fields
@@ -33,9 +34,17 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 SHIPPED_DIR = Path(__file__).parent / "descriptions"
+TABLES = ("robot", "bus", "safety", "joints", "camera", "odometry")
 BUS_TYPES = ("dynamixel", "can", "mujoco")
 PROTOCOLS = (1.0, 2.0)
 LIMIT_POLICIES = ("clip", "refuse")
+ONE_TURN = 2 * math.pi  # rad: limits and offsets beyond a turn are typing errors, not calibrations
+MAX_BAUD = 10_500_000  # the fastest Dynamixel line; CAN bit rates are far below
+MAX_RETRIES = 10  # more only hides a broken line behind long stalls
+MAX_PIXELS = 16_384
+MAX_FPS = 1_000.0
+MAX_MARKER_ID = 1_023  # the largest standard ArUco dictionary has 1,024 markers
+MAX_MARKER_SIZE = 2.0  # m
 
 
 @dataclass(frozen=True)
@@ -153,21 +162,30 @@ def load_description(path: str | Path) -> RobotDescription:
 
 
 def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDescription:
-    """Validate a description already parsed from TOML."""
+    """Validate a description already parsed from TOML.
+
+    Every key must be known (a misspelt ``on_limits`` would otherwise silently mean the default), every
+    number finite and within its range, and every joint's model one the bus type knows, with its limits
+    inside the servo's travel once calibrated: the safety layer trusts these values.
+    """
     r = _Reader(source)
     robot = r.table(data, "robot")
     bus_t = r.table(data, "bus")
+    r.known(data, TABLES, "the top level")
+    r.known(robot, ("name", "kind"), "[robot]")
+    r.known(bus_t, _keys(BusConfig), "[bus]")
     bus = BusConfig(
         type=r.choice(bus_t, "bus.type", BUS_TYPES),
         port=r.get(bus_t, "bus.port", str, optional=True),
-        baud=r.get(bus_t, "bus.baud", int, default=1_000_000, positive=True),
+        baud=r.get(bus_t, "bus.baud", int, default=1_000_000, within=(1, MAX_BAUD)),
         protocol=float(r.choice(bus_t, "bus.protocol", PROTOCOLS, default=2.0)),
-        retries=r.get(bus_t, "bus.retries", int, default=3, positive=True),
+        retries=r.get(bus_t, "bus.retries", int, default=3, within=(0, MAX_RETRIES)),
     )
     safety_t = r.table(data, "safety", optional=True) or {}
+    r.known(safety_t, _keys(SafetyConfig), "[safety]")
     safety = SafetyConfig(
         on_limit=r.choice(safety_t, "safety.on_limit", LIMIT_POLICIES, default="clip"),
-        max_step=r.get(safety_t, "safety.max_step", float, optional=True, positive=True),
+        max_step=r.get(safety_t, "safety.max_step", float, optional=True, within=(0.0, math.pi), open_low=True),
     )
     joints_raw = data.get("joints")
     if not isinstance(joints_raw, list) or not joints_raw:
@@ -175,23 +193,27 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
     joints = tuple(_joint(r, j, f"joints[{i}]") for i, j in enumerate(joints_raw))
     _unique(source, "joints.name", [j.name for j in joints])
     _unique(source, "joints.id", [j.id for j in joints])
+    _check_models(source, bus, joints)
     cam_t = r.table(data, "camera", optional=True)
     camera = None
     if cam_t is not None:
+        r.known(cam_t, _keys(CameraConfig), "[camera]")
         camera = CameraConfig(
             type=r.choice(cam_t, "camera.type", ("opencv",), default="opencv"),
             device=r.get(cam_t, "camera.device", (int, str), default=0),
-            width=r.get(cam_t, "camera.width", int, default=640, positive=True),
-            height=r.get(cam_t, "camera.height", int, default=480, positive=True),
-            fps=r.get(cam_t, "camera.fps", float, default=30.0, positive=True),
+            width=r.get(cam_t, "camera.width", int, default=640, within=(1, MAX_PIXELS)),
+            height=r.get(cam_t, "camera.height", int, default=480, within=(1, MAX_PIXELS)),
+            fps=r.get(cam_t, "camera.fps", float, default=30.0, within=(0.0, MAX_FPS), open_low=True),
         )
     odo_t = r.table(data, "odometry", optional=True)
     odometry = None
     if odo_t is not None:
+        r.known(odo_t, _keys(OdometryConfig), "[odometry]")
         odometry = OdometryConfig(
             type=r.choice(odo_t, "odometry.type", ("marker", "ground-truth"), default="marker"),
-            marker_id=r.get(odo_t, "odometry.marker_id", int, default=0),
-            marker_size=r.get(odo_t, "odometry.marker_size", float, default=0.08, positive=True),
+            marker_id=r.get(odo_t, "odometry.marker_id", int, default=0, within=(0, MAX_MARKER_ID)),
+            marker_size=r.get(odo_t, "odometry.marker_size", float, default=0.08, within=(0.0, MAX_MARKER_SIZE),
+                              open_low=True),
         )
     return RobotDescription(
         name=r.get(robot, "robot.name", str),
@@ -208,28 +230,70 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
 def _joint(r: _Reader, t: Any, key: str) -> JointConfig:
     if not isinstance(t, dict):
         raise ConfigurationError(r.source, key, t, "a table with name, id, model, limits")
+    r.known(t, _keys(JointConfig), f"[[joints]] ({key})")
     limits = t.get("limits")
     if (
         not isinstance(limits, list)
         or len(limits) != 2
-        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in limits)
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= ONE_TURN for v in limits)
         or not limits[0] < limits[1]
     ):
-        raise ConfigurationError(r.source, f"{key}.limits", limits, "[lower, upper] in rad with lower < upper")
+        raise ConfigurationError(r.source, f"{key}.limits", limits,
+                                 f"[lower, upper] in rad with lower < upper, both finite and within +-{ONE_TURN:.4f}")
     sign = r.get(t, f"{key}.sign", int, default=1)
     if sign not in (1, -1):
         raise ConfigurationError(r.source, f"{key}.sign", sign, "1 or -1")
-    servo_id = r.get(t, f"{key}.id", int)
-    if not 0 <= servo_id <= 252:
-        raise ConfigurationError(r.source, f"{key}.id", servo_id, "an integer in 0..252")
     return JointConfig(
         name=r.get(t, f"{key}.name", str),
-        id=servo_id,
+        id=r.get(t, f"{key}.id", int, within=(0, 252)),
         model=r.get(t, f"{key}.model", str),
         sign=sign,
-        offset=r.get(t, f"{key}.offset", float, default=0.0),
+        offset=r.get(t, f"{key}.offset", float, default=0.0, within=(-ONE_TURN, ONE_TURN)),
         limits=(float(limits[0]), float(limits[1])),
     )
+
+
+def _check_models(source: str, bus: BusConfig, joints: tuple[JointConfig, ...]) -> None:
+    """Each joint's model must exist on the bus type, and its calibrated limits fit the servo's travel."""
+    travel = _travel_of(bus)
+    if travel is None:
+        return
+    for i, j in enumerate(joints):
+        span = travel(j.model)
+        if isinstance(span, str):
+            raise ConfigurationError(source, f"joints[{i}].model", j.model, span)
+        ends = sorted(float(j.to_servo(v)) for v in j.limits)
+        if ends[0] < span[0] - 1e-9 or ends[1] > span[1] + 1e-9:
+            raise ConfigurationError(
+                source, f"joints[{i}].offset", j.offset,
+                f"an offset that keeps limits {list(j.limits)} inside the {j.model}'s travel "
+                f"[{span[0]:.4f}, {span[1]:.4f}] rad (they reach [{ends[0]:.4f}, {ends[1]:.4f}])")
+
+
+def _travel_of(bus: BusConfig) -> Any:
+    """``model name -> (lowest, highest) servo angle (rad)``, or the expectation when unknown; None: no catalogue."""
+    if bus.type == "dynamixel":
+        from hal.dynamixel.tables import RegisterError, find_model
+
+        def dynamixel(name: str) -> tuple[float, float] | str:
+            try:
+                travel = find_model(name, bus.protocol).register("max_position_limit")  # position mode's range
+            except RegisterError as exc:
+                return f"a Dynamixel model on protocol {bus.protocol:.1f} ({exc.one_line()})"
+            tick = travel.scale
+            return float(travel.to_si(travel.bounds[0])) - tick, float(travel.to_si(travel.bounds[1])) + tick
+
+        return dynamixel
+    if bus.type == "can":
+        from hal.can.models import MODELS
+
+        def can(name: str) -> tuple[float, float] | str:
+            if name not in MODELS:
+                return "one of " + ", ".join(MODELS)
+            return -MODELS[name].ranges.p_max, MODELS[name].ranges.p_max
+
+        return can
+    return None
 
 
 def _unique(source: str, key: str, values: list[Any]) -> None:
@@ -251,11 +315,23 @@ class _Reader:
         if value is None and optional:
             return None
         if not isinstance(value, dict):
-            raise ConfigurationError(self.source, f"[{key}]", MISSING if value is None else value, f"a [{key}] table")
+            close = difflib.get_close_matches(key, [k for k in data if k not in TABLES], n=1, cutoff=0.6)
+            raise ConfigurationError(self.source, f"[{key}]", MISSING if value is None else value, f"a [{key}] table",
+                                     f"rename [{close[0]}] to [{key}]" if close else None)
         return value
 
+    def known(self, t: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
+        """Refuse keys the format does not have, suggesting the nearest one."""
+        for name in t:
+            if name not in allowed:
+                close = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
+                raise ConfigurationError(self.source, f"{where}: key {name!r}", t[name],
+                                         "one of the keys " + ", ".join(allowed),
+                                         f"did you mean {close[0]!r}?" if close else "remove it")
+
     def get(self, t: dict[str, Any], key: str, kind: Any, default: Any = ..., optional: bool = False,
-            positive: bool = False) -> Any:
+            within: tuple[float, float] | None = None, open_low: bool = False) -> Any:
+        """The value at ``key``, of ``kind``; numbers finite and in ``within`` (``open_low``: above its low end)."""
         name = key.rsplit(".", 1)[-1]
         if name not in t:
             if optional:
@@ -270,8 +346,13 @@ class _Reader:
             value, ok = float(value), True
         if not ok:
             raise ConfigurationError(self.source, key, value, f"a value of type {_kind_name(kind)}")
-        if positive and value <= 0:
-            raise ConfigurationError(self.source, key, value, "a positive number")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigurationError(self.source, key, value, "a finite number")
+        if within is not None and isinstance(value, (int, float)):
+            low, high = within
+            if not (low < value if open_low else low <= value) or value > high:
+                bracket = "(" if open_low else "["
+                raise ConfigurationError(self.source, key, value, f"a number in {bracket}{_num(low)}, {_num(high)}]")
         return value
 
     def choice(self, t: dict[str, Any], key: str, options: tuple[Any, ...], default: Any = ...) -> Any:
@@ -282,6 +363,14 @@ class _Reader:
         if value not in options or isinstance(value, bool):
             raise ConfigurationError(self.source, key, value, "one of " + ", ".join(repr(o) for o in options))
         return value
+
+
+def _num(value: float) -> str:
+    return str(value) if isinstance(value, int) else f"{value:.6g}"
+
+
+def _keys(config: type) -> tuple[str, ...]:
+    return tuple(f.name for f in fields(config))
 
 
 def _kind_name(kind: Any) -> str:

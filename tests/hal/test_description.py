@@ -2,13 +2,21 @@
 
 import math
 import re
+import sys
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from hal import ConfigurationError, load_description, shipped
 from hal.description import JointConfig, parse_description
 from hal.layouts import ARM_JOINTS, HEXAPOD_JOINTS, HEXAPOD_TRIPODS, hexapod_joint_index
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 
 def test_shipped_hexapod_matches_the_layout_and_the_original_joint_ranges():
@@ -94,6 +102,22 @@ def _edit(pattern: str, replacement: str, count: int = 1) -> str:
         (_edit(r'^name = "joint1"', 'name = "joint0"'), "joints.name", "'joint0'"),
         (_edit(r'^model = "XM430-W350"\n', ""), "joints[0].model", "nothing"),
         (_edit(r"^\[bus\]", "[buss]"), "[bus]", "nothing"),
+        (_edit(r"^offset = 0.0", "offset = nan"), "joints[0].offset", "nan"),
+        (_edit(r"^offset = 0.0", "offset = inf"), "joints[0].offset", "inf"),
+        (_edit(r"^offset = 0.0", "offset = 1e6"), "joints[0].offset", "1000000.0"),
+        (_edit(r"^offset = 0.0", "offset = 2.5"), "joints[0].offset", "2.5"),  # limits leave the servo's travel
+        (_edit(r"^limits = .*", "limits = [-inf, inf]"), "joints[0].limits", "[-inf, inf]"),
+        (_edit(r"^limits = .*", "limits = [-1.0, nan]"), "joints[0].limits", "[-1.0, nan]"),
+        (_edit(r"^limits = .*", "limits = [-100.0, 100.0]"), "joints[0].limits", "[-100.0, 100.0]"),
+        (_edit(r'^on_limit = "clip"', 'on_limit = "clip"\nmax_step = nan'), "safety.max_step", "nan"),
+        (_edit(r'^on_limit = "clip"', 'on_limit = "clip"\nmax_step = 0.0'), "safety.max_step", "0.0"),
+        (_edit(r"^retries = 3", "retries = 1000000"), "bus.retries", "1000000"),
+        (_edit(r"^retries = 3", "retries = -1"), "bus.retries", "-1"),
+        (_edit(r'^model = "XM430-W350"', 'model = "XM999"'), "joints[0].model", "'XM999'"),
+        (_edit(r'^on_limit = "clip"', 'on_limits = "refuse"'), "[safety]: key 'on_limits'", "'refuse'"),
+        (_edit(r"^protocol = 2.0", "protocl = 1.0"), "[bus]: key 'protocl'", "1.0"),
+        (_edit(r"^sign = 1", "sing = -1"), "[[joints]] (joints[0]): key 'sing'", "-1"),
+        (GOOD + "\n[odometri]\ntype = \"marker\"\n", "the top level: key 'odometri'", "{'type': 'marker'}"),
     ],
 )
 def test_each_bad_file_names_file_key_found_and_expected(tmp_path, text, key, found):
@@ -106,6 +130,68 @@ def test_each_bad_file_names_file_key_found_and_expected(tmp_path, text, key, fo
     assert str(path) in str(err)
     assert f"found {found}" in str(err)
     assert "expected" in str(err)
+
+
+@pytest.mark.parametrize(("text", "suggestion"), [
+    (_edit(r'^on_limit = "clip"', 'on_limits = "refuse"'), "did you mean 'on_limit'?"),
+    (_edit(r"^protocol = 2.0", "protocl = 1.0"), "did you mean 'protocol'?"),
+    (_edit(r"^\[bus\]", "[buss]"), "rename [buss] to [bus]"),
+])
+def test_misspelt_keys_get_a_suggestion(tmp_path, text, suggestion):
+    path = tmp_path / "typo.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigurationError) as info:
+        load_description(path)
+    assert info.value.one_line().endswith(f"({suggestion})")
+    assert "\n" not in info.value.one_line()
+
+
+def test_a_can_offset_that_would_send_the_motor_to_full_scale_is_refused():
+    data = tomllib.loads(GOOD)
+    data["bus"] = {"type": "can", "port": "can0"}
+    for j in data["joints"]:
+        j["model"] = "AK80-9"
+    assert parse_description(data).bus.type == "can"
+    data["joints"][0]["offset"] = 1e6  # an in-limit command would reach the motor as +12.5 rad
+    with pytest.raises(ConfigurationError, match=r"joints\[0\]\.offset: expected a number in \[-6.28319, 6.28319\]"):
+        parse_description(data)
+    data["joints"][0]["offset"] = 0.0
+    data["joints"][0]["model"] = "AK99"
+    with pytest.raises(ConfigurationError, match=r"joints\[0\]\.model: expected one of AK80-9"):
+        parse_description(data)
+
+
+_TOML_VALUE = st.one_of(
+    st.none(), st.booleans(), st.integers(-10**12, 10**12), st.floats(allow_nan=True, allow_infinity=True),
+    st.text(max_size=8), st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=3),
+    st.dictionaries(st.text(max_size=5), st.integers(), max_size=2),
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(edits=st.lists(st.tuples(st.sampled_from(["robot", "bus", "safety", "joints", "camera", "odometry"]),
+                                st.text(min_size=1, max_size=12) | st.sampled_from(
+                                    ["offset", "limits", "max_step", "retries", "baud", "id", "model", "sign",
+                                     "fps", "width", "marker_size", "on_limit", "protocol", "type", "name"]),
+                                _TOML_VALUE), min_size=1, max_size=4))
+def test_fuzzed_descriptions_give_one_line_errors_or_a_safe_description(edits):
+    data = tomllib.loads(GOOD)
+    data["camera"], data["odometry"] = {}, {}
+    for table, key, value in edits:
+        target = data[table][0] if table == "joints" else data[table]
+        if value is None:
+            target.pop(key, None)
+        else:
+            target[key] = value
+    try:
+        d = parse_description(data, "fuzz.toml")
+    except ConfigurationError as exc:
+        assert "\n" not in exc.one_line() and exc.one_line().startswith("fuzz.toml: ")
+        return
+    assert np.isfinite(d.lower).all() and np.isfinite(d.upper).all() and (d.lower < d.upper).all()
+    assert all(math.isfinite(j.offset) and abs(j.offset) <= 2 * math.pi for j in d.joints)
+    assert d.safety.max_step is None or 0 < d.safety.max_step <= math.pi
+    assert d.safety.on_limit in ("clip", "refuse") and 0 <= d.bus.retries <= 10
 
 
 def test_syntax_error_and_missing_file(tmp_path):
@@ -125,3 +211,13 @@ def test_no_joints_is_an_error():
 def test_unknown_shipped_name_lists_what_exists():
     with pytest.raises(ConfigurationError, match="arm, hexapod"):
         shipped("octopus")
+
+
+def test_robot_show_refuses_a_file_with_an_unsupported_model(tmp_path, capsys):
+    from tools.cli import main
+
+    path = tmp_path / "odd.toml"
+    path.write_text(_edit(r'^model = "XM430-W350"', 'model = "XM999"'))
+    assert main(["robot", "show", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "joints[0].model" in err and "unknown servo model 'XM999'" in err
