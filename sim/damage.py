@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from hal.errors import AdaptError
 from hal.layouts import ARM_JOINT_COUNT, ARM_JOINTS, HEXAPOD_JOINTS, HEXAPOD_LEGS
 from sim import hexapod
 
@@ -32,6 +33,11 @@ class Damage:
 
     @property
     def missing_legs(self) -> tuple[int, ...]:
+        return ()
+
+    @property
+    def legs(self) -> tuple[int, ...]:
+        """The legs the condition damages."""
         return ()
 
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
@@ -62,6 +68,10 @@ class LegDamage(Damage):
 
     def __post_init__(self) -> None:
         _check_leg(self.leg)
+
+    @property
+    def legs(self) -> tuple[int, ...]:
+        return (self.leg,)
 
     @property
     def name(self) -> str:
@@ -236,32 +246,70 @@ _LEG_CLASSES = {"C2": C2, "C3": C3, "C4": C4, "C6": C6}
 DamageLike = Damage | Sequence[Damage] | str | None
 
 
-def parse(text: str, legs: Iterable[int] = ()) -> tuple[Damage, ...]:
+class DamageError(AdaptError, ValueError):
+    """A damage string that names no condition, or one that does not fit the robot."""
+
+
+_CONDITIONS = {"hexapod": f"C1..C6 on legs 0..{HEXAPOD_LEGS - 1}",
+               "arm": f"stuckJ or offsetJ on joints J = 0..{ARM_JOINT_COUNT - 1}, joined with +"}
+
+
+def parse(text: str, legs: Iterable[int] = (), robot: str | None = None) -> tuple[Damage, ...]:
     """Conditions from a string: ``C1``..``C6`` (legs from ``legs`` or ``C4:2``, ``C5:1,4``), arm faults
-    (``stuck3``, ``offset2``, ``stuck2+offset5``), several joined with ``+``."""
+    (``stuck3``, ``offset2``, ``stuck2+offset5``), several joined with ``+``; with ``robot``, each must
+    be one of that robot's conditions. Raises ``DamageError`` naming what is wrong."""
     legs = list(legs)
     out: list[Damage] = []
     for part in (p.strip() for p in text.split("+") if p.strip()):
-        head, _, arg = part.partition(":")
-        head_u = head.upper()
-        part_legs = [int(x) for x in arg.split(",")] if arg else legs
-        if head_u == "C1":
-            out.append(C1())
-        elif head_u in _LEG_CLASSES:
-            if len(part_legs) != 1:
-                raise ValueError(f"{head_u} needs one leg (e.g. --leg 2 or {head_u}:2), got {part_legs}")
-            out.append(_LEG_CLASSES[head_u](part_legs[0]))
-        elif head_u == "C5":
-            if len(part_legs) != 2:
-                raise ValueError(f"C5 needs two legs (e.g. --leg 1 --leg 4 or C5:1,4), got {part_legs}")
-            out.append(C5(part_legs[0], part_legs[1]))
-        elif head.lower().startswith("stuck") and head[5:].isdigit():
-            out.append(Stuck(int(head[5:])))
-        elif head.lower().startswith("offset") and head[6:].isdigit():
-            out.append(Offset(int(head[6:])))
-        else:
-            raise ValueError(f"unknown damage {part!r}: use C1..C6, stuckJ or offsetJ (J = arm joint 0..7)")
+        out.append(_parse_one(part, legs, robot))
     return tuple(out)
+
+
+def _robot_of(head: str) -> str | None:
+    """The robot a condition's name (upper case, no legs) belongs to; None for C1 and unknown names."""
+    if head in _LEG_CLASSES or head == "C5":
+        return "hexapod"
+    for prefix in ("STUCK", "OFFSET"):
+        if head.startswith(prefix) and head[len(prefix):].isdigit():
+            return "arm"
+    return None
+
+
+def _parse_one(part: str, legs: list[int], robot: str | None) -> Damage:
+    head, _, arg = part.partition(":")
+    head_u = head.upper()
+    belongs = _robot_of(head_u)
+    if robot is not None and belongs is not None and belongs != robot:
+        raise DamageError(f"{part} is a condition of the {belongs}, not of the {robot}",
+                          f"the {robot}'s conditions: {_CONDITIONS.get(robot, 'none')}")
+    if arg:
+        try:
+            named = [int(x) for x in arg.split(",")]
+        except ValueError:
+            raise DamageError(f"{part}: legs after ':' must be integers, got {arg!r}", "e.g. C4:2 or C5:1,4") from None
+        if legs and sorted(legs) != sorted(named):
+            raise DamageError(f"{part} names leg(s) {named} but legs {legs} are given as well",
+                              "name the legs once") from None
+        legs = named
+    try:
+        if head_u == "C1":
+            return C1()
+        if head_u in _LEG_CLASSES:
+            if len(legs) != 1:
+                raise DamageError(f"{head_u} damages one leg, got {legs or 'none'}", f"e.g. {head_u}:2")
+            return _LEG_CLASSES[head_u](legs[0])
+        if head_u == "C5":
+            if len(legs) != 2:
+                raise DamageError(f"C5 removes two legs, got {legs or 'none'}", "e.g. C5:1,4")
+            return C5(legs[0], legs[1])
+        for prefix, kind in (("stuck", Stuck), ("offset", Offset)):
+            if head.lower().startswith(prefix) and head[len(prefix):].isdigit():
+                return kind(int(head[len(prefix):]))
+    except DamageError:
+        raise
+    except ValueError as exc:  # a leg or joint out of range
+        raise DamageError(f"{part}: {exc}", f"the {belongs}'s conditions: {_CONDITIONS[belongs]}") from None
+    raise DamageError(f"unknown damage {part!r}", "; ".join(f"{r}: {c}" for r, c in _CONDITIONS.items()))
 
 
 def as_conditions(damage: DamageLike, robot: str) -> tuple[Damage, ...]:
@@ -276,8 +324,13 @@ def as_conditions(damage: DamageLike, robot: str) -> tuple[Damage, ...]:
         conditions = tuple(damage)
     for c in conditions:
         if not isinstance(c, C1) and c.robot != robot:
-            raise ValueError(f"damage {c.name} is for the {c.robot}, not the {robot}")
+            raise DamageError(f"damage {c.name} is a condition of the {c.robot}, not of the {robot}",
+                              f"the {robot}'s conditions: {_CONDITIONS.get(robot, 'none')}")
     return tuple(c for c in conditions if not isinstance(c, C1))
+
+
+def damaged_legs(conditions: Iterable[Damage]) -> tuple[int, ...]:
+    return tuple(sorted({leg for c in conditions for leg in c.legs}))
 
 
 def missing_legs(conditions: Iterable[Damage]) -> tuple[int, ...]:

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 import tools
 from hal.errors import AdaptError
 from hal.signals import Terminated, terminate_as_interrupt
-from tools.common import Result, emit
+from tools.common import Parser, Result, emit
 
 DESCRIPTION = """\
 Robots that adapt to damage by learning.
@@ -32,7 +32,7 @@ to print one JSON document for scripts; the exit code is 0 only on success.
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="adapt", description=DESCRIPTION,
+    parser = Parser(prog="adapt", description=DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -44,7 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a bad option, already reported on one line (--help and --version exit)
+        if not exc.code:
+            raise
+        return int(exc.code)
     func = getattr(args, "func", None)
     if func is None:
         (getattr(args, "parser", None) or parser).print_help()

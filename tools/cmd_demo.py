@@ -24,7 +24,7 @@ import numpy as np
 from learning.experiments import plot_recoveries, recover_on_robot
 from learning.ite import Oracle, Repertoire, RobotTrials, Walk
 from tools.cmd_recover import damage_of, load_repertoire, make_task, trial_printer
-from tools.common import Result, add_command
+from tools.common import LEG, SEED, SETTLE, TRIALS, Result, add_command, integer
 
 SHIPPED_MAP = Path(__file__).resolve().parents[1] / "sim" / "maps" / "hexapod-duty.npz"
 QUICK_ELITES = 12
@@ -35,12 +35,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "demo", "a simulated hexapod loses a leg and recovers with Intelligent Trial and Error",
                     run, description=__doc__)
     p.add_argument("--map", default=str(SHIPPED_MAP), help="duty-factor map (default: the shipped one)")
-    p.add_argument("--leg", type=int, default=None,
+    p.add_argument("--leg", type=LEG, default=None,
                    help="the leg to remove (0-5; default: the one whose loss hurts the map's best gait most)")
-    p.add_argument("--seed", type=int, default=0, help="seeds the subset, the reality gap and the noise")
-    p.add_argument("--elites", type=int, default=600, help="elites of the map to use (0: all)")
-    p.add_argument("--max-trials", type=int, default=None, help="trial cap (default: the thesis' 20)")
-    p.add_argument("--settle", type=float, default=1.0, help="seconds at the neutral pose between trials")
+    p.add_argument("--seed", type=SEED, default=0, help="seeds the subset, the reality gap and the noise")
+    p.add_argument("--elites", type=integer(0), default=600, help="elites of the map to use (0: all)")
+    p.add_argument("--max-trials", type=TRIALS, default=None, help="trial cap (default: the thesis' 20)")
+    p.add_argument("--settle", type=SETTLE, default=1.0, help="seconds at the neutral pose between trials")
     p.add_argument("--plot", default="demo-recovery.png", help="where to save the plot (PNG)")
     p.add_argument("--quick", action="store_true",
                    help=f"smoke run: {QUICK_ELITES} elites, at most {QUICK_TRIALS} trials")

@@ -14,12 +14,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from hal.errors import ConfigurationError
+from hal.errors import AdaptError, ConfigurationError
 from hal.robot import Robot
 from learning.experiments import format_spread, plot_recoveries, repeated_recoveries
 from learning.ite import Reach, Recovery, Repertoire, Task, TrialRecord, Walk
 from learning.mboa import DEFAULTS, learned_prior
-from tools.common import Result, add_command, table
+from tools.common import LEG, SEED, SETTLE, TRIALS, Result, add_command, integer, real, table
 
 DEFAULT_TARGET = (0.35, 0.35)  # [choose] a point 0.49 m from the arm's base, inside its 0.62 m reach
 BACKENDS = ("sim", "emulated", "hardware")
@@ -35,7 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sim: MuJoCo; emulated: servo emulator on a pty backed by MuJoCo; hardware: --config")
     p.add_argument("--config", help="robot description (TOML) for --backend hardware")
     p.add_argument("--port", help="serial port overriding the description's (hardware)")
-    p.add_argument("--runs", type=int, default=1, help="independent runs (run r uses seed S + r)")
+    p.add_argument("--runs", type=integer(1, 10_000), default=1, help="independent runs (run r uses seed S + r)")
     p.add_argument("--plot", help="save a plot of the runs to this PNG file")
     p.add_argument("--model", choices=("score", "state"), default="score",
                    help="what the GP learns: the score (spec 4), or the arm's end-effector position (spec 7.1)")
@@ -49,15 +49,15 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--damage", default=None,
                    help="simulated damage: C1..C6 (hexapod, legs from --leg or C4:2), or an arm condition "
                         "(stuck3, offset2+stuck5); ignored on hardware")
-    p.add_argument("--leg", type=int, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
-    p.add_argument("--target", type=float, nargs=2, default=DEFAULT_TARGET, metavar=("X", "Y"),
+    p.add_argument("--leg", type=LEG, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
+    p.add_argument("--target", type=real(), nargs=2, default=DEFAULT_TARGET, metavar=("X", "Y"),
                    help=f"arm target (m); default {DEFAULT_TARGET}")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--reality-gap", type=int, default=None, metavar="SEED",
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--reality-gap", type=SEED, default=None, metavar="SEED",
                    help="seed of the simulated reality gap (default: the run's seed)")
     p.add_argument("--no-reality-gap", action="store_true", help="simulate the nominal model")
-    p.add_argument("--max-trials", type=int, default=None, help="trial cap (default: the thesis' 20)")
-    p.add_argument("--settle", type=float, default=1.0, help="seconds at the neutral pose between trials")
+    p.add_argument("--max-trials", type=TRIALS, default=None, help="trial cap (default: the thesis' 20)")
+    p.add_argument("--settle", type=SETTLE, default=1.0, help="seconds at the neutral pose between trials")
 
 
 # --- building blocks shared with `adapt demo` -----------------------------------------------------
@@ -85,22 +85,33 @@ def make_task(args: argparse.Namespace, metadata: dict[str, Any] | None = None) 
 
 
 def damage_of(args: argparse.Namespace) -> Any:
-    """The simulator's damage conditions named by ``--damage`` and ``--leg`` (None: undamaged)."""
+    """The simulator's damage conditions named by ``--damage`` and ``--leg`` for ``--robot`` (None: undamaged)."""
     if not args.damage:
+        if args.leg:
+            raise AdaptError(f"--leg {args.leg[0]} without --damage", "add --damage C1..C6 to say what happens to it")
         return None
-    from sim.damage import parse
+    from sim.damage import DamageError, parse
 
     try:
-        return parse(args.damage, legs=args.leg)
-    except ValueError as exc:
-        raise ConfigurationError("--damage", "damage", args.damage, str(exc)) from None
+        return parse(args.damage, legs=args.leg, robot=args.robot)
+    except DamageError as exc:
+        raise AdaptError(f"--damage {args.damage}: {exc}", exc.hint) from None
+
+
+def damaged_legs(args: argparse.Namespace) -> list[int]:
+    """The legs ``--damage`` and ``--leg`` damage, whichever of the two named them."""
+    from sim.damage import damaged_legs as legs_of
+
+    conditions = damage_of(args)
+    return list(legs_of(conditions)) if conditions else []
 
 
 def robot_factory(args: argparse.Namespace, backend: str = "sim") -> Callable[[int], Robot]:
     """``make(seed)`` for the chosen backend; in simulation the reality gap's seed is the run's unless given."""
     if backend == "hardware":
         if not args.config:
-            raise ConfigurationError("adapt recover", "--config", None, "a robot description for --backend hardware")
+            raise AdaptError("--backend hardware needs the robot's description",
+                             "pass --config ROBOT.toml, e.g. a copy of hal/descriptions/hexapod.toml")
         from hal.connect import open_robot
 
         return lambda seed: open_robot(args.config, port=args.port)
@@ -143,6 +154,15 @@ def summary_table(results: list[Recovery]) -> str:
     return text
 
 
+def _require_measurements(results: list[Recovery]) -> None:
+    """A recovery in which no trial could be scored found nothing: a failure, not a result."""
+    trials = [rec for r in results for rec in r.trials]
+    if trials and all(rec.measured is None for rec in trials):
+        raise AdaptError(f"none of the {len(trials)} trials could be measured: the robot reported no pose",
+                         "give the robot odometry: an [odometry] section in its description (a marker seen by "
+                         "its [camera])")
+
+
 def run(args: argparse.Namespace) -> Result:
     repertoire, metadata = load_repertoire(args.map)
     task = make_task(args, metadata)
@@ -153,11 +173,12 @@ def run(args: argparse.Namespace) -> Result:
     refit = learned_prior(seed=args.seed) if args.learn_prior else None
     results = repeated_recoveries(robot_factory(args, args.backend), repertoire, task, args.runs, seed=args.seed,
                                   config=config, settle=args.settle, on_trial=show, model=args.model, refit=refit)
+    _require_measurements(results)
     simulated = args.backend != "hardware"  # a real robot's damage and reality are what they are
     gap = None if args.no_reality_gap else (args.reality_gap if args.reality_gap is not None else "seed")
     doc: dict[str, Any] = {
         "map": str(args.map), "robot": args.robot, "damage": (args.damage or "C1") if simulated else None,
-        "legs": args.leg if simulated else [], "backend": args.backend, "seed": args.seed,
+        "legs": damaged_legs(args) if simulated else [], "backend": args.backend, "seed": args.seed,
         "elites": len(repertoire), "reality_gap": gap if simulated else None,
         "model": args.model, "learn_prior": args.learn_prior,
         "config": vars(config), "runs": [r.summary() for r in results],

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from hal.errors import ConfigurationError
-from tools.common import Result, add_command, add_group, table
+from tools.common import LEG, SEED, Result, add_command, add_group, integer, real, table
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,22 +24,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(group, "run", "run one gait in simulation through the HAL", cmd_run, description=__doc__)
     p.add_argument("--robot", choices=("hexapod", "arm"), default="hexapod")
     p.add_argument("--gait", default="tripod", help="tripod, random, or a parameter FILE (default tripod)")
-    p.add_argument("--seed", type=int, default=0, help="seed of --gait random and of odometry noise")
+    p.add_argument("--seed", type=SEED, default=0, help="seed of --gait random and of odometry noise")
     p.add_argument("--damage", default=None,
                    help="C1..C6 (hexapod; legs from --leg or C4:2), or arm faults: stuck3, offset2+stuck5")
-    p.add_argument("--leg", type=int, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
-    p.add_argument("--reality-gap", type=int, default=None, metavar="SEED",
+    p.add_argument("--leg", type=LEG, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
+    p.add_argument("--reality-gap", type=SEED, default=None, metavar="SEED",
                    help="run on the perturbed 'real robot' drawn from SEED")
-    p.add_argument("--duration", type=float, default=5.0, help="episode length in s (default 5)")
-    p.add_argument("--period", type=float, default=0.03, help="control period in s (default 0.03)")
+    p.add_argument("--duration", type=real(above=0.0, high=3600.0), default=5.0, help="episode length in s (default 5)")
+    p.add_argument("--period", type=real(above=0.0, high=1.0), default=0.03, help="control period in s (default 0.03)")
     p.add_argument("--video", metavar="FILE", help="write an MP4 of the episode (MuJoCo renderer, OpenCV writer)")
-    p.add_argument("--fps", type=int, default=30, help="video frame rate (default 30)")
+    p.add_argument("--fps", type=integer(1, 240), default=30, help="video frame rate (default 30)")
 
     p = add_command(group, "bench", "batched 5-s hexapod episodes per second and the physics step rate",
                     cmd_bench)
-    p.add_argument("--episodes", type=int, default=64, help="episodes per batch (default 64)")
-    p.add_argument("--repeats", type=int, default=3, help="timed repeats, the median is reported (default 3)")
-    p.add_argument("--threads", type=int, default=None, help="rollout threads (default: the CPU count)")
+    p.add_argument("--episodes", type=integer(1, 1_000_000), default=64, help="episodes per batch (default 64)")
+    p.add_argument("--repeats", type=integer(1, 1000), default=3, help="timed repeats, the median is reported (default 3)")
+    p.add_argument("--threads", type=integer(1, 1024), default=None, help="rollout threads (default: the CPU count)")
 
 
 def load_params(gait: str, robot: str, seed: int) -> np.ndarray:
@@ -85,17 +85,11 @@ def _controller(params: np.ndarray, robot: str, missing_legs: tuple[int, ...]) -
 def cmd_run(args: argparse.Namespace) -> Result:
     import sim
     from controllers import run_episode
-    from sim.damage import parse
+    from tools.cmd_recover import damage_of
 
-    try:
-        damage = parse(args.damage, legs=args.leg) if args.damage else None
-    except ValueError as exc:
-        raise ConfigurationError("--damage", "damage", args.damage, str(exc)) from None
+    damage = damage_of(args)
     params = load_params(args.gait, args.robot, args.seed)
-    try:
-        robot = sim.make_robot(args.robot, damage=damage, reality_gap=args.reality_gap, seed=args.seed)
-    except ValueError as exc:
-        raise ConfigurationError("--damage", "damage", args.damage, str(exc)) from None
+    robot = sim.make_robot(args.robot, damage=damage, reality_gap=args.reality_gap, seed=args.seed)
     controller = _controller(params, args.robot, robot.world.sim.missing_legs)
     recorder = _VideoRecorder(robot.world, args.video, args.fps, args.period) if args.video else None
     with robot:

@@ -28,7 +28,7 @@ from learning.tasks import desired_yaw
 from learning.tbr import VARIANTS, Repertoire, TBREvolution, TBRResult
 from learning.transferability import MODELS, RobotEpisodes, make_model
 from tools.cmd_recover import BACKENDS, robot_factory
-from tools.common import Result, add_command, table
+from tools.common import LEG, SEED, Result, add_command, integer, real, table
 
 ENDPOINT_SECONDS = 3.0  # the endpoint of a controller is read after 3 s (thesis 3.2.2.2)
 DEFAULT_LEGS = {"C2": [0], "C3": [0], "C4": [0], "C5": [0, 3], "C6": [0]}
@@ -43,12 +43,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--variant", choices=sorted(VARIANTS), default="tbr",
                    help="tbr (default), tbr-sim (no robot), ns (novelty search), nslc (NS with local competition)")
     p.add_argument("--no-transferability", action="store_true", help="simulation only (same as --variant tbr-sim)")
-    p.add_argument("--generations", type=int, default=1000, metavar="G")
-    p.add_argument("--pop-size", type=int, default=100, metavar="S")
-    p.add_argument("--transfer-every", type=int, default=50, metavar="T", help="generations between transfers")
-    p.add_argument("--transfers", type=int, default=None, metavar="N", help="cap on the number of transfers")
-    p.add_argument("--rho", type=float, default=None, help="novelty threshold of the archive (m, default 0.05)")
-    p.add_argument("--tau", type=float, default=None,
+    p.add_argument("--generations", type=integer(1), default=1000, metavar="G")
+    p.add_argument("--pop-size", type=integer(2), default=100, metavar="S")
+    p.add_argument("--transfer-every", type=integer(1), default=50, metavar="T", help="generations between transfers")
+    p.add_argument("--transfers", type=integer(1), default=None, metavar="N", help="cap on the number of transfers")
+    p.add_argument("--rho", type=real(above=0.0), default=None, help="novelty threshold of the archive (m, default 0.05)")
+    p.add_argument("--tau", type=real(above=0.0), default=None,
                    help="predicted sim-to-real error (m) below which quality decides replacements (default 0.10)")
     p.add_argument("--model", choices=sorted(MODELS), default="svr", help="transferability regression")
     p.add_argument("--out", required=True, metavar="FILE", help="repertoire file (.npz, map-file format)")
@@ -65,15 +65,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                     cmd_t_resilience, description=__doc__)
     p.add_argument("--robot", choices=("hexapod",), default="hexapod")
     p.add_argument("--damage", default="C4", help="hexapod damage C1..C6 (legs from --leg, or C4:2)")
-    p.add_argument("--leg", type=int, action="append", default=[],
+    p.add_argument("--leg", type=LEG, action="append", default=[],
                    help="damaged leg 0-5 (twice for C5); default leg 0, and legs 0 and 3 for C5")
     _robot_arguments(p, damage=False)
-    p.add_argument("--budget", type=int, default=25, help="tests on the damaged robot (default 25)")
-    p.add_argument("--generations", type=int, default=250, metavar="G")
-    p.add_argument("--pop-size", type=int, default=50, metavar="S")
+    p.add_argument("--budget", type=integer(1, 10_000), default=25, help="tests on the damaged robot (default 25)")
+    p.add_argument("--generations", type=integer(1), default=250, metavar="G")
+    p.add_argument("--pop-size", type=integer(2), default=50, metavar="S")
     p.add_argument("--selection", choices=SELECTIONS, default="expected", help="which controller is tested")
     p.add_argument("--model", choices=sorted(MODELS), default="svr")
-    p.add_argument("--duration", type=float, default=ENDPOINT_SECONDS, help="seconds per episode (default 3)")
+    p.add_argument("--duration", type=real(above=0.0, high=3600.0), default=ENDPOINT_SECONDS, help="seconds per episode (default 3)")
     p.add_argument("--out", metavar="FILE", help="write the tests and the best controller (JSON)")
     p.add_argument("--plot", metavar="PNG", help="plot the recovery curve")
 
@@ -83,11 +83,11 @@ def _robot_arguments(p: argparse.ArgumentParser, damage: bool = True) -> None:
                    help="the robot transfers run on: sim (reality-gap MuJoCo), emulated (serial), hardware")
     p.add_argument("--config", help="robot description (TOML) for --backend hardware")
     p.add_argument("--port", help="serial port overriding the description's (hardware)")
-    p.add_argument("--reality-gap", type=int, default=None, metavar="SEED",
+    p.add_argument("--reality-gap", type=SEED, default=None, metavar="SEED",
                    help="seed of the simulated reality gap (default: --seed)")
     p.add_argument("--no-reality-gap", action="store_true", help="the robot is the nominal model")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--nthread", type=int, default=None, help="simulation threads (default: all cores)")
+    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--nthread", type=integer(1, 1024), default=None, help="simulation threads (default: all cores)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     if damage:
         p.set_defaults(damage=None, leg=[])

@@ -1,15 +1,77 @@
-"""What every `adapt` command shares: the --json flag, results, and printing them."""
+"""What every `adapt` command shares: the parser, the --json flag, checked numbers, results, and printing them."""
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from hal.layouts import HEXAPOD_LEGS
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse with its errors on one line (the fix included) instead of a usage block."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(2, f"error: {self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+def integer(low: int | None = None, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type: a whole number in [low, high] (either end open when None)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer{_range(low, high)}, got {text!r}") from None
+        if (low is not None and value < low) or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected an integer{_range(low, high)}, got {value}")
+        return value
+
+    parse.__name__ = "integer"  # argparse names the type in its own messages
+    return parse
+
+
+def real(low: float | None = None, high: float | None = None, above: float | None = None) -> Callable[[str], float]:
+    """An argparse type: a finite number in [low, high], or greater than ``above``."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        ok = math.isfinite(value) and (low is None or value >= low) and (high is None or value <= high)
+        if not ok or (above is not None and value <= above):
+            raise argparse.ArgumentTypeError(f"expected a finite number{_range(low, high, above)}, got {text!r}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def _range(low: float | None, high: float | None, above: float | None = None) -> str:
+    def n(v: float) -> str:
+        return str(v) if isinstance(v, int) else f"{v:g}"
+
+    if above is not None:
+        return f" > {n(above)}" + (f" and <= {n(high)}" if high is not None else "")
+    if low is not None and high is not None:
+        return f" in {n(low)}..{n(high)}"
+    if low is not None:
+        return f" >= {n(low)}"
+    return f" <= {n(high)}" if high is not None else ""
+
+
+SEED = integer(0, 2**32 - 1)
+"""Seeds are what numpy accepts: non-negative, and kept to 32 bits so every generator takes them."""
+LEG = integer(0, HEXAPOD_LEGS - 1)
+TRIALS = integer(1, 1000)
+SETTLE = real(0.0, 60.0)
+"""Seconds at the neutral pose between trials: a minute is already far more than any robot needs."""
 
 _COMMON = argparse.ArgumentParser(add_help=False)
 _COMMON.add_argument("--json", action="store_true", help="print one JSON document instead of text")

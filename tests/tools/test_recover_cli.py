@@ -123,3 +123,22 @@ def test_hardware_backend_runs_a_description_on_a_serial_port(capsys: pytest.Cap
     # this arm has no end-effector tracker in its description: the trial measured nothing (blacklisted)
     assert run["best"] is None and run["log"][0]["measured"] is None
     assert run["log"][0]["elapsed"] == pytest.approx(3.0, abs=0.5)
+
+
+def test_recover_on_hardware_without_odometry_fails_naming_the_sensor(capsys: pytest.CaptureFixture[str],
+                                                                     tmp_path: Path) -> None:
+    from hal import shipped
+    from hal.dynamixel import PtyServer, ServoChain
+
+    rng = np.random.default_rng(1)
+    archive = GridArchive.centred([5] * 6, [0.0] * 6, [1.0] * 6, 36)
+    archive.add(np.clip(TRIPOD_PARAMS + rng.choice([-0.1, 0.1], (5, 36)), 0, 1), rng.uniform(0, 1, (5, 6)),
+                rng.uniform(0.1, 0.6, 5))
+    short = mapfile.save(tmp_path / "short.npz", archive, {"robot": "hexapod", "task": "hexapod-duty",
+                                                           "duration": 0.3})
+    description = Path(__file__).resolve().parents[2] / "hal" / "descriptions" / "hexapod.toml"
+    with PtyServer(ServoChain.from_description(shipped("hexapod"), return_delay=0)) as server:
+        code, _, err = run_cli(capsys, "recover", "--map", str(short), "--backend", "hardware", "--config",
+                               str(description), "--port", server.path, "--max-trials", "2", "--settle", "0")
+    assert code == 2
+    assert "none of the 2 trials could be measured" in err and "[odometry]" in err
