@@ -354,21 +354,13 @@ class CVTArchive(Archive):
     @classmethod
     def build(cls, cells: int, low: Sequence[float], high: Sequence[float], param_dim: int, *, seed: int = 0,
               samples: int | None = None, iterations: int = 20, **kwargs: Any) -> CVTArchive:
-        """Centroids by Lloyd's k-means over uniform samples of the box ``[low, high]`` (deterministic in seed)."""
-        from scipy.spatial import cKDTree
+        """Centroids by k-means over uniform samples of the box ``[low, high]`` (deterministic in seed)."""
+        from learning.kmeans import kmeans
 
         rng = np.random.default_rng(seed)
         low_a, high_a = np.asarray(low, dtype=float), np.asarray(high, dtype=float)
         points = rng.uniform(low_a, high_a, size=(samples or 20 * cells, len(low_a)))
-        centroids = points[rng.choice(len(points), size=cells, replace=False)].copy()
-        for _ in range(iterations):
-            _, nearest = cKDTree(centroids).query(points)
-            counts = np.bincount(nearest, minlength=cells)
-            sums = np.zeros_like(centroids)
-            np.add.at(sums, nearest, points)
-            moved = counts > 0
-            centroids[moved] = sums[moved] / counts[moved, None]
-        return cls(centroids, param_dim, **kwargs)
+        return cls(kmeans(points, cells, rng, iterations), param_dim, **kwargs)
 
     def locate(self, descriptors: np.ndarray, distance: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         dist, nearest = self._tree.query(np.asarray(descriptors, dtype=float))

@@ -66,10 +66,9 @@ REPERTOIRE_VERSION = 1
 
 def kmeans_targets(n: int = 100, seed: int = 0, spacing: float = 0.01) -> np.ndarray:
     """``n`` target endpoints spread over the ROI by k-means on its grid (the per-target controls)."""
-    from sklearn.cluster import KMeans
+    from learning.kmeans import kmeans
 
-    km = KMeans(n_clusters=n, n_init=3, random_state=seed).fit(roi_grid(spacing))
-    return km.cluster_centers_
+    return kmeans(roi_grid(spacing), n, np.random.default_rng(seed), iterations=50, restarts=3)
 
 
 # --- individuals ------------------------------------------------------------------------------------
