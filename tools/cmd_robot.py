@@ -2,8 +2,8 @@
 
 ``check`` pings every servo the description expects and reads its settings: model, position limits
 against the joint limits, operating mode, latched hardware errors, status return level, return delay,
-and the USB latency timer of the port. Each problem comes with its fix. Exit code 0 when nothing is
-wrong (warnings allowed), 1 when something is.
+and the USB latency timer of the port. Servos that do not answer are looked for on the other protocol.
+Each problem comes with its fix. Exit code 0 when nothing is wrong (warnings allowed), 1 when something is.
 """
 
 from __future__ import annotations
@@ -31,6 +31,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     cmd_check, description=__doc__)
     p.add_argument("description", metavar="ROBOT.toml", help="robot description (or hexapod, arm)")
     p.add_argument("--port", default=None, metavar="PORT", help="override the description's bus.port")
+    p.add_argument("--protocol", type=float, choices=(1.0, 2.0), default=None,
+                   help="override the description's bus.protocol")
     p = add_command(group, "show", "print a validated robot description", cmd_show)
     p.add_argument("description", metavar="ROBOT.toml|hexapod|arm")
 
@@ -59,10 +61,16 @@ def cmd_check(args: argparse.Namespace) -> Result:
     path = args.port or d.bus.port
     if not path:
         raise ConfigurationError(d.source, "bus.port", None, "a serial port", "set bus.port or pass --port")
+    if args.protocol is not None:
+        d = dataclasses.replace(d, bus=dataclasses.replace(d.bus, protocol=float(args.protocol)))
     transport = SerialTransport(path, d.bus.baud, warn_latency=False)
     report = _Report()
+    missing: list[tuple[int, str]] = []
     with DynamixelPort(transport, d.bus.protocol, retries=d.bus.retries) as port:
-        rows = [_check_joint(port, d, i, report, path) for i in range(len(d.joints))]
+        rows = [_check_joint(port, d, i, report, path, missing) for i in range(len(d.joints))]
+        if missing:
+            again = f"adapt robot check {args.description}" + (f" --port {args.port}" if args.port else "")
+            _report_missing(port, d, missing, report, path, again, len(missing) == len(rows))
     latency = transport.latency_timer_ms
     if latency is not None and latency > 1:
         report.add("warning", None, None, f"USB latency timer of {path} is {latency} ms: every reply waits that long",
@@ -84,7 +92,8 @@ def cmd_check(args: argparse.Namespace) -> Result:
     return Result(doc, "\n".join(lines), exit_code=0 if report.errors == 0 else 1)
 
 
-def _check_joint(port: DynamixelPort, d: RobotDescription, i: int, report: _Report, path: str) -> dict[str, Any]:
+def _check_joint(port: DynamixelPort, d: RobotDescription, i: int, report: _Report, path: str,
+                 missing: list[tuple[int, str]]) -> dict[str, Any]:
     j = d.joints[i]
     row: dict[str, Any] = {"joint": j.name, "id": j.id, "expected": j.model, "found": None, "firmware": None,
                            "return_delay_us": None, "status_return_level": None, "mode": None,
@@ -98,9 +107,7 @@ def _check_joint(port: DynamixelPort, d: RobotDescription, i: int, report: _Repo
     try:
         reply = port.ping(j.id)
     except HardwareError as exc:
-        report.add("error", j.name, j.id, exc.one_line().split(" (")[0],
-                   f"check its power and cable, and that its id and baud match: `adapt servo scan --port {path} "
-                   f"--all-bauds`")
+        missing.append((i, exc.one_line().split(" (")[0]))
         return row
     row["found"], row["firmware"] = reply.model_name, reply.firmware
     model = reply.model
@@ -119,6 +126,28 @@ def _check_joint(port: DynamixelPort, d: RobotDescription, i: int, report: _Repo
     except HardwareError as exc:
         report.add("error", j.name, j.id, exc.one_line(), "see the fix above")
     return row
+
+
+def _report_missing(port: DynamixelPort, d: RobotDescription, missing: list[tuple[int, str]], report: _Report,
+                    path: str, again: str, all_missing: bool) -> None:
+    """The servos that did not answer, each with its fix: the protocol where they answer on the other one
+    (or where nothing answers at all), else power, cabling, id and baud. ``again`` is this check's command."""
+    other = 1.0 if d.bus.protocol >= 2.0 else 2.0
+    probe = DynamixelPort(port.transport, other, retries=d.bus.retries)
+    elsewhere = {p.id for p in probe.scan(ids=[d.joints[i].id for i, _ in missing])}
+    for i, problem in missing:
+        j = d.joints[i]
+        if j.id in elsewhere:
+            fix = (f"it answers on protocol {other:.1f}, the check used {d.bus.protocol:.1f}: `{again} --protocol "
+                   f"{other:g}`, or set bus.protocol = {other:.1f} in {d.source}")
+        elif all_missing and not elsewhere:
+            fix = (f"nothing answers on {path} at {d.bus.baud} baud, on protocol 1.0 or 2.0: check power and "
+                   f"cabling, then look at every baud rate on both protocols (`adapt servo scan --port {path} "
+                   "--all-bauds --protocol 1`, and `--protocol 2`)")
+        else:
+            fix = (f"check its power and cable, and that its id and baud match: `adapt servo scan --port {path} "
+                   "--all-bauds`")
+        report.add("error", j.name, j.id, problem, fix)
 
 
 def _check_settings(port: DynamixelPort, d: RobotDescription, i: int, model: Model, row: dict[str, Any],

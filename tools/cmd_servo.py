@@ -19,9 +19,9 @@ from typing import Any
 
 from hal.description import JointConfig
 from hal.dynamixel.bus import DynamixelBus
-from hal.dynamixel.port import DynamixelPort, PingReply
+from hal.dynamixel.port import DynamixelPort, PingReply, ScanResult
 from hal.dynamixel.tables import BAUD_CODES_2, Model, Register, RegisterError
-from hal.errors import AdaptError, ConfigurationError, MissingServo
+from hal.errors import ConfigurationError, CorruptPacket, MissingServo
 from tools.common import Result, add_command, add_group, table
 
 SCAN_BAUDS_2 = tuple(sorted(set(BAUD_CODES_2.values()) - {4_500_000}))
@@ -125,13 +125,24 @@ def open_port(args: argparse.Namespace, baud: int | None = None) -> Iterator[tup
 
 
 def _ids(port: DynamixelPort, ids: list[int] | None) -> list[int]:
+    """``ids``, or every servo a scan finds (``all``): refused when the scan may have missed one."""
     if ids is not None:
         return ids
-    found = [p.id for p in port.scan()]
-    if not found:
+    scan = port.scan()
+    if not scan.complete:
+        raise CorruptPacket(f"the scan of {port.name} may have missed a servo: {_corruption(scan)}",
+                            "check cabling and termination or lower the baud rate, or name the ids with --id")
+    if not scan:
         raise MissingServo(1, port.name, "no servo answered a scan: check power, baud (--baud) and protocol "
                                          "(`adapt servo scan --all-bauds`)")
-    return found
+    return [p.id for p in scan]
+
+
+def _corruption(scan: ScanResult) -> str:
+    """What a scan saw go wrong, for one line."""
+    unresolved = f"; ids {', '.join(map(str, scan.unresolved))} never gave a valid reply in time" \
+        if scan.unresolved else ""
+    return f"{scan.corrupt} corrupt or incomplete replies, {scan.rounds} retry round(s){unresolved}"
 
 
 def _fmt_si(reg: Register, raw: int, model: Model) -> tuple[Any, str]:
@@ -148,21 +159,33 @@ def _fmt_si(reg: Register, raw: int, model: Model) -> tuple[Any, str]:
 def cmd_scan(args: argparse.Namespace) -> Result:
     bauds = ((SCAN_BAUDS_2 if args.protocol >= 2.0 else SCAN_BAUDS_1) if args.all_bauds else (args.baud,))
     found: list[dict[str, Any]] = []
+    scans: list[ScanResult] = []
     with open_port(args, bauds[0]) as (port, notes):
         for baud in bauds:
             if baud != port.baud:
                 port.set_baud(baud)
-            for p in port.scan(ids=args.ids):
-                found.append(_ping_doc(p) | {"baud": baud})
-    doc = {"port": args.port, "protocol": args.protocol, "bauds": list(bauds), "servos": found, "warnings": notes}
-    if not found:
+            scans.append(port.scan(ids=args.ids))
+            found += [_ping_doc(p) | {"baud": baud} for p in scans[-1]]
+    total = ScanResult([], sum(r.corrupt for r in scans), sum(r.rounds for r in scans),
+                       sorted({i for r in scans for i in r.unresolved}), all(r.complete for r in scans))
+    doc = {"port": args.port, "protocol": args.protocol, "bauds": list(bauds), "servos": found, "warnings": notes,
+           "corrupt_replies": total.corrupt, "retry_rounds": total.rounds, "unresolved": list(total.unresolved),
+           "complete": total.complete}
+    if not found and total.complete:
         return Result(doc | {"error": "no servo answered"},
                       f"no servo answered on {args.port} at {', '.join(map(str, bauds))} baud, protocol "
                       f"{args.protocol:.1f} (check power and cabling; try --all-bauds or --protocol "
                       f"{1 if args.protocol >= 2.0 else 2})", exit_code=1)
     rows = [[s["id"], s["model"], s["model_number"], s["firmware"], s["baud"]] for s in found]
-    return Result(doc, f"{len(found)} servo(s) on {args.port}, protocol {args.protocol:.1f}\n"
-                  + table(["id", "model", "number", "firmware", "baud"], rows))
+    text = f"{len(found)} servo(s) on {args.port}, protocol {args.protocol:.1f}\n" + table(
+        ["id", "model", "number", "firmware", "baud"], rows)
+    if not total.complete:
+        return Result(doc | {"error": "corrupt or late replies outlasted the retries: a servo may be missing"},
+                      text + f"\na servo may be missing: {_corruption(total)} (check cabling and termination or "
+                      "lower the baud rate, then scan again)", exit_code=1)
+    if total.corrupt:
+        text += f"\nnote: {_corruption(total)}; none left unresolved"
+    return Result(doc, text)
 
 
 def _ping_doc(p: PingReply) -> dict[str, Any]:
@@ -316,20 +339,7 @@ def _single(args: argparse.Namespace, port: DynamixelPort) -> int:
 def cmd_set_id(args: argparse.Namespace) -> Result:
     with open_port(args) as (port, notes):
         servo_id = _single(args, port)
-        model = port.model_of(servo_id, args.model)
-        reg = model.register("id")
-        reg.check(args.new_id)
-        if args.new_id != servo_id:
-            try:
-                port.ping(args.new_id)
-            except MissingServo:
-                pass
-            else:
-                raise AdaptError(f"id {args.new_id} is already taken on {args.port}",
-                                 "choose a free id (`adapt servo scan`), or move that servo first")
-        port.write_register(servo_id, "torque_enable", 0, model)
-        port.write_register(servo_id, "id", args.new_id, model)
-        port.ping(args.new_id)
+        port.change_id(servo_id, args.new_id, port.model_of(servo_id, args.model))
     return Result({"port": args.port, "old_id": servo_id, "new_id": args.new_id, "warnings": notes},
                   f"servo {servo_id} is now id {args.new_id}")
 

@@ -19,7 +19,7 @@ from hal.description import JointConfig, RobotDescription
 from hal.dynamixel.port import DynamixelPort, SlotReply
 from hal.dynamixel.tables import Model, Register, RegisterError, find_model
 from hal.dynamixel.transport import SerialTransport, Transport
-from hal.errors import ConfigurationError, CorruptPacket, HardwareError, MissingServo
+from hal.errors import CommunicationError, ConfigurationError, CorruptPacket, HardwareError, MissingServo
 from hal.interfaces import Clock, ServoBus, WallClock
 from hal.robot import Robot
 from hal.types import JointState
@@ -293,27 +293,42 @@ class DynamixelBus(ServoBus):
         return getattr(self.port.transport, "latency_timer_ms", None)
 
     def close(self) -> None:
-        """Torque off on every joint, confirmed servo by servo, then release the port."""
+        """Torque off on every joint, confirmed servo by servo, then release the port.
+
+        Every servo is tried even when the line fails (an error in the torque-off SYNC WRITE must not
+        leave the others powered); what could not be confirmed is raised once the port is released.
+        """
         if self._closed:
             return
         self._closed = True
+        failures: list[tuple[int, HardwareError]] = []
         try:
             if self.torque_off_on_close:
-                self.set_torque(False)
-                self._confirm_torque_off()
+                try:
+                    self.set_torque(False)
+                except HardwareError:
+                    pass  # each servo is read back below
+                failures = self._confirm_torque_off()
         finally:
             self.port.close()
+        if failures:
+            ids = ", ".join(str(i) for i, _ in failures)
+            first = failures[0][1]
+            raise CommunicationError(f"{self.port.name}: torque off not confirmed on servo(s) {ids}: {first}",
+                                     first.hint or "check those servos' power and cabling")
 
-    def _confirm_torque_off(self) -> None:
+    def _confirm_torque_off(self) -> list[tuple[int, HardwareError]]:
         """A SYNC WRITE gets no reply, so read each servo's torque back and write it off again where a lost
-        packet left it on. A servo that does not answer cannot be told anything more: it is skipped (each
-        costs the port's bounded retries), so closing never hangs and the others are still turned off."""
+        packet left it on. Returns the servos that could not be confirmed, with why; each costs at most
+        the port's bounded retries, so closing never hangs and the others are still turned off."""
+        failures = []
         for servo_id, model in zip(self.ids, self.models, strict=True):
             try:
                 if self.port.read_register(servo_id, "torque_enable", model):
                     self.port.write_register(servo_id, "torque_enable", 0, model)
-            except HardwareError:
-                continue
+            except HardwareError as exc:
+                failures.append((servo_id, exc))
+        return failures
 
 
 def open_robot(description: RobotDescription, port: str | None = None) -> Robot:

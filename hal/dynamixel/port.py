@@ -25,10 +25,11 @@ from hal.dynamixel.codec import (
     codec_for,
 )
 from hal.dynamixel.tables import Model, Register, RegisterError, find_model, model_by_number
-from hal.dynamixel.transport import SerialTransport, Transport
-from hal.errors import CommunicationError, CorruptPacket, MissingServo, ServoError
+from hal.dynamixel.transport import PortGone, SerialTransport, Transport
+from hal.errors import CommunicationError, CorruptPacket, HardwareError, MissingServo, SafetyError, ServoError
 
 SCAN_MARGIN = 0.004  # s: id-by-id scans wait less than transactions with servos known to be there
+SCAN_RETRY_TIME = 1.0  # s: after its first pass and first retry, a scan starts no retry round after this
 
 #: The fix for each complaint a status packet can carry (both protocols' names).
 ERROR_HINTS = {
@@ -65,6 +66,24 @@ class PingReply:
         return "unknown" if self.model_number is None else f"model {self.model_number}"
 
 
+class ScanResult(list[PingReply]):
+    """The servos a scan found, in id order, and what got in the way.
+
+    ``corrupt`` counts replies that failed their checks; ``rounds`` the retry rounds spent on them;
+    ``unresolved`` names ids that gave a corrupt or late reply but never a valid one. ``complete`` is
+    False when corruption outlasted the retries (on a broadcast PING a corrupt reply's id is unknown,
+    so it cannot be named): a servo may then be missing from the list.
+    """
+
+    def __init__(self, found: list[PingReply], corrupt: int = 0, rounds: int = 0,
+                 unresolved: Sequence[int] = (), complete: bool = True):
+        super().__init__(found)
+        self.corrupt = corrupt
+        self.rounds = rounds
+        self.unresolved = tuple(unresolved)
+        self.complete = complete and not self.unresolved
+
+
 class SlotReply(NamedTuple):
     """One servo's share of a group read."""
 
@@ -87,6 +106,7 @@ class DynamixelPort:
         self._decoder = self.codec.decoder(status=True)
         self._models: dict[int, Model] = {}
         self.last_error: dict[int, int] = {}  # latest error byte per id
+        self.corrupt_replies = 0  # replies that failed their checks, since the port was opened
         self._read_packets: dict[tuple[int, int, tuple[int, ...], str], bytes] = {}
 
     @classmethod
@@ -122,19 +142,23 @@ class DynamixelPort:
         return wire + replies * self.return_delay + 2 * self.transport.latency_s + self.margin
 
     def exchange(self, packet: bytes, ids: Sequence[int], rx_bytes: int, timeout: float | None = None,
-                 params: int | None = None) -> tuple[dict[int, StatusPacket], bool]:
+                 params: int | None = None, strays: set[int] | None = None) -> tuple[dict[int, StatusPacket], bool]:
         """Send ``packet`` and collect one status packet per id in ``ids`` (in any order).
 
         With ``params`` set, a reply must carry that many parameter bytes (or report an instruction
         error): the protocol has no sequence numbers, so this is what keeps a late reply to an earlier,
-        timed-out request from being taken for the answer to this one.
+        timed-out request from being taken for the answer to this one. ``strays`` collects the ids of
+        valid replies nobody waited for (late answers to earlier requests: those servos exist).
         Returns the packets received and whether anything corrupt or incomplete was seen.
         """
         transport, decoder = self.transport, self._decoder
         if timeout is None:
             timeout = self.timeout(len(packet), rx_bytes, len(ids))
         with transport.lock:
-            transport.discard_input()
+            stale = transport.discard_input()
+            if stale and strays is not None:
+                decoder.reset()
+                strays.update(p.id for p in decoder.feed(stale))
             decoder.reset()
             transport.write(packet)
             deadline = time.monotonic() + timeout
@@ -148,8 +172,11 @@ class DynamixelPort:
                                              or self.codec.instruction_errors(p.error)):
                             got[p.id] = p  # type: ignore[assignment]
                             want.discard(p.id)
+                        elif strays is not None and p.id not in got:
+                            strays.add(p.id)
                 elif time.monotonic() >= deadline:
                     break
+            self.corrupt_replies += decoder.rejected + bool(decoder.pending)
             return got, bool(decoder.rejected or decoder.discarded or decoder.pending)
 
     def send(self, packet: bytes) -> None:
@@ -198,42 +225,76 @@ class DynamixelPort:
             return PingReply(reply.id, number, reply.params[2], model_by_number(number))
         return PingReply(reply.id, None, None, None)
 
-    def scan(self, ids: Sequence[int] | None = None, window: float = 0.25) -> list[PingReply]:
-        """Every servo that answers: one broadcast PING on protocol 2.0, id by id on 1.0.
+    def scan(self, ids: Sequence[int] | None = None, window: float = 0.25,
+             retry_time: float = SCAN_RETRY_TIME) -> ScanResult:
+        """Every servo that answers: one broadcast PING on protocol 2.0, id by id on 1.0 or for ``ids``.
 
-        On protocol 1.0 the model number is then read from each servo's control table.
+        A corrupt reply must not pass for an absent servo: a broadcast PING that saw one is repeated, and
+        an id that gave a corrupt or late reply is pinged again with a full-length timeout: at most
+        ``retries`` more rounds, the second and later ones only within ``retry_time`` s of the first pass.
+        Ids in ``ids`` that gave no reply at all get one full-length try too (a slow servo is not an absent
+        one). On protocol 1.0 the model number is then read from each servo's control table.
         """
+        corrupt_before = self.corrupt_replies
         if self.protocol >= 2.0 and ids is None:
-            packet = self.codec.ping(BROADCAST_ID)
-            got, _ = self.exchange(packet, range(253), 0, timeout=window)
-            found = [self._ping_reply(got[i]) for i in sorted(got)]
+            got, rounds, unresolved, complete = self._scan_broadcast(window, retry_time)
         else:
-            found = []
-            for servo_id in ids if ids is not None else range(self.codec.max_id + 1):
-                got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), 14,
-                                       timeout=self.timeout(14, 14, 1) - self.margin + SCAN_MARGIN)
-                if servo_id in got:
-                    found.append(self._ping_reply(got[servo_id]))
-            if ids is not None:  # ids the user named: a slow reply must not pass for an absent servo
-                answered = {p.id for p in found}
-                for servo_id in (i for i in ids if i not in answered):
-                    got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), 14)
-                    if servo_id in got:
-                        found.append(self._ping_reply(got[servo_id]))
-                found.sort(key=lambda p: p.id)
-        found = [self.identify(p) for p in found]
+            got, rounds, unresolved, complete = self._scan_ids(ids, retry_time)
+        found = [self.identify(self._ping_reply(got[i])) for i in sorted(got)]
         for p in found:
             if p.model is not None:
                 self._models[p.id] = p.model
-        return found
+        return ScanResult(found, self.corrupt_replies - corrupt_before, rounds, unresolved, complete)
+
+    def _scan_broadcast(self, window: float, retry_time: float
+                        ) -> tuple[dict[int, StatusPacket], int, list[int], bool]:
+        """Broadcast PINGs until one sees no corrupt reply (bounded); the replies of all of them."""
+        packet = self.codec.ping(BROADCAST_ID)
+        got, bad = self.exchange(packet, range(253), 0, timeout=window)
+        retry_until, rounds = time.monotonic() + retry_time, 0
+        while bad and rounds < self.retries and (not rounds or time.monotonic() < retry_until):
+            replies, bad = self.exchange(packet, range(253), 0, timeout=window)
+            got.update(replies)
+            rounds += 1
+        return got, rounds, [], not bad
+
+    def _scan_ids(self, ids: Sequence[int] | None, retry_time: float
+                  ) -> tuple[dict[int, StatusPacket], int, list[int], bool]:
+        """PING id by id with a short timeout, then retry what gave a corrupt or late reply (and named ids)."""
+        scanned = list(ids) if ids is not None else list(range(self.codec.max_id + 1))
+        got: dict[int, StatusPacket] = {}
+        evidence: set[int] = set()  # ids that sent something: corrupt, or valid but late
+
+        def ping_each(todo: Sequence[int], timeout: float | None) -> None:
+            for servo_id in todo:
+                replies, bad = self.exchange(self.codec.ping(servo_id), (servo_id,), 14, timeout, strays=evidence)
+                got.update(replies)
+                if bad:
+                    evidence.add(servo_id)
+
+        ping_each(scanned, self.timeout(14, 14, 1) - self.margin + SCAN_MARGIN)
+        retry_until, rounds = time.monotonic() + retry_time, 0
+        while rounds < self.retries and (not rounds or time.monotonic() < retry_until):
+            todo = [i for i in scanned if i not in got and (i in evidence or (ids is not None and not rounds))]
+            if not todo:
+                break
+            ping_each(todo, None)
+            rounds += 1
+        unresolved = sorted(i for i in evidence if i not in got and i in scanned)
+        return got, rounds, unresolved, not unresolved
 
     def identify(self, p: PingReply) -> PingReply:
-        """Protocol 1.0: the model number and firmware come from addresses 0 and 2, not the PING."""
+        """Protocol 1.0: the model number and firmware come from addresses 0 and 2, not the PING.
+
+        A servo that answered the PING but not this read stays listed, of unknown model.
+        """
         if p.model_number is not None:
             return p
         try:
             data = self.read(p.id, 0, 3)
-        except CommunicationError:
+        except PortGone:
+            raise
+        except HardwareError:
             return p
         number = data[0] | data[1] << 8
         return PingReply(p.id, number, data[2], model_by_number(number))
@@ -344,11 +405,39 @@ class DynamixelPort:
         return reg.decode(self.read(servo_id, reg.address, reg.size, f"the read of {reg.name}"))
 
     def write_register(self, servo_id: int, key: str | int, value: int, model: Model | None = None) -> None:
-        """Write a raw value (range-checked before anything is sent)."""
+        """Write a raw value (range-checked before anything is sent); the id register goes through ``change_id``."""
         reg = self.register(servo_id, key, model)
         if not reg.writable:
             raise RegisterError(f"{reg.name} is read-only", "choose a writable register (`adapt servo read --list`)")
+        if reg.name == "id":
+            self.change_id(servo_id, value, model)
+            return
         self.write(servo_id, reg.address, reg.encode(value), f"the write of {reg.name} = {value}")
+
+    def change_id(self, servo_id: int, new_id: int, model: Model | None = None) -> None:
+        """Give a servo a new id, refused when another servo answers to it: two servos on one id garble
+        each other's replies and a scan shows only one. Torque is switched off first (the id is in EEPROM),
+        and the servo must answer at its new id afterwards."""
+        if servo_id == BROADCAST_ID:
+            raise SafetyError("cannot change the id of every servo at once: they would all share it",
+                              "change one servo at a time")
+        model = model or self.model_of(servo_id)
+        reg = model.register("id")
+        reg.check(new_id)
+        if new_id == servo_id:
+            return
+        try:
+            self.ping(new_id)
+        except MissingServo:
+            pass
+        else:
+            raise SafetyError(f"cannot give servo {servo_id} id {new_id}: id {new_id} is already taken on "
+                              f"{self.name}", "choose a free id (a scan lists those in use), or move that servo first")
+        self.write_register(servo_id, "torque_enable", 0, model)
+        self.write(servo_id, reg.address, reg.encode(new_id), f"the write of id = {new_id}")
+        self._models.pop(servo_id, None)
+        self._models[new_id] = model
+        self.ping(new_id)
 
     def recover(self, servo_id: int, model: Model | None = None, torque: bool = True) -> tuple[str, ...]:
         """Clear a latched hardware error: reboot (2.0) or re-enable torque (1.0); returns what was latched.

@@ -11,10 +11,13 @@ import bisect
 import errno
 import os
 import select
+import termios
 import threading
 import time
 import warnings
 from abc import ABC, abstractmethod
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Protocol
 
@@ -31,6 +34,15 @@ def port_lock(name: str) -> threading.RLock:
     key = os.path.realpath(name) if name.startswith("/") else name
     with _locks_guard:
         return _locks.setdefault(key, threading.RLock())
+
+
+GONE_HINT = "check the USB cable, or that the emulator still runs; then open the port again"
+
+
+class PortGone(CommunicationError):
+    """The device behind an open port went away (adapter unplugged, emulator exited): nothing more will pass."""
+
+    hint = GONE_HINT
 
 
 class LatencyTimerWarning(UserWarning):
@@ -67,8 +79,9 @@ class Transport(ABC):
         """Bytes that arrive before ``deadline`` (monotonic s): returns as soon as some arrive, b"" if none."""
 
     @abstractmethod
-    def discard_input(self) -> None:
-        """Drop bytes already received (stale replies from an earlier, timed-out transaction)."""
+    def discard_input(self) -> bytes | None:
+        """Drop bytes already received (stale replies from an earlier, timed-out transaction); returns them
+        where it can, so a scan can tell which servos answered late."""
 
     @abstractmethod
     def set_baud(self, baud: int) -> None:
@@ -107,49 +120,83 @@ class SerialTransport(Transport):
                 f"{port}: USB latency timer is {self.latency_timer_ms} ms, adding that much to every reply "
                 f"(fix: `{latency_fix(port)}`)"), stacklevel=2)
 
-    def write(self, data: bytes) -> None:
+    @contextmanager
+    def _io(self, what: str) -> Iterator[None]:
+        """The one translation of this port's OS and termios failures into a ``CommunicationError``."""
         try:
+            yield
+        except (OSError, termios.error) as exc:  # serial.SerialException is an OSError
+            raise self._failure(what, exc) from None
+
+    def _failure(self, what: str, exc: BaseException | None) -> CommunicationError:
+        """What failed, as one line; ``exc`` None is an end of file (the far end of a pseudo-terminal closed)."""
+        code = _gone_errno(exc)
+        if exc is None or code is not None:
+            why = "end of file" if code is None else errno.errorcode.get(code, str(code))
+            return PortGone(f"{self.name}: the port went away ({why} on {what})")
+        return CommunicationError(f"{self.name}: {what} failed: {exc}", GONE_HINT)
+
+    def write(self, data: bytes) -> None:
+        with self._io("write"):
             self._serial.write(data)
-        except Exception as exc:  # serial.SerialException, SerialTimeoutException, OSError
-            raise CommunicationError(f"{self.name}: write failed: {exc}",
-                                     "check that the adapter is still plugged in") from None
 
     def read(self, deadline: float) -> bytes:
         remaining = deadline - time.monotonic()
-        try:
-            ready, _, _ = select.select([self._fd], [], [], max(0.0, remaining))
-            if not ready:
+        with self._io("read"):
+            try:
+                ready, _, _ = select.select([self._fd], [], [], max(0.0, remaining))
+                if not ready:
+                    return b""
+                data = os.read(self._fd, 4096)
+            except BlockingIOError:
                 return b""
-            data = os.read(self._fd, 4096)
-        except BlockingIOError:
-            return b""
-        except OSError as exc:
-            raise CommunicationError(f"{self.name}: read failed: {exc}",
-                                     "check that the adapter (or the emulator) is still there") from None
         if not data:
-            raise CommunicationError(f"{self.name}: the port was closed at the other end",
-                                     "check that the adapter (or the emulator) is still there")
+            raise self._failure("read", None)
         return data
 
-    def discard_input(self) -> None:
-        self._serial.reset_input_buffer()
+    def discard_input(self) -> bytes:
+        with self._io("discarding input"):
+            stale = b""
+            if select.select([self._fd], [], [], 0)[0]:
+                try:
+                    stale = os.read(self._fd, 4096)
+                except BlockingIOError:
+                    pass
+            self._serial.reset_input_buffer()
+        return stale
 
     def set_baud(self, baud: int) -> None:
         try:
             self._serial.baudrate = baud
-        except (ValueError, OSError) as exc:
+        except (ValueError, OSError, termios.error) as exc:
+            if _gone_errno(exc) is not None:
+                raise self._failure("setting the baud rate", exc) from None
             raise PortError(f"{self.name}: cannot set {baud} baud: {exc}",
                             "choose a rate the adapter supports") from None
         self.baud = baud
 
     def close(self) -> None:
-        """Drain what is still queued for the wire (torque-off packets), then close."""
+        """Drain what is still queued for the wire (torque-off packets), then close; never raises."""
         if self._serial.is_open:
-            try:
-                self._serial.flush()
-            except Exception:  # noqa: BLE001 - a vanished adapter still has to be released
-                pass
-            self._serial.close()
+            for step in (self._serial.flush, self._serial.close):
+                try:
+                    step()
+                except (OSError, termios.error):  # a vanished adapter still has to be released
+                    pass
+
+
+#: errno values that mean the device is gone (adapter unplugged, emulator exited)
+GONE_ERRNOS = frozenset({errno.EIO, errno.ENXIO, errno.ENODEV})
+
+
+def _gone_errno(exc: BaseException | None) -> int | None:
+    """The errno saying the device is gone, from ``exc`` or what it wraps (pyserial wraps OSError and termios)."""
+    while exc is not None:
+        code = exc.args[0] if isinstance(exc, termios.error) and exc.args else getattr(exc, "errno", None)
+        if code in GONE_ERRNOS:
+            return code
+        exc = exc.__cause__ or exc.__context__
+    return None
 
 
 def _port_error(port: str, exc: Exception) -> PortError:
@@ -208,10 +255,12 @@ class MemoryTransport(Transport):
             out += pending.pop(0)[1]
         return bytes(out)
 
-    def discard_input(self) -> None:
+    def discard_input(self) -> bytes:
         now = time.monotonic()
+        stale = bytearray()
         while self._pending and self._pending[0][0] <= now:
-            self._pending.pop(0)
+            stale += self._pending.pop(0)[1]
+        return bytes(stale)
 
     def set_baud(self, baud: int) -> None:
         self.baud = baud

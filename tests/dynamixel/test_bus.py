@@ -22,6 +22,7 @@ from hal.dynamixel import (
 )
 from hal.dynamixel.tables import RegisterError
 from hal.dynamixel.transport import SerialTransport, port_lock, usb_latency_timer
+from hal.errors import CommunicationError
 
 from .conftest import FAST, chain_and_bus
 
@@ -124,6 +125,8 @@ def test_several_removed_ids_are_all_named(hexapod1):
     with pytest.raises(MissingServo) as info:
         bus.read_state()
     assert info.value.servo_id == 3 and "12" in info.value.hint
+    chain.restore(3)
+    chain.restore(12)
 
 
 def test_persistent_corruption_is_a_corrupt_packet_error(hexapod):
@@ -182,7 +185,8 @@ def test_close_confirms_torque_off_when_the_sync_write_is_lost(hexapod):
     send = bus.port.send
     bus.port.send = lambda packet: None  # the torque-off SYNC WRITE never reaches the chain
     chain.remove(5)  # and one servo no longer answers at all
-    bus.close()
+    with pytest.raises(CommunicationError, match=r"torque off not confirmed on servo\(s\) 5: servo id 5 does not"):
+        bus.close()
     bus.port.send = send
     assert not any(s.torque for s in chain.servos if s.id != 5)
 
@@ -193,6 +197,7 @@ def test_timeout_grows_with_the_reply_and_the_baud(hexapod):
     assert long > short
     port.transport.baud = 57600
     assert port.timeout(14, 500, 18) > long
+    port.transport.baud = 1_000_000  # the chain's rate, for the torque off on close
 
 
 def test_one_lock_per_port_serialises_threads(hexapod):

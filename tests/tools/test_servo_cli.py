@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -50,6 +51,25 @@ def test_scan_all_bauds_finds_a_servo_at_its_factory_baud(capsys):
         assert code == 1 and "--all-bauds" in out
         code, doc, _ = run_json(capsys, "servo", "scan", "--port", server.path, "--all-bauds")
     assert code == 0 and [(s["id"], s["baud"], s["model"]) for s in doc["servos"]] == [(1, 57600, "XL430-W250")]
+
+
+def test_scan_retries_corrupt_replies_and_says_how_many(capsys, hexapod_port):
+    p, faults = ("--port", hexapod_port.path), hexapod_port.chain.faults
+    faults.corrupt(2, ids=[3, 11])
+    code, doc, _ = run_json(capsys, "servo", "scan", *p)
+    assert code == 0 and [s["id"] for s in doc["servos"]] == list(range(1, 19))
+    assert doc["corrupt_replies"] == 2 and doc["retry_rounds"] == 1 and doc["complete"]
+    faults.corrupt(2, ids=[3, 11])
+    code, out, _ = run(capsys, "servo", "scan", *p)
+    assert code == 0 and "18 servo(s)" in out and "2 corrupt or incomplete replies, 1 retry round(s)" in out
+    faults.corrupt(1000, ids=[3])  # corruption that outlasts every retry
+    code, doc, _ = run_json(capsys, "servo", "scan", *p)
+    assert code == 1 and not doc["complete"] and len(doc["servos"]) == 17 and doc["corrupt_replies"] == 4
+    code, out, _ = run(capsys, "servo", "scan", *p)
+    assert code == 1 and "a servo may be missing: 4 corrupt or incomplete replies" in out
+    code, _, err = run(capsys, "servo", "torque", *p, "--id", "all", "off")
+    assert code == 2 and "may have missed a servo" in err and err.count("\n") == 1
+    faults.clear()
 
 
 def test_protocol1_scan_and_read(capsys):
@@ -129,6 +149,21 @@ def test_bad_input_gives_one_line_errors(capsys, hexapod_port, argv, needle):
     assert err.count("\n") == 1 and "Traceback" not in err
 
 
+def test_a_port_that_goes_away_mid_command_is_one_line_and_exit_2(capsys, hexapod_port):
+    def kill_after_some_samples():  # the emulator dies while the command runs
+        while hexapod_port.chain.received < 30:
+            time.sleep(0.005)
+        hexapod_port.stop()
+
+    killer = threading.Thread(target=kill_after_some_samples, daemon=True)
+    killer.start()
+    code, out, err = run(capsys, "servo", "monitor", "--port", hexapod_port.path, "--ids", "1-3", "--rate", "50",
+                         "--count", "1000")
+    killer.join()
+    assert code == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"error: {hexapod_port.path}: the port went away") and "emulator still runs" in err
+
+
 def test_eeprom_write_with_torque_on_names_the_fix(capsys, hexapod_port):
     p = ("--port", hexapod_port.path)
     run(capsys, "servo", "torque", *p, "--id", "3", "on")
@@ -160,6 +195,24 @@ def test_robot_check_reports_problems_with_fixes(capsys):
             s.set("return_delay_time", 0)
         code, out, _ = run(capsys, "robot", "check", "hexapod", "--port", server.path)
     assert code == 0 and "18/18 servos present, 0 error(s), 0 warning(s)" in out
+
+
+def test_robot_check_names_the_protocol_the_servos_answer_on(capsys):
+    chain = ServoChain.from_description(shipped("hexapod"), protocol=1.0, return_delay=0)
+    chain.remove(4)
+    with PtyServer(chain) as server:
+        code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path)
+        assert code == 1 and doc["protocol"] == 2.0
+        fixes = {p["id"]: p["fix"] for p in doc["problems"]}
+        assert "answers on protocol 1.0" in fixes[1] and "--protocol 1" in fixes[1] and "--all-bauds" not in fixes[1]
+        assert "--protocol" not in fixes[4] and "--all-bauds" in fixes[4]  # id 4 answers on neither
+        code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path, "--protocol", "1")
+        assert code == 1 and doc["protocol"] == 1.0 and [p["id"] for p in doc["problems"]] == [4]
+        for i in range(1, 19):
+            chain.remove(i)
+        code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path)
+    assert code == 1 and all("protocol 1.0 or 2.0" in p["fix"] and "--all-bauds --protocol 1" in p["fix"]
+                             for p in doc["problems"])
 
 
 def test_robot_check_flags_limits_beyond_the_servo(capsys, tmp_path):
@@ -229,3 +282,14 @@ def test_monitor_text_frames(capsys, hexapod_port):
     code, out, _ = run(capsys, "servo", "monitor", "--port", hexapod_port.path, "--ids", "1,2", "--count", "2",
                        "--rate", "20")
     assert code == 0 and out.count("position rad") == 2 and "2 sample(s)" in out
+
+
+@pytest.mark.parametrize("register", ["id", "7"])  # by name and by address (protocol 2.0)
+def test_writing_a_taken_id_is_refused_like_set_id(capsys, hexapod_port, register):
+    p = ("--port", hexapod_port.path)
+    code, out, err = run(capsys, "servo", "write", *p, "--id", "3", register, "4")
+    assert code == 2 and err.count("\n") == 1
+    assert "cannot give servo 3 id 4: id 4 is already taken" in err
+    assert [s.id for s in hexapod_port.chain.servos] == list(range(1, 19))
+    code, doc, _ = run_json(capsys, "servo", "write", *p, "--id", "3", register, "40")
+    assert code == 0 and hexapod_port.chain.servos[2].id == 40 and not hexapod_port.chain.servos[2].torque
