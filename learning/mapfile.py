@@ -5,6 +5,11 @@ state (evaluation count, RNG state, batch sizes, operator), so ``--resume`` cont
 a finished map can be extended. Files are written atomically (temporary file, fsync, rename), so a run
 killed at any moment leaves the previous version intact.
 
+Writers hold an advisory lock on ``.NAME.lock`` beside the file (:func:`writing`): a second run writing the
+same file is refused at its start instead of silently overwriting the first one's map, and only regular
+files are ever written (never a device, a directory or through a symbolic link). Under that lock any
+temporary file left beside the map by a killed writer is stale, and the next save removes it.
+
 Loading::
 
     m = load("sim/maps/hexapod-duty.npz")
@@ -21,8 +26,12 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import stat
+import threading
 import uuid
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -33,6 +42,11 @@ import numpy as np
 from hal.errors import AdaptError
 from learning.archive import Archive, Elites, from_definition
 
+try:
+    import fcntl
+except ImportError:  # no advisory locks (Windows): writers are not serialised there
+    fcntl = None  # type: ignore[assignment]
+
 MAGIC = "adapt-robotics map"
 FORMAT_VERSION = 1
 
@@ -41,6 +55,10 @@ class MapFileError(AdaptError):
     """A map file is missing, corrupt, truncated, or of a format this version cannot read."""
 
     hint = "rebuild it with `adapt map new`, or resume its run from a good checkpoint"
+
+
+class MapWriteError(AdaptError):
+    """A map file cannot be written: the path is not a regular file, or another run is writing it."""
 
 
 @dataclass(frozen=True)
@@ -104,19 +122,132 @@ def save(path: str | os.PathLike[str], archive: Archive, metadata: Mapping[str, 
     }
     arrays.update({f"extra.{k}": v for k, v in elites.extras.items()})
     arrays.update({f"grid.{k}": v for k, v in grid_arrays.items()})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "xb") as f:  # a new file with the umask's permissions (mkstemp's are 0600)
-            np.savez_compressed(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    _fsync_dir(path.parent)
+    with writing(path):
+        _remove_stale_temporaries(path)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+        try:
+            with open(tmp, "xb") as f:  # a new file with the umask's permissions (mkstemp's are 0600)
+                np.savez_compressed(f, **arrays)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        _fsync_dir(path.parent)
     return path
+
+
+_held: dict[str, tuple[int | None, int]] = {}
+"""The map locks this process holds: lock file -> (its descriptor, how many ``writing`` blocks use it)."""
+_held_guard = threading.Lock()
+
+
+@contextmanager
+def writing(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Hold the right to write map file ``path`` until the block ends.
+
+    Refused (:class:`MapWriteError`) when ``path`` exists and is not a regular file, or when another
+    process holds it: ``adapt map new`` holds it for its whole run, so a second run on the same file fails
+    at its start instead of losing its work. Nested blocks of one process share the lock, so
+    :func:`save` inside a run's block goes on and a lone :func:`save` takes the lock for its write.
+    """
+    path = Path(path)
+    _require_regular(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lock = path.parent.resolve() / f".{path.name}.lock"
+    except OSError as exc:
+        raise MapWriteError(f"cannot write {path}: {exc.strerror}", "choose a path in a writable directory") from None
+    key = str(lock)
+    with _held_guard:
+        fd, depth = _held.get(key) or (_acquire(lock, path), 0)
+        _held[key] = (fd, depth + 1)
+    try:
+        _require_regular(path)  # again: it may have been replaced before we held the lock
+        yield path
+    finally:
+        with _held_guard:
+            fd, depth = _held.pop(key)
+            if depth > 1:
+                _held[key] = (fd, depth - 1)
+            elif fd is not None:
+                Path(lock).unlink(missing_ok=True)  # while still holding it: see _acquire
+                os.close(fd)
+
+
+def _acquire(lock: Path, path: Path) -> int | None:
+    """Lock ``lock`` (an exclusive, non-blocking ``flock``) and write our process id into it.
+
+    The holder removes the lock file on release, so a lock taken on a file that has meanwhile been
+    removed (or replaced) is worthless: take it again on the file now at that path.
+    """
+    if fcntl is None:
+        return None
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    while True:
+        try:
+            fd = os.open(lock, flags, 0o666)
+        except OSError as exc:
+            raise MapWriteError(f"cannot write {path}: {exc.strerror} ({lock})",
+                                "choose a path in a writable directory") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode("ascii", "replace").strip()
+            os.close(fd)
+            raise MapWriteError(f"{path} is being written by another run" + (f" (process {holder})" if holder else ""),
+                                "wait for that run to end, or write to another file") from None
+        except BaseException:
+            os.close(fd)
+            raise
+        mine = os.fstat(fd)
+        try:
+            current = os.stat(lock, follow_symlinks=False)
+            same = (current.st_dev, current.st_ino) == (mine.st_dev, mine.st_ino)
+        except FileNotFoundError:
+            same = False
+        if same:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            return fd
+        os.close(fd)
+
+
+def _require_regular(path: Path) -> None:
+    """Refuse a path that exists and is not a regular file: the rename that saves a map would replace a
+    device node or a link (rather than write where the link points), or fail on a directory."""
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise MapWriteError(f"cannot write {path}: {exc.strerror}", "choose another path") from None
+    if stat.S_ISREG(mode):
+        return
+    if stat.S_ISLNK(mode):
+        raise MapWriteError(f"{path} is a symbolic link (to {os.readlink(path)}), not a regular file",
+                            "write to the file it points to, or choose another path")
+    kinds = {stat.S_ISDIR: "a directory", stat.S_ISCHR: "a character device", stat.S_ISBLK: "a block device",
+             stat.S_ISFIFO: "a named pipe", stat.S_ISSOCK: "a socket"}
+    kind = next((name for test, name in kinds.items() if test(mode)), "a special file")
+    raise MapWriteError(f"{path} is {kind}, not a regular file: map files are written only to regular files",
+                        "choose a path to a regular file, or to one that does not exist")
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Remove the temporary files a killed writer left beside ``path``: the caller holds the lock, so no
+    other writer has one in flight (without locks, a writer's temporary could be live: keep them)."""
+    if fcntl is None:
+        return
+    pattern = re.compile(rf"\.{re.escape(path.name)}\.\d+\.[0-9a-f]{{8}}\.tmp")
+    try:
+        names = os.listdir(path.parent)
+    except OSError:
+        return
+    for name in names:
+        if pattern.fullmatch(name):
+            (path.parent / name).unlink(missing_ok=True)
 
 
 def load(path: str | os.PathLike[str]) -> Map:

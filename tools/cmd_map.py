@@ -3,9 +3,10 @@
 ``new`` runs MAP-Elites on a task and writes the map to --out, checkpointing into the same file every
 --checkpoint-every evaluations (atomically: a killed run leaves the last checkpoint intact). ``--resume``
 continues from that file with the same random state, so a resumed run ends with exactly the map an
-uninterrupted one gives; with a larger --evals it extends a finished map. Evaluation runs in the calling
-process (--workers 1), in K local processes, or on Dask (--dask tcp://HOST:PORT joins a scheduler,
---dask local:N starts a local cluster of N workers).
+uninterrupted one gives; with a larger --evals it extends a finished map. The run holds --out for its
+whole length: a second run on the same file is refused at its start, and only a regular file is ever
+written. Evaluation runs in the calling process (--workers 1), in K local processes, or on Dask
+(--dask tcp://HOST:PORT joins a scheduler, --dask local:N starts a local cluster of N workers).
 """
 
 from __future__ import annotations
@@ -90,8 +91,13 @@ def build_task(name: str) -> Task:
 
 
 def cmd_new(args: argparse.Namespace) -> Result:
-    task = build_task(args.task)
     out = Path(args.out)
+    with mapfile.writing(out):  # for the whole run: a second run on this file is refused, not lost
+        return _new(args, out)
+
+
+def _new(args: argparse.Namespace, out: Path) -> Result:
+    task = build_task(args.task)
     if args.resume and out.exists():
         driver = _resume(out, task, args)
     elif out.exists() and not args.force:
