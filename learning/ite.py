@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from hal.errors import ConfigurationError
 from hal.robot import Robot
 from learning.gp import GaussianProcess, MapMean, ZeroMean
 from learning.mboa import DEFAULTS, MBOA, DistanceToTarget, MBOAConfig, Step
@@ -90,6 +91,20 @@ class Task(ABC):
     def config(self) -> MBOAConfig:
         """The thesis M-BOA values for this kind of robot."""
         return DEFAULTS[self.name]
+
+    def check_map(self, repertoire: Repertoire, source: str = "map") -> None:
+        """Refuse a map this task cannot recover with (empty, or with elites its controller does not take:
+        another controller's map, parameters out of range) before a robot is built, not mid-recovery."""
+        if len(repertoire) == 0:
+            raise ConfigurationError(source, "cells", 0, "at least one elite", "use a map with elites")
+        for row, params in enumerate(repertoire.params):
+            try:
+                self.controller(params)
+            except ValueError as exc:
+                raise ConfigurationError(source, f"params[{row}]",
+                                         f"{params.size} values in [{params.min():.4g}, {params.max():.4g}]",
+                                         f"what the {self.name} controller takes ({exc})",
+                                         "use a map built for this robot's controller") from None
 
 
 class Walk(Task):

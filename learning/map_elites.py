@@ -12,6 +12,7 @@ run identical to an uninterrupted one.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from hal.errors import MISSING, ConfigurationError
 from learning.archive import AddResult, Archive
 from learning.tasks import Evaluation, Task
 from learning.variation import Variation, from_config
@@ -41,6 +43,9 @@ class Timing:
             return 0.0
         return max(0.0, 1.0 - self.simulate / max(workers, 1) / self.total)
 
+
+MAX_BATCH = 1 << 20
+"""Largest batch a resumed run may ask for: a batch of candidates is held in memory at once."""
 
 Callback = Callable[["MapElites", AddResult], None]
 """Called after each batch with the driver and the insertion result (for metrics, logs, plots)."""
@@ -151,21 +156,68 @@ class MapElites:
                            "simulate": self.timing.simulate}}
 
     @classmethod
-    def from_state(cls, archive: Archive, state: dict[str, Any]) -> MapElites:
-        """The driver :meth:`state` described, over a restored archive."""
-        driver = cls(archive, from_config(state["variation"]), seed=int(state["seed"]),
-                     batch_size=int(state["batch_size"]), initial=int(state["initial"]),
-                     evaluations=int(state["evaluations"]), batches=int(state["batches"]),
-                     invalid=int(state.get("invalid", 0)), timing=Timing(**state.get("timing", {})))
-        driver.rng.bit_generator.state = state["rng"]
+    def from_state(cls, archive: Archive, state: dict[str, Any], source: str = "driver state") -> MapElites:
+        """The driver :meth:`state` described, over a restored archive.
+
+        A state read from a file may hold anything: every field is checked (counts, the generator's
+        state, an operator that runs and covers the archive's parameters), and a bad one raises
+        :class:`~hal.errors.ConfigurationError` naming ``source`` and the field, before the run starts.
+        """
+        def fail(key: str, found: object, expected: str) -> ConfigurationError:
+            return ConfigurationError(source, key, found, expected, "resume from a good checkpoint, or start a new map")
+
+        if not isinstance(state, dict):
+            raise fail("state", type(state).__name__, "a driver state (a JSON object)")
+        counts = {}
+        for key, low, high in (("seed", 0, 2**128), ("batch_size", 1, MAX_BATCH), ("initial", 0, 2**62),
+                               ("evaluations", 0, 2**62), ("batches", 0, 2**62), ("invalid", 0, 2**62)):
+            value = state.get(key, 0 if key == "invalid" else MISSING)
+            if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
+                shown = high if high < 2**32 else f"2**{high.bit_length() - 1}"
+                raise fail(f"state.{key}", value, f"an integer in {low}..{shown}")
+            counts[key] = value
+        timing = _timing(state.get("timing", {}))
+        if timing is None:
+            raise fail("state.timing", state.get("timing"), "seconds >= 0 under 'total', 'evaluate' and 'simulate'")
+        try:
+            variation = from_config(state.get("variation", MISSING))
+            variation.check(archive.param_dim)
+        except ValueError as exc:
+            raise fail("state.variation", state.get("variation", MISSING), f"a working operator ({exc})") from None
+        driver = cls(archive, variation, timing=timing, **counts)
+        try:
+            driver.rng.bit_generator.state = state.get("rng", MISSING)
+        except (TypeError, ValueError, KeyError, OverflowError):
+            raise fail("state.rng", state.get("rng", MISSING), f"a {type(driver.rng.bit_generator).__name__} state") from None
+        params = archive.params[archive.filled]
+        if params.size and (params.min() < variation.low or params.max() > variation.high):
+            raise fail("params", f"values in [{params.min():.4g}, {params.max():.4g}]",
+                       f"values in the operator's range [{variation.low:g}, {variation.high:g}]")
         return driver
 
     @classmethod
     def from_map(cls, saved: Any) -> MapElites:
         """Resume from a loaded map file (:class:`learning.mapfile.Map`) that carries a driver state."""
+        source = getattr(saved, "source", "map")
         if not saved.state:
-            raise ValueError("this map file holds no driver state to resume from")
-        return cls.from_state(saved.archive(), saved.state)
+            raise ConfigurationError(source, "state", saved.state, "a driver state (a checkpoint)",
+                                     "resume a checkpoint of `adapt map new`, or start a new map")
+        return cls.from_state(saved.archive(), saved.state, source)
+
+
+def _timing(saved: object) -> Timing | None:
+    """The :class:`Timing` a state saved, or None when it is not one (unknown keys, negative or
+    non-finite seconds)."""
+    fields = {"total", "evaluate", "simulate"}
+    if not isinstance(saved, dict) or not set(saved) <= fields:
+        return None
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in saved.values()):
+        return None
+    try:
+        timing = Timing(**{k: float(v) for k, v in saved.items()})
+    except OverflowError:  # an integer too large for a float
+        return None
+    return timing if all(0 <= getattr(timing, k) < math.inf for k in fields) else None
 
 
 def run_metadata(task: Task, driver: MapElites, target: int | None = None) -> dict[str, Any]:

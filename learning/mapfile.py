@@ -10,6 +10,11 @@ same file is refused at its start instead of silently overwriting the first one'
 files are ever written (never a device, a directory or through a symbolic link). Under that lock any
 temporary file left beside the map by a killed writer is stale, and the next save removes it.
 
+Reading validates everything before allocating anything: the header's archive definition against
+:data:`MAX_CELLS`, :data:`MAX_DIM` and :data:`MAX_BYTES`, then every array's dtype, shape and values. A
+damaged or hostile file gives one line (:class:`InvalidMap` names the file, the key, what was found and
+what was expected), never a traceback or gigabytes of memory.
+
 Loading::
 
     m = load("sim/maps/hexapod-duty.npz")
@@ -25,12 +30,14 @@ driver state); arrays ``cells``, ``descriptors``, ``performance``, ``params``, `
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import stat
 import threading
 import uuid
-from collections.abc import Iterator, Mapping
+import zipfile
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -39,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from hal.errors import AdaptError
+from hal.errors import MISSING, AdaptError, ConfigurationError
 from learning.archive import Archive, Elites, from_definition
 
 try:
@@ -50,11 +57,23 @@ except ImportError:  # no advisory locks (Windows): writers are not serialised t
 MAGIC = "adapt-robotics map"
 FORMAT_VERSION = 1
 
+MAX_CELLS = 1 << 20
+"""Most cells a map may have (the largest shipped map has 15 625)."""
+MAX_DIM = 1024
+"""Most descriptor dimensions, and most parameters per elite."""
+MAX_BYTES = 1 << 30
+"""Most bytes the arrays of a map file may take once decompressed, and the archive it builds in memory."""
+
 
 class MapFileError(AdaptError):
     """A map file is missing, corrupt, truncated, or of a format this version cannot read."""
 
     hint = "rebuild it with `adapt map new`, or resume its run from a good checkpoint"
+
+
+class InvalidMap(MapFileError, ConfigurationError):
+    """A map file whose content breaks the format or its limits: names the file, the key, what was found
+    and what was expected."""
 
 
 class MapWriteError(AdaptError):
@@ -77,6 +96,8 @@ class Map:
     state: dict[str, Any] | None
     """The driver state when the file is a checkpoint (or a resumable finished run)."""
     format_version: int = FORMAT_VERSION
+    source: str = "map"
+    """The file it was read from, for error messages."""
 
     def __len__(self) -> int:
         return len(self.cells)
@@ -255,11 +276,17 @@ def load(path: str | os.PathLike[str]) -> Map:
     path = Path(path)
     if not path.is_file():
         raise MapFileError(f"{path}: no such map file", "check the path, or build one with `adapt map new`")
+    size = 0
     try:
+        if not zipfile.is_zipfile(path):  # np.load would read a bare .npy whole, whatever its header claims
+            raise ValueError("not a zip archive")
         with np.load(path, allow_pickle=False) as data:
-            arrays = {name: data[name] for name in data.files}
+            size = sum(info.file_size for info in data.zip.infolist())  # what reading would decompress
+            arrays = {name: data[name] for name in data.files} if size <= MAX_BYTES else {}
     except Exception as exc:  # zip, zlib, npy-header and I/O errors all mean the same thing here
         raise MapFileError(f"{path}: not a readable map file (corrupt or truncated: {_reason(exc)})") from exc
+    if size > MAX_BYTES:
+        raise InvalidMap(str(path), "arrays", f"{size} bytes decompressed", f"at most {MAX_BYTES} bytes")
     header = _header(path, arrays)
     return _build(path, header, arrays)
 
@@ -269,12 +296,12 @@ def _header(path: Path, arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
         raise MapFileError(f"{path}: not a map file (no header)")
     try:
         header = json.loads(str(arrays["header"][()]))
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, RecursionError) as exc:
         raise MapFileError(f"{path}: corrupt map header ({_reason(exc)})") from exc
     if not isinstance(header, dict) or header.get("magic") != MAGIC:
         raise MapFileError(f"{path}: not a map file (wrong magic)")
     version = header.get("format_version")
-    if not isinstance(version, int) or version < 1:
+    if not _is_int(version) or version < 1:
         raise MapFileError(f"{path}: invalid map format version {version!r}")
     if version > FORMAT_VERSION:
         raise MapFileError(f"{path}: map format version {version} is newer than this program reads "
@@ -282,45 +309,169 @@ def _header(path: Path, arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
     return header
 
 
-def _build(path: Path, header: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> Map:
-    def fail(what: str) -> MapFileError:
-        return MapFileError(f"{path}: inconsistent map file: {what}")
+_Fail = Callable[[str, object, str], InvalidMap]
 
-    for key in ("cells", "descriptors", "performance", "params"):
-        if key not in arrays:
-            raise fail(f"array {key!r} missing")
-    grid = header.get("grid")
-    metadata = header.get("metadata")
-    if not isinstance(grid, dict) or not isinstance(metadata, dict):
-        raise fail("grid or metadata missing from the header")
+
+def _build(path: Path, header: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> Map:
+    def fail(key: str, found: object, expected: str) -> InvalidMap:
+        return InvalidMap(str(path), key, found, expected)
+
+    grid, metadata, state = (header.get(key, MISSING) for key in ("grid", "metadata", "state"))
+    if not isinstance(grid, dict):
+        raise fail("grid", _kind(grid), "an archive definition (a JSON object)")
+    if not isinstance(metadata, dict):
+        raise fail("metadata", _kind(metadata), "a JSON object")
+    if state is MISSING or (state is not None and not isinstance(state, dict)):
+        raise fail("state", _kind(state), "a driver state (a JSON object) or null")
+    for key, (test, expected) in _METADATA.items():
+        if metadata.get(key) is not None and not test(metadata[key]):
+            raise fail(f"metadata.{key}", metadata[key], expected)
     grid_arrays = {k[len("grid."):]: v for k, v in arrays.items() if k.startswith("grid.")}
-    try:
-        empty = from_definition(grid, grid_arrays)
-    except (KeyError, ValueError, TypeError) as exc:
-        raise fail(f"bad grid definition ({_reason(exc)})") from exc
-    cells = arrays["cells"]
-    n = len(cells) if cells.ndim == 1 else -1
-    if n < 0 or not np.issubdtype(cells.dtype, np.integer):
-        raise fail("cells must be a 1-D integer array")
-    if n and (cells.min() < 0 or cells.max() >= empty.cells or len(np.unique(cells)) != n):
-        raise fail(f"cell numbers must be distinct and within 0..{empty.cells - 1}")
-    shapes = {"descriptors": (n, empty.descriptor_dim), "performance": (n,), "params": (n, empty.param_dim)}
+    cell_count, descriptor_dim, param_dim, extra_fields = _grid(fail, grid, grid_arrays)
+    cells = _array(fail, arrays, "cells", "iu", (None,))
+    n = len(cells)
+    if n and (cells.min() < 0 or cells.max() >= cell_count or len(np.unique(cells)) != n):
+        raise fail("cells", f"{n} numbers in {cells.min()}..{cells.max()}",
+                   f"distinct cell numbers in 0..{cell_count - 1}")
+    descriptors = _array(fail, arrays, "descriptors", "fiu", (n, descriptor_dim), finite=True)
+    performance = _array(fail, arrays, "performance", "fiu", (n,), finite=True)
+    params = _array(fail, arrays, "params", "fiu", (n, param_dim), finite=True)
     extras = {}
-    for name, (shape, dtype) in empty.extra_fields.items():
-        key = f"extra.{name}"
-        if key not in arrays:
-            raise fail(f"extra field {name!r} missing")
-        shapes[key] = (n, *shape)
-        extras[name] = arrays[key].astype(dtype, copy=False)
-    for key, shape in shapes.items():
-        if arrays[key].shape != shape:
-            raise fail(f"{key} has shape {arrays[key].shape}, expected {shape}")
-    if not np.all(np.isfinite(arrays["performance"])):
-        raise fail("non-finite performance")
-    return Map(cells=cells.astype(np.int64), descriptors=arrays["descriptors"].astype(float),
-               performance=arrays["performance"].astype(float), params=arrays["params"].astype(float),
-               extras=extras, grid=grid, grid_arrays=grid_arrays, metadata=metadata,
-               state=header.get("state"), format_version=header["format_version"])
+    for name, (shape, dtype) in extra_fields.items():
+        value = _array(fail, arrays, f"extra.{name}", "biuf", (n, *shape))
+        if not np.can_cast(value.dtype, dtype, "same_kind"):
+            raise fail(f"extra.{name}", str(value.dtype), f"values of type {dtype}")
+        extras[name] = value.astype(dtype, copy=False)
+    return Map(cells=cells.astype(np.int64), descriptors=descriptors.astype(float),
+               performance=performance.astype(float), params=params.astype(float), extras=extras, grid=grid,
+               grid_arrays=grid_arrays, metadata=metadata, state=state, format_version=header["format_version"],
+               source=str(path))
+
+
+def _grid(fail: _Fail, grid: dict[str, Any], grid_arrays: Mapping[str, np.ndarray]
+          ) -> tuple[int, int, int, dict[str, tuple[tuple[int, ...], np.dtype]]]:
+    """Check an archive definition against the limits before anything is allocated for it: its cells,
+    descriptor and parameter dimensions, and extra fields."""
+    kind = grid.get("kind", MISSING)
+    if kind not in ("grid", "cvt"):
+        raise fail("grid.kind", kind, "'grid' or 'cvt'")
+    dims = []
+    for key in ("descriptor_dim", "param_dim"):
+        value = grid.get(key, MISSING)
+        if not _is_int(value) or not 1 <= value <= MAX_DIM:
+            raise fail(f"grid.{key}", value, f"an integer in 1..{MAX_DIM}")
+        dims.append(value)
+    descriptor_dim, param_dim = dims
+    if kind == "grid":
+        bins = grid.get("bins", MISSING)
+        if not _numbers(bins, descriptor_dim) or not all(_is_int(b) and b >= 1 for b in bins):
+            raise fail("grid.bins", bins, f"{descriptor_dim} bin counts (one per descriptor), each >= 1")
+        low, high = grid.get("low", MISSING), grid.get("high", MISSING)
+        for key, value in (("low", low), ("high", high)):
+            if not _numbers(value, descriptor_dim):
+                raise fail(f"grid.{key}", value, f"{descriptor_dim} finite numbers (one per descriptor)")
+        if any(h <= lo for lo, h in zip(low, high, strict=True)):
+            raise fail("grid.high", high, "values above grid.low")
+        cell_count = math.prod(bins)
+    else:
+        centroids = _array(fail, {f"grid.{k}": v for k, v in grid_arrays.items()}, "grid.centroids", "fiu",
+                           (None, descriptor_dim), finite=True)
+        cell_count = len(centroids)
+    if not 1 <= cell_count <= MAX_CELLS:
+        raise fail("grid.cells", cell_count, f"1..{MAX_CELLS} cells")
+    if grid.get("cells", MISSING) != cell_count or not _is_int(grid["cells"]):
+        raise fail("grid.cells", grid.get("cells", MISSING), f"{cell_count} (what its {'bins' if kind == 'grid' else 'centroids'} make)")
+    replacement = grid.get("replacement", {})
+    if (not isinstance(replacement, dict) or not _numbers([replacement.get("margin", 0.0)], 1)
+            or replacement.get("margin", 0.0) < 0 or not isinstance(replacement.get("prefer_centre", False), bool)):
+        raise fail("grid.replacement", replacement, "{'margin': a number >= 0, 'prefer_centre': true or false}")
+    extra_fields = _extra_fields(fail, grid.get("extra_fields", {}))
+    per_cell = 17 + 8 * (descriptor_dim + param_dim)  # the archive's arrays (see learning.archive.Archive)
+    per_cell += sum(math.prod(shape) * dtype.itemsize for shape, dtype in extra_fields.values())
+    if cell_count * per_cell > MAX_BYTES:
+        raise fail("grid.cells", cell_count,
+                   f"an archive of at most {MAX_BYTES >> 20} MiB (this one would take {cell_count * per_cell >> 20} MiB)")
+    return cell_count, descriptor_dim, param_dim, extra_fields
+
+
+def _extra_fields(fail: _Fail, spec: object) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    expected = f"name -> [shape (at most 8 sizes in 0..{MAX_BYTES}), dtype of booleans or numbers]"
+    if not isinstance(spec, dict):
+        raise fail("grid.extra_fields", _kind(spec), expected)
+    fields = {}
+    for name, value in spec.items():
+        key = f"grid.extra_fields.{name}"
+        if not (isinstance(value, list) and len(value) == 2 and isinstance(value[0], list) and len(value[0]) <= 8
+                and all(_is_int(size) and 0 <= size <= MAX_BYTES for size in value[0]) and isinstance(value[1], str)):
+            raise fail(key, value, expected)
+        try:
+            dtype = np.dtype(value[1])
+        except (TypeError, ValueError, SyntaxError):
+            raise fail(key, value, expected) from None
+        if dtype.kind not in "biuf":
+            raise fail(key, value, expected)
+        fields[name] = (tuple(value[0]), dtype)
+    return fields
+
+
+_KINDS = {"iu": "integers", "fiu": "numbers", "biuf": "booleans or numbers"}
+
+
+def _array(fail: _Fail, arrays: Mapping[str, np.ndarray], key: str, kinds: str,
+           shape: tuple[int | None, ...], finite: bool = False) -> np.ndarray:
+    """``arrays[key]``, refused unless it holds ``kinds`` of values, has ``shape`` (None: any size) and,
+    with ``finite``, no NaN or infinity."""
+    value = arrays.get(key, MISSING)
+    if value is MISSING:
+        raise fail(key, MISSING, "an array")
+    if value.dtype.kind not in kinds:
+        raise fail(key, str(value.dtype), f"an array of {_KINDS[kinds]}")
+    if value.ndim != len(shape) or any(want is not None and got != want for got, want in zip(value.shape, shape, strict=True)):
+        raise fail(key, value.shape, "shape (" + ", ".join("any" if s is None else str(s) for s in shape) + ")")
+    if finite and value.size and not np.all(np.isfinite(value)):
+        row = int(np.flatnonzero(~np.isfinite(value.reshape(len(value), -1)).all(axis=1))[0])
+        raise fail(key, f"NaN or infinity in row {row}", "finite values")
+    return value
+
+
+def _is_int(value: object) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: object) -> bool:
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer too large for a float
+        return False
+
+
+def _numbers(value: object, count: int) -> bool:
+    """A list of ``count`` finite numbers."""
+    return isinstance(value, list) and len(value) == count and all(_is_number(v) for v in value)
+
+
+def _kind(value: object) -> object:
+    """What to show of a value that has the wrong type: nothing, or its JSON type."""
+    if value is MISSING:
+        return MISSING
+    return {dict: "an object", list: "a list", str: "a string", bool: "a boolean", type(None): "null"}.get(
+        type(value), "a number")
+
+
+_METADATA: dict[str, tuple[Callable[[Any], bool], str]] = {
+    **{key: (lambda v: isinstance(v, str), "a string")
+       for key in ("task", "robot", "controller", "model_hash", "performance")},
+    **{key: (lambda v: _is_int(v) and v >= 0, "an integer >= 0")
+       for key in ("evaluations", "target_evaluations", "batch_size", "initial", "invalid", "repertoire_version")},
+    "seed": (_is_int, "an integer"),
+    "qd_offset": (_is_number, "a finite number"),
+    "duration": (lambda v: _is_number(v) and v > 0, "a positive number of seconds"),
+    "complete": (lambda v: isinstance(v, bool), "true or false"),
+    "descriptors": (lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v), "a list of names"),
+}
+"""The metadata the commands read, and what each must be when present (null stands for absent)."""
 
 
 def _reason(exc: BaseException) -> str:

@@ -8,6 +8,7 @@ it is handed (so the driver alone owns the randomness), and keeps parameters ins
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,6 +34,27 @@ class Variation(ABC):
     def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
         """Offspring (n, P) from parents (n * self.parents, P); for two-parent operators rows 0..n-1
         are the first parents and rows n..2n-1 the second."""
+
+    def check(self, dim: int) -> None:
+        """Raise ValueError unless the operator makes finite individuals of ``dim`` parameters inside
+        ``[low, high]``: an operator rebuilt from a file may hold anything, and should fail here rather
+        than in the middle of a run."""
+        rng = np.random.default_rng(0)
+        parents = self.parents
+        if not isinstance(parents, int) or isinstance(parents, bool) or not 1 <= parents <= 8:
+            raise ValueError(f"parents must be 1..8, got {parents!r}")
+        try:
+            with np.errstate(all="ignore"):
+                low, high = float(self.low), float(self.high)
+                first = np.asarray(self.sample(rng, 2 * parents, dim), dtype=float)
+                children = np.asarray(self(rng, first), dtype=float)
+        except Exception as exc:  # whatever a malformed field makes numpy raise
+            raise ValueError(f"{type(self).__name__} does not run ({type(exc).__name__}: {exc})") from None
+        if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+            raise ValueError(f"needs finite low <= high, got [{low}, {high}]")
+        for what, out, rows in (("samples", first, 2 * parents), ("offspring", children, 2)):
+            if out.shape != (rows, dim) or not np.all((out >= low) & (out <= high)):
+                raise ValueError(f"{type(self).__name__} makes {what} outside [{low}, {high}] (or of the wrong shape)")
 
     def config(self) -> dict[str, Any]:
         """What reproduces the operator, for a map's metadata."""
@@ -134,11 +156,14 @@ OPERATORS: dict[str, type[Variation]] = {cls.__name__: cls for cls in
 
 
 def from_config(config: dict[str, Any]) -> Variation:
-    """The operator :meth:`Variation.config` described."""
-    kwargs = dict(config)
-    cls = OPERATORS[kwargs.pop("operator")]
-    if cls is DiscreteResample:
-        kwargs.pop("low", None)
-        kwargs.pop("high", None)
-    return cls(**kwargs)
+    """The operator :meth:`Variation.config` described (ValueError when it describes none)."""
+    try:
+        kwargs = dict(config)
+        cls = OPERATORS[kwargs.pop("operator")]
+        if cls is DiscreteResample:
+            kwargs.pop("low", None)
+            kwargs.pop("high", None)
+        return cls(**kwargs)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"not an operator configuration ({type(exc).__name__}: {exc})") from None
 

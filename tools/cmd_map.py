@@ -3,10 +3,11 @@
 ``new`` runs MAP-Elites on a task and writes the map to --out, checkpointing into the same file every
 --checkpoint-every evaluations (atomically: a killed run leaves the last checkpoint intact). ``--resume``
 continues from that file with the same random state, so a resumed run ends with exactly the map an
-uninterrupted one gives; with a larger --evals it extends a finished map. The run holds --out for its
-whole length: a second run on the same file is refused at its start, and only a regular file is ever
-written. Evaluation runs in the calling process (--workers 1), in K local processes, or on Dask
-(--dask tcp://HOST:PORT joins a scheduler, --dask local:N starts a local cluster of N workers).
+uninterrupted one gives; with a larger --evals it extends a finished map (a map of another task, grid or
+robot model, or with a damaged driver state, is refused). The run holds --out for its whole length: a
+second run on the same file is refused at its start, and only a regular file is ever written. Evaluation
+runs in the calling process (--workers 1), in K local processes, or on Dask (--dask tcp://HOST:PORT joins
+a scheduler, --dask local:N starts a local cluster of N workers).
 """
 
 from __future__ import annotations
@@ -97,11 +98,12 @@ def cmd_new(args: argparse.Namespace) -> Result:
 
 
 def _new(args: argparse.Namespace, out: Path) -> Result:
-    task = build_task(args.task)
-    if args.resume and out.exists():
-        driver = _resume(out, task, args)
-    elif out.exists() and not args.force:
+    resumed = _resume(out, args) if args.resume and out.exists() else None
+    if resumed is None and out.exists() and not args.force:
         raise AdaptError(f"{out} exists", "pass --resume to continue its run, or --force to start over")
+    task = build_task(args.task)
+    if resumed is not None:
+        driver = _check_resumed(out, *resumed, task)
     else:
         seed = 0 if args.seed is None else args.seed
         driver = MapElites(_archive(task, args.cvt, seed), task.variation(), seed=seed,
@@ -139,23 +141,42 @@ def _archive(task: Task, cvt_cells: int | None, seed: int) -> Archive:
                             extra_fields=grid.extra_fields, replacement=grid.replacement)
 
 
-def _resume(out: Path, task: Task, args: argparse.Namespace) -> MapElites:
+def _resume(out: Path, args: argparse.Namespace) -> tuple[mapfile.Map, MapElites]:
+    """The run saved in ``out``, checked against the command line before the task's simulator is built."""
     saved = mapfile.load(out)
-    meta = saved.metadata
-    if meta.get("task") != task.name:
-        raise ConfigurationError(str(out), "task", meta.get("task"), task.name, "choose the map's --task")
+    if saved.metadata.get("task") != args.task:
+        raise ConfigurationError(str(out), "task", saved.metadata.get("task"), args.task, "choose the map's --task")
+    driver = MapElites.from_map(saved)
+    if args.seed is not None and args.seed != driver.seed:
+        raise ConfigurationError(str(out), "seed", args.seed, str(driver.seed), "drop --seed to resume")
+    if args.batch is not None and args.batch != driver.batch_size:
+        raise ConfigurationError(str(out), "batch_size", args.batch, str(driver.batch_size), "drop --batch to resume")
+    if args.cvt is not None and (saved.grid["kind"] != "cvt" or saved.cell_count != args.cvt):
+        raise ConfigurationError(str(out), "grid", _grid_text(saved.grid), f"cvt {args.cvt} cells (--cvt)",
+                                 "drop --cvt to resume")
+    return saved, driver
+
+
+def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task) -> MapElites:
+    """``driver``, unless the task's robot model, grid or parameter range is not the saved run's."""
     current = task.metadata().get("model_hash")
-    if meta.get("model_hash") and current and meta["model_hash"] != current:
-        raise ConfigurationError(str(out), "model_hash", meta["model_hash"], current,
+    if saved.metadata.get("model_hash") and current and saved.metadata["model_hash"] != current:
+        raise ConfigurationError(str(out), "model_hash", saved.metadata["model_hash"], current,
                                  "the robot model changed since this map was started: start a new map")
-    if not saved.state:
-        raise ConfigurationError(str(out), "state", None, "a driver state (a checkpoint)", "start a new map")
-    if args.seed is not None and args.seed != saved.state["seed"]:
-        raise ConfigurationError(str(out), "seed", args.seed, str(saved.state["seed"]), "drop --seed to resume")
-    if args.batch is not None and args.batch != saved.state["batch_size"]:
-        raise ConfigurationError(str(out), "batch_size", args.batch, str(saved.state["batch_size"]),
-                                 "drop --batch to resume")
-    return MapElites.from_map(saved)
+    expected, _ = task.archive().definition()
+    keys = ["kind", "bins", "low", "high"] if saved.grid["kind"] == "grid" else []  # a CVT has its own cells
+    keys += ["descriptor_dim", "param_dim", "extra_fields", "replacement"]
+    for key in keys:
+        if saved.grid.get(key) != expected.get(key):
+            raise ConfigurationError(str(out), f"grid.{key}", saved.grid.get(key), f"{expected.get(key)!r} "
+                                     f"(the {task.name} task's)", "the task changed since this map was started: "
+                                     "start a new map")
+    operator = task.variation()
+    if driver.variation.low < operator.low or driver.variation.high > operator.high:
+        raise ConfigurationError(str(out), "state.variation", f"parameters in [{driver.variation.low:g}, "
+                                 f"{driver.variation.high:g}]", f"the {task.name} task's [{operator.low:g}, "
+                                 f"{operator.high:g}]", "start a new map")
+    return driver
 
 
 # --- info -----------------------------------------------------------------------------------------

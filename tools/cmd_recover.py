@@ -166,6 +166,7 @@ def _require_measurements(results: list[Recovery]) -> None:
 def run(args: argparse.Namespace) -> Result:
     repertoire, metadata = load_repertoire(args.map)
     task = make_task(args, metadata)
+    task.check_map(repertoire, str(args.map))
     config = task.config if args.max_trials is None else task.config.with_(max_trials=args.max_trials)
     show = None if args.json else trial_printer()
     if args.model == "state" and args.robot != "arm":

@@ -122,12 +122,12 @@ def _edit_header(edit):
     (_edit_header(lambda h: h.update(magic="something else")), "wrong magic"),
     (lambda a: a.pop("header"), "no header"),
     (lambda a: a.update(header=np.array("{not json")), "corrupt map header"),
-    (lambda a: a.pop("params"), "'params' missing"),
-    (lambda a: a.update(params=a["params"][:, :2]), "params has shape"),
+    (lambda a: a.pop("params"), "params: expected an array, found nothing"),
+    (lambda a: a.update(params=a["params"][:, :2]), r"params: expected shape \(\d+, 3\), found \(\d+, 2\)"),
     (lambda a: a.update(cells=a["cells"] + 100), "cell numbers"),
-    (lambda a: a.update(performance=np.full_like(a["performance"], np.nan)), "non-finite"),
-    (lambda a: a.pop("extra.contacts"), "extra field 'contacts' missing"),
-    (_edit_header(lambda h: h["grid"].update(kind="hexagons")), "bad grid definition"),
+    (lambda a: a.update(performance=np.full_like(a["performance"], np.nan)), "performance: expected finite values"),
+    (lambda a: a.pop("extra.contacts"), "extra.contacts: expected an array, found nothing"),
+    (_edit_header(lambda h: h["grid"].update(kind="hexagons")), "grid.kind: expected 'grid' or 'cvt', found 'hexagons'"),
 ])
 def test_inconsistent_or_unknown_files_are_refused(tmp_path, change, message):
     path = _saved(tmp_path)
