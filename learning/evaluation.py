@@ -4,14 +4,28 @@ All of them go through the ``concurrent.futures`` shape (``submit`` returning fu
 chunks of a batch in their original order, so the outcome depends only on the parameters, never on
 the number of workers or on which worker finished first. The randomness lives in the driver; workers
 only evaluate.
+
+A worker runs any code it is sent, as the user who started it, so none is left open: local pool
+workers die with the process that made them, a local Dask cluster listens on loopback only behind TLS
+certificates of its own, and remote schedulers are joined over TLS, within a timeout.
 """
 
 from __future__ import annotations
 
+import argparse
+import asyncio
+import contextlib
+import ctypes
 import multiprocessing
+import os
+import signal
+import sys
+import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,11 +33,22 @@ import numpy as np
 from hal.errors import AdaptError
 from learning.tasks import Evaluation, Task
 
+CONNECT_TIMEOUT_S = 20.0
+"""How long to try to reach a Dask scheduler: an address that does not answer fails in seconds."""
+
 WORKER_WAIT_S = 300.0
-"""How long to wait for a Dask scheduler and its first worker (batch systems may take minutes)."""
+"""How long to wait for the first Dask worker to join (batch systems may take minutes to start jobs)."""
+
+LOOPBACK = "127.0.0.1"
 
 _WORKER_TASK: Task | None = None
 """The task a pool worker received once at start-up (so batches do not re-send the simulator)."""
+
+PARENT_POLL_S = 0.2
+"""How often a pool worker checks that the process that spawned it is still alive."""
+
+_PR_SET_PDEATHSIG = 1
+"""prctl option: the signal this process gets when the thread that spawned it ends (linux/prctl.h)."""
 
 
 def evaluate_timed(task: Task, params: np.ndarray) -> Evaluation:
@@ -34,8 +59,39 @@ def evaluate_timed(task: Task, params: np.ndarray) -> Evaluation:
     return result
 
 
-def _install(task: Task) -> None:
+class _Spawner:
+    """The process that spawned a pool worker, and whether its main thread did. Recorded again when the
+    worker is spawned (that is when its start-up arguments are pickled), since workers start lazily,
+    from whichever thread submits."""
+
+    def __init__(self, pid: int | None = None, main_thread: bool | None = None):
+        self.pid = os.getpid() if pid is None else pid
+        self.main_thread = threading.current_thread() is threading.main_thread() if main_thread is None else main_thread
+
+    def __reduce__(self) -> tuple[type, tuple[int, bool]]:
+        return _Spawner, (os.getpid(), threading.current_thread() is threading.main_thread())
+
+
+def _die_with(spawner: _Spawner) -> None:
+    """End this worker when its parent dies, even by SIGKILL (which runs no clean-up there): an orphan
+    would keep a simulator's memory and a core until killed by hand. Linux sends SIGKILL at once
+    (PR_SET_PDEATHSIG), but on the end of the spawning *thread*, so only for workers spawned by the main
+    thread; everywhere a daemon thread also watches the parent's pid."""
+    if spawner.main_thread and sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    threading.Thread(target=_watch_parent, args=(spawner.pid,), name="parent-watch", daemon=True).start()
+
+
+def _watch_parent(pid: int) -> None:
+    while os.getppid() == pid:
+        time.sleep(PARENT_POLL_S)
+    os._exit(1)
+
+
+def _install(task: Task, spawner: _Spawner) -> None:
     global _WORKER_TASK
+    _die_with(spawner)
     _WORKER_TASK = task
 
 
@@ -107,38 +163,153 @@ class ExecutorEvaluator(Evaluator):
 
 
 def local_pool(task: Task, workers: int) -> ExecutorEvaluator:
-    """``workers`` spawned processes, each holding one copy of the task."""
+    """``workers`` spawned processes, each holding one copy of the task, each ending with this process."""
     executor = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_install, initargs=(task,))
+                                   initializer=_install, initargs=(task, _Spawner()))
     return ExecutorEvaluator(task, executor, workers,
                              submit=lambda ex, chunk: ex.submit(_evaluate_installed, chunk),
                              label=f"{workers} local processes")
 
 
-def dask_cluster(task: Task, address: str) -> ExecutorEvaluator:
-    """Evaluate on Dask: ``tcp://HOST:PORT`` joins a running scheduler, ``local:N`` starts a LocalCluster
-    of N single-threaded worker processes. The task is sent to every worker once."""
+@dataclass(frozen=True)
+class DaskOptions:
+    """Where the Dask cluster is and how to reach it: ``address`` (``tls://HOST:PORT``, ``tcp://HOST:PORT``
+    or ``local:N``), this client's TLS files (None: Dask's config, ``distributed.comm.tls.*``), and how long
+    to try to reach the scheduler."""
+
+    address: str
+    tls_ca: str | None = None
+    tls_cert: str | None = None
+    tls_key: str | None = None
+    timeout: float = CONNECT_TIMEOUT_S
+
+
+def add_dask_arguments(parser: argparse.ArgumentParser, group: Any = None) -> None:
+    """``--dask`` (into ``group``, e.g. exclusive with ``--workers``) and the options that secure it."""
+    (group or parser).add_argument(
+        "--dask", metavar="ADDR",
+        help="tls://HOST:PORT (or unencrypted tcp://HOST:PORT) of a Dask scheduler, or local:N for a "
+             "TLS-secured cluster of N workers on this machine")
+    files = "(default: Dask's config, distributed.comm.tls.%s)"
+    parser.add_argument("--dask-tls-ca", metavar="PEM",
+                        help=f"certificate authority of the cluster's certificates {files % 'ca-file'}")
+    parser.add_argument("--dask-tls-cert", metavar="PEM",
+                        help=f"this client's certificate {files % 'client.cert'}")
+    parser.add_argument("--dask-tls-key", metavar="PEM",
+                        help=f"this client's private key, unless it is in the certificate file {files % 'client.key'}")
+    parser.add_argument("--dask-timeout", type=float, default=CONNECT_TIMEOUT_S, metavar="S",
+                        help=f"seconds to try to reach the scheduler (default {CONNECT_TIMEOUT_S:g})")
+
+
+def dask_options(args: argparse.Namespace) -> DaskOptions | None:
+    """What the options of :func:`add_dask_arguments` ask for; None without ``--dask``."""
+    if not args.dask:
+        return None
+    return DaskOptions(args.dask, args.dask_tls_ca, args.dask_tls_cert, args.dask_tls_key, args.dask_timeout)
+
+
+def _local_cluster(count: str) -> Any:
+    """N single-threaded worker processes and their scheduler, on loopback only, with TLS certificates
+    made for this run (anyone else who connects, even from this machine, is refused), and nothing served
+    over HTTP: this Dask version always opens an HTTP port, so it gets a random loopback port and no
+    routes."""
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+    from distributed.security import Security
+
+    if not count.isdigit() or int(count) < 1:
+        raise AdaptError(f"--dask local:{count}: expected local:N with N >= 1 workers", "e.g. --dask local:4")
     try:
-        from distributed import Client, LocalCluster
+        security = Security.temporary()
+    except ImportError as exc:
+        raise AdaptError("a local Dask cluster needs the cryptography package for its TLS certificates",
+                         "pip install 'adapt-robotics[cluster]'") from exc
+    with dask.config.set({"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}):
+        return LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True, host=LOOPBACK,
+                            security=security, dashboard_address=None,
+                            scheduler_kwargs={"dashboard_address": f"{LOOPBACK}:0"},
+                            silence_logs=logging.WARNING)
+
+
+def _client_security(options: DaskOptions) -> Any:
+    """The client's TLS for ``options.address``: the files given, else Dask's config. Checked before
+    connecting, so that a missing file or a missing certificate is one line, not a traceback."""
+    from distributed.security import Security
+
+    given = {name: value for name, value in (("tls_ca_file", options.tls_ca), ("tls_client_cert", options.tls_cert),
+                                              ("tls_client_key", options.tls_key)) if value}
+    security = Security(require_encryption=True, **given) if given else Security()
+    fix = "pass --dask-tls-ca, --dask-tls-cert and --dask-tls-key, or set distributed.comm.tls.* in the Dask config"
+    for what, value in (("CA", security.tls_ca_file), ("certificate", security.tls_client_cert),
+                        ("key", security.tls_client_key)):
+        if value and "\n" not in value:  # PEM text in the config is used as it is
+            try:
+                Path(value).read_bytes()
+            except OSError as exc:
+                raise AdaptError(f"cannot read the Dask TLS {what} file {value}: {exc.strerror}", fix) from exc
+    tls = options.address.startswith("tls://")
+    if tls and not (security.tls_ca_file and security.tls_client_cert):
+        raise AdaptError(f"{options.address} needs a CA and a client certificate", fix)
+    if not tls and security.require_encryption:
+        raise AdaptError(f"{options.address} is unencrypted but TLS is asked for", "use tls://HOST:PORT")
+    if tls:
+        try:
+            security.get_connection_args("client")
+        except (OSError, ValueError) as exc:
+            raise AdaptError(f"cannot load the Dask TLS certificates ({exc})", fix) from exc
+    return security
+
+
+def _join(options: DaskOptions) -> Any:
+    """A client of the scheduler at ``options.address``, or a one-line error within about
+    ``options.timeout``. Dask bounds the TCP connect by its timeout but not the handshake after it, so a
+    peer that accepts and stays silent would hang the client for ever: one handshake is tried first, in
+    an event loop of its own that the deadline can cancel."""
+    from distributed import Client
+    from distributed.comm import connect
+
+    if not options.timeout > 0:
+        raise AdaptError(f"--dask-timeout {options.timeout:g}: expected a positive number of seconds",
+                         "e.g. --dask-timeout 30")
+    security = _client_security(options)
+
+    async def handshake() -> None:
+        comm = await asyncio.wait_for(connect(options.address, timeout=options.timeout,
+                                              **security.get_connection_args("client")), options.timeout)
+        await comm.close()
+
+    try:
+        with ThreadPoolExecutor(max_workers=1) as probe:  # asyncio.run needs a thread with no running loop
+            probe.submit(asyncio.run, handshake()).result()
+        return Client(options.address, security=security, timeout=options.timeout)
+    except (OSError, TimeoutError, asyncio.TimeoutError, ValueError) as exc:
+        detail = " ".join(str(exc).split()) or "no answer"
+        raise AdaptError(f"cannot reach a Dask scheduler at {options.address} within {options.timeout:g} s "
+                         f"({detail})", "check the address, that the scheduler runs and accepts this client's "
+                         "certificate; a slow network may need a larger --dask-timeout") from exc
+
+
+def dask_cluster(task: Task, options: str | DaskOptions) -> ExecutorEvaluator:
+    """Evaluate on Dask: ``tls://HOST:PORT`` or ``tcp://HOST:PORT`` joins a running scheduler, ``local:N``
+    starts a secured cluster of N single-threaded worker processes here. The task is sent to every
+    worker once."""
+    options = DaskOptions(options) if isinstance(options, str) else options
+    address = options.address
+    try:
+        from distributed import Client
     except ImportError as exc:
         raise AdaptError("Dask is not installed", "pip install 'adapt-robotics[cluster]'") from exc
     owned: list[Any] = []
     if address.startswith("local:"):
-        import logging
-
-        count = address.split(":", 1)[1]
-        if not count.isdigit() or int(count) < 1:
-            raise AdaptError(f"--dask {address}: expected local:N with N >= 1 workers", "e.g. --dask local:4")
-        cluster = LocalCluster(n_workers=int(count), threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.WARNING)
+        if options.tls_ca or options.tls_cert or options.tls_key:
+            raise AdaptError(f"--dask {address} makes its own TLS certificates", "drop --dask-tls-*")
+        cluster = _local_cluster(address.split(":", 1)[1])
         owned.append(cluster)
         client = Client(cluster)
     else:
-        try:
-            client = Client(address, timeout=WORKER_WAIT_S)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise AdaptError(f"cannot reach a Dask scheduler at {address} ({exc})",
-                             "check the address (tcp://HOST:PORT) and that the scheduler runs") from exc
+        client = _join(options)
     owned.insert(0, client)
     try:
         client.wait_for_workers(1, timeout=WORKER_WAIT_S)
@@ -153,7 +324,7 @@ def dask_cluster(task: Task, address: str) -> ExecutorEvaluator:
                              owned=tuple(owned), label=f"dask {address}")
 
 
-def make_evaluator(task: Task, workers: int = 1, dask: str | None = None) -> Evaluator:
+def make_evaluator(task: Task, workers: int = 1, dask: str | DaskOptions | None = None) -> Evaluator:
     """The evaluator the command line asks for: Dask if an address is given, else ``workers`` local
     processes (one worker evaluates in the calling process: no copying, no start-up)."""
     if dask:

@@ -23,7 +23,7 @@ import numpy as np
 from hal.errors import AdaptError, ConfigurationError
 from learning import mapfile
 from learning.archive import Archive, CVTArchive, GridArchive
-from learning.evaluation import make_evaluator
+from learning.evaluation import add_dask_arguments, dask_options, make_evaluator
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
 from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask, HexapodOrientationTask, Task
@@ -45,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, default=None, metavar="K",
                        help="local evaluation processes (default: the CPU count; 1 evaluates in-process)")
-    where.add_argument("--dask", metavar="ADDR", help="tcp://HOST:PORT of a Dask scheduler, or local:N")
+    add_dask_arguments(p, where)
     p.add_argument("--batch", type=int, default=None, metavar="B", help="offspring per batch (default 400)")
     p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default 0)")
     p.add_argument("--cvt", type=int, default=None, metavar="CELLS",
@@ -113,7 +113,7 @@ def _new(args: argparse.Namespace, out: Path) -> Result:
     callbacks: list[Any] = [checkpoint]
     if args.metrics:
         callbacks.insert(0, MetricsLog(args.checkpoint_every, task.qd_offset, args.metrics))
-    with make_evaluator(task, workers=workers, dask=args.dask) as evaluator:
+    with make_evaluator(task, workers=workers, dask=dask_options(args)) as evaluator:
         try:
             driver.run(args.evals, evaluator, callbacks=callbacks,
                        progress=False if args.no_progress else None, desc=args.task)

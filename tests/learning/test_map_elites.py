@@ -220,7 +220,7 @@ def test_the_duty_map_fills_and_respects_dead_runs():
 
 
 @pytest.mark.dask
-def test_bad_dask_addresses_are_one_line_errors(monkeypatch):
+def test_bad_dask_addresses_are_one_line_errors():
     pytest.importorskip("distributed")
     from hal.errors import AdaptError
     from learning import evaluation
@@ -228,6 +228,5 @@ def test_bad_dask_addresses_are_one_line_errors(monkeypatch):
     task, _ = _arm_driver()
     with pytest.raises(AdaptError, match="local:N"):
         dask_cluster(task, "local:many")
-    monkeypatch.setattr(evaluation, "WORKER_WAIT_S", 0.5)
     with pytest.raises(AdaptError, match="cannot reach a Dask scheduler"):
-        dask_cluster(task, "tcp://127.0.0.1:9")
+        dask_cluster(task, evaluation.DaskOptions("tcp://127.0.0.1:9", timeout=0.5))
