@@ -35,6 +35,7 @@ import tty
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 from hal.description import RobotDescription
 from hal.dynamixel.codec import (
@@ -57,6 +58,8 @@ from hal.errors import AdaptError, ConfigurationError
 _ERRORS_2 = {"result_fail": 1, "instruction": 2, "crc": 3, "range": 4, "length": 5, "limit": 6, "access": 7}
 _ERRORS_1 = {"instruction": 1 << 6, "crc": 1 << 4}  # anything else is the range bit
 _RANGE_BIT_1 = 1 << 3
+_GROUP_INSTRUCTIONS = frozenset({Instruction.SYNC_WRITE, Instruction.BULK_WRITE, Instruction.SYNC_READ,
+                                 Instruction.FAST_SYNC_READ, Instruction.BULK_READ, Instruction.FAST_BULK_READ})
 HARDWARE_ERRORS = tuple(HARDWARE_ERROR_BITS.values())
 AMBIENT_C = 25.0
 SUPPLY_V = 12.0
@@ -512,122 +515,154 @@ class ServoChain:
         return [] if out is None else [(s.return_delay_s + delay, out)]
 
     def _handle(self, p: InstructionPacket, listening: list[EmulatedServo], now: float) -> list[Reply]:
+        """Run one instruction on the servos it addresses (every listening one for the broadcast id)."""
         broadcast = p.id == BROADCAST_ID
         targets = listening if broadcast else [s for s in listening if s.id == p.id]
         for s in targets:
             s.last_heard = now
-        inst = p.instruction
-        if inst in (Instruction.SYNC_WRITE, Instruction.SYNC_READ, Instruction.FAST_SYNC_READ,
-                    Instruction.BULK_READ, Instruction.BULK_WRITE, Instruction.FAST_BULK_READ):
-            if not broadcast:
-                return []
-            return self._group(p, listening, now)
-        if inst not in self.codec.instructions:
-            return [r for s in targets if not broadcast for r in self._reply(s, "instruction")]
+        if p.instruction in _GROUP_INSTRUCTIONS and not broadcast:
+            return []  # SYNC and BULK instructions are only heard on the broadcast id
+        if p.instruction not in self.codec.instructions:
+            return [] if broadcast else [r for s in targets for r in self._reply(s, "instruction")]
+        handler = self._HANDLERS.get(p.instruction)
+        if handler is None or not targets:
+            return []
         try:
-            if inst == Instruction.PING:
-                if broadcast and self.codec.protocol < 2.0:
-                    return []  # protocol 1.0: every servo would answer at once
-                return [r for s in sorted(targets, key=lambda s: s.id) for r in self._ping(s)]
-            if not targets:
-                return []
-            if inst == Instruction.READ:
-                if broadcast:
-                    return []
-                address, length = self.codec.parse_address_length(p.params)
-                self._fresh(targets[:1])
-                error, data = targets[0].read(address, length)
-                return self._reply(targets[0], error, data, level=1)
-            if inst in (Instruction.WRITE, Instruction.REG_WRITE):
-                address, data = self.codec.parse_write(p.params)
-                out = []
-                for s in targets:
-                    addressed, answers = s.id, s.status_return_level >= 2  # the rules it was sent under
-                    if inst == Instruction.WRITE:
-                        error, changed = s.write(address, data)
-                        self._apply(s, changed)
-                    else:
-                        error = s.check_write(address, data)
-                        if not error:
-                            s.pending = (address, data)
-                            s.set("registered_instruction", 1)
-                    if not broadcast and answers:
-                        out += self._reply(s, error, level=0, servo_id=addressed)
-                return out
-            if inst == Instruction.ACTION:
-                for s in targets:
-                    if s.pending is not None:
-                        _, changed = s.write(*s.pending)
-                        self._apply(s, changed)
-                        s.pending = None
-                        s.set("registered_instruction", 0)
-                return [] if broadcast else self._reply(targets[0], None)
-            if inst == Instruction.FACTORY_RESET:
-                option = p.params[0] if p.params else 0xFF
-                out = [] if broadcast else self._reply(targets[0], None)
-                for s in targets:
-                    s.factory(keep_id=option in (0x01, 0x02), keep_baud=option == 0x02)
-                    self._apply(s, {"torque_enable": 0})
-                return out
-            if inst == Instruction.REBOOT:
-                out = [] if broadcast else self._reply(targets[0], None)
-                for s in targets:
-                    s.reset_ram()
-                    s.booting_until = now + self.boot_time
-                    self._apply(s, {"torque_enable": 0, "goal_position": s.get("goal_position")})
-                return out
-            if inst == Instruction.CLEAR:
-                return [] if broadcast else self._reply(targets[0], "result_fail" if targets[0].torque else None)
-        except ValueError:
+            return handler(self, p, targets, now)
+        except ValueError:  # parameters too short, or not splitting into items
             return [] if broadcast else self._reply(targets[0], "length")
-        return []
 
-    def _ping(self, s: EmulatedServo) -> list[Reply]:
+    def _acknowledge(self, p: InstructionPacket, s: EmulatedServo, kind: str | None = None) -> list[Reply]:
+        """The status packet of an instruction addressed to one servo (none for the broadcast id)."""
+        return [] if p.id == BROADCAST_ID else self._reply(s, kind)
+
+    # -- one handler per instruction: (packet, servos addressed, now) -> replies -------------------
+    def _ping(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        if p.id == BROADCAST_ID and self.codec.protocol < 2.0:
+            return []  # protocol 1.0: every servo would answer at once
+        return [r for s in sorted(targets, key=lambda s: s.id) for r in self._pong(s)]
+
+    def _pong(self, s: EmulatedServo) -> list[Reply]:
         params = b"" if self.codec.protocol < 2.0 else s.model.number.to_bytes(2, "little") + bytes(
             (s.model.firmware,))
         return self._reply(s, None, params, level=0)
 
-    def _apply(self, s: EmulatedServo, changed: dict[str, int]) -> None:
-        """Tell the plant what a write changed."""
-        if "torque_enable" in changed:
-            self.plant.set_torque({s.index: bool(changed["torque_enable"]) and s.torque})
-        if "goal_position" in changed:
-            reg = s.model.register("goal_position")
-            self.plant.set_goals({s.index: float(reg.to_si(changed["goal_position"]))})
+    def _read(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        if p.id == BROADCAST_ID:
+            return []
+        address, length = self.codec.parse_address_length(p.params)
+        s = targets[0]
+        self._fresh([s])
+        error, data = s.read(address, length)
+        return self._reply(s, error, data, level=1)
 
-    def _group(self, p: InstructionPacket, listening: list[EmulatedServo], now: float) -> list[Reply]:
-        by_id = {s.id: s for s in listening}
-        inst, codec = p.instruction, self.codec
-        if inst not in codec.instructions:
-            return []
-        try:
-            if inst == Instruction.SYNC_WRITE:
-                address, _, items = codec.parse_sync_write(p.params)
-                for servo_id, data in items.items():
-                    if servo_id in by_id:
-                        by_id[servo_id].last_heard = now
-                        _, changed = by_id[servo_id].write(address, data)
-                        self._apply(by_id[servo_id], changed)
-                return []
-            if inst == Instruction.BULK_WRITE:
-                for servo_id, address, data in codec.parse_bulk_write(p.params):
-                    if servo_id in by_id:
-                        by_id[servo_id].last_heard = now
-                        _, changed = by_id[servo_id].write(address, data)
-                        self._apply(by_id[servo_id], changed)
-                return []
-            if inst in (Instruction.SYNC_READ, Instruction.FAST_SYNC_READ):
-                address, length, ids = codec.parse_sync_read(p.params)
-                items = [(i, address, length) for i in ids]
-            else:
-                items = codec.parse_bulk_read(p.params)
-        except ValueError:
-            return []
-        for servo_id, _, _ in items:
+    def _write(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        address, data = self.codec.parse_write(p.params)
+        return self._answer_writes(p, targets, lambda s: self._write_now(s, address, data))
+
+    def _reg_write(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        address, data = self.codec.parse_write(p.params)
+        return self._answer_writes(p, targets, lambda s: self._register(s, address, data))
+
+    def _action(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        for s in targets:
+            if s.pending is not None:
+                self._write_now(s, *s.pending)
+                s.pending = None
+                s.set("registered_instruction", 0)
+        return self._acknowledge(p, targets[0])
+
+    def _factory_reset(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        option = p.params[0] if p.params else 0xFF
+        out = self._acknowledge(p, targets[0])  # sent under the settings it was received with
+        for s in targets:
+            s.factory(keep_id=option in (0x01, 0x02), keep_baud=option == 0x02)
+            self._apply(s, {"torque_enable": 0})
+        return out
+
+    def _reboot(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        out = self._acknowledge(p, targets[0])
+        for s in targets:
+            s.reset_ram()
+            s.booting_until = now + self.boot_time
+            self._apply(s, {"torque_enable": 0, "goal_position": s.get("goal_position")})
+        return out
+
+    def _clear(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        return self._acknowledge(p, targets[0], "result_fail" if targets[0].torque else None)
+
+    def _sync_write(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        address, _, items = self.codec.parse_sync_write(p.params)
+        self._write_each(targets, [(servo_id, address, data) for servo_id, data in items.items()])
+        return []
+
+    def _bulk_write(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        self._write_each(targets, self.codec.parse_bulk_write(p.params))
+        return []
+
+    def _sync_read(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        address, length, ids = self.codec.parse_sync_read(p.params)
+        return self._read_each(p, targets, [(servo_id, address, length) for servo_id in ids])
+
+    def _bulk_read(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
+        return self._read_each(p, targets, self.codec.parse_bulk_read(p.params))
+
+    _HANDLERS: ClassVar[dict[int, Callable[..., list[Reply]]]] = {
+        Instruction.PING: _ping,
+        Instruction.READ: _read,
+        Instruction.WRITE: _write,
+        Instruction.REG_WRITE: _reg_write,
+        Instruction.ACTION: _action,
+        Instruction.FACTORY_RESET: _factory_reset,
+        Instruction.REBOOT: _reboot,
+        Instruction.CLEAR: _clear,
+        Instruction.SYNC_WRITE: _sync_write,
+        Instruction.BULK_WRITE: _bulk_write,
+        Instruction.SYNC_READ: _sync_read,
+        Instruction.FAST_SYNC_READ: _sync_read,
+        Instruction.BULK_READ: _bulk_read,
+        Instruction.FAST_BULK_READ: _bulk_read,
+    }
+
+    # -- what the handlers share ------------------------------------------------------------------
+    def _answer_writes(self, p: InstructionPacket, targets: list[EmulatedServo],
+                       apply: Callable[[EmulatedServo], str | None]) -> list[Reply]:
+        """Apply a (REG_)WRITE to each servo; each answers under the id and return level it was sent under."""
+        out = []
+        for s in targets:
+            addressed, answers = s.id, s.status_return_level >= 2
+            error = apply(s)
+            if p.id != BROADCAST_ID and answers:
+                out += self._reply(s, error, level=0, servo_id=addressed)
+        return out
+
+    def _write_now(self, s: EmulatedServo, address: int, data: bytes) -> str | None:
+        """A write applied to the servo and the plant; returns why it was refused (None: it was not)."""
+        error, changed = s.write(address, data)
+        self._apply(s, changed)
+        return error
+
+    def _register(self, s: EmulatedServo, address: int, data: bytes) -> str | None:
+        """A REG_WRITE: checked now, held until ACTION."""
+        error = s.check_write(address, data)
+        if not error:
+            s.pending = (address, data)
+            s.set("registered_instruction", 1)
+        return error
+
+    def _write_each(self, targets: list[EmulatedServo], items: Iterable[tuple[int, int, bytes]]) -> None:
+        """The (id, address, data) items of a SYNC/BULK WRITE, each to the servo of that id (no replies)."""
+        by_id = {s.id: s for s in targets}
+        for servo_id, address, data in items:
             if servo_id in by_id:
-                by_id[servo_id].last_heard = now
+                self._write_now(by_id[servo_id], address, data)
+
+    def _read_each(self, p: InstructionPacket, targets: list[EmulatedServo],
+                   items: list[tuple[int, int, int]]) -> list[Reply]:
+        """Replies to the (id, address, length) items of a group read: one per servo, or one FAST packet."""
+        by_id = {s.id: s for s in targets}
         self._fresh(by_id[i] for i, _, _ in items if i in by_id)
-        if inst in (Instruction.FAST_SYNC_READ, Instruction.FAST_BULK_READ):
+        if p.instruction in (Instruction.FAST_SYNC_READ, Instruction.FAST_BULK_READ):
             return self._fast(items, by_id)
         out: list[Reply] = []
         for servo_id, address, length in items:
@@ -636,6 +671,14 @@ class ServoChain:
                 error, data = s.read(address, length)
                 out += self._reply(s, error, data or bytes(length), level=1)
         return out
+
+    def _apply(self, s: EmulatedServo, changed: dict[str, int]) -> None:
+        """Tell the plant what a write changed."""
+        if "torque_enable" in changed:
+            self.plant.set_torque({s.index: bool(changed["torque_enable"]) and s.torque})
+        if "goal_position" in changed:
+            reg = s.model.register("goal_position")
+            self.plant.set_goals({s.index: float(reg.to_si(changed["goal_position"]))})
 
     def _fast(self, items: list[tuple[int, int, int]], by_id: dict[int, EmulatedServo]) -> list[Reply]:
         """One FAST read reply; a missing servo leaves its slot out, so the packet comes up short."""
