@@ -12,7 +12,6 @@ certificates of its own, and remote schedulers are joined over TLS, within a tim
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import ctypes
@@ -182,30 +181,6 @@ class DaskOptions:
     tls_cert: str | None = None
     tls_key: str | None = None
     timeout: float = CONNECT_TIMEOUT_S
-
-
-def add_dask_arguments(parser: argparse.ArgumentParser, group: Any = None) -> None:
-    """``--dask`` (into ``group``, e.g. exclusive with ``--workers``) and the options that secure it."""
-    (group or parser).add_argument(
-        "--dask", metavar="ADDR",
-        help="tls://HOST:PORT (or unencrypted tcp://HOST:PORT) of a Dask scheduler, or local:N for a "
-             "TLS-secured cluster of N workers on this machine")
-    files = "(default: Dask's config, distributed.comm.tls.%s)"
-    parser.add_argument("--dask-tls-ca", metavar="PEM",
-                        help=f"certificate authority of the cluster's certificates {files % 'ca-file'}")
-    parser.add_argument("--dask-tls-cert", metavar="PEM",
-                        help=f"this client's certificate {files % 'client.cert'}")
-    parser.add_argument("--dask-tls-key", metavar="PEM",
-                        help=f"this client's private key, unless it is in the certificate file {files % 'client.key'}")
-    parser.add_argument("--dask-timeout", type=float, default=CONNECT_TIMEOUT_S, metavar="S",
-                        help=f"seconds to try to reach the scheduler (default {CONNECT_TIMEOUT_S:g})")
-
-
-def dask_options(args: argparse.Namespace) -> DaskOptions | None:
-    """What the options of :func:`add_dask_arguments` ask for; None without ``--dask``."""
-    if not args.dask:
-        return None
-    return DaskOptions(args.dask, args.dask_tls_ca, args.dask_tls_cert, args.dask_tls_key, args.dask_timeout)
 
 
 def _local_cluster(count: str) -> Any:

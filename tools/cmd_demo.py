@@ -84,6 +84,7 @@ def run(args: argparse.Namespace) -> Result:
     scenario = argparse.Namespace(robot="hexapod", damage="C4", leg=[args.leg], map=args.map, target=None)
     task = make_task(scenario, metadata)
     assert isinstance(task, Walk)
+    task.check_map(full, str(args.map))
     if args.leg is None:
         args.leg = worst_leg(repertoire.params[best_row], gap, task.duration)
         scenario.leg = [args.leg]

@@ -20,7 +20,7 @@ from hal.dynamixel.emulator import Faults, PtyServer, ServoChain
 from hal.dynamixel.plant import KinematicPlant
 from hal.dynamixel.tables import RegisterError
 from hal.errors import AdaptError
-from tools.common import Result, add_command, to_jsonable
+from tools.common import FRACTION, Result, add_command, integer, real, to_jsonable
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -32,13 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--link", default=None, metavar="PATH",
                    help="also make PATH a symlink to the port (PATH must not exist, or be a stale link of an "
                         "earlier emulator; it is removed on exit)")
-    p.add_argument("--speed", type=float, default=6.0, metavar="RAD_S", help="joint speed (default 6 rad/s)")
-    p.add_argument("--return-delay", type=int, default=None, metavar="UNITS",
+    p.add_argument("--speed", type=real(above=0.0, high=100.0), default=6.0, metavar="RAD_S", help="joint speed (default 6 rad/s)")
+    p.add_argument("--return-delay", type=integer(0, 254), default=None, metavar="UNITS",
                    help="return delay register of every servo, 2 us units (default: factory 250)")
     p.add_argument("--wire-time", action="store_true", help="pace replies as the line's baud rate would")
-    p.add_argument("--drop-rate", type=float, default=0.0, metavar="P", help="fraction of replies dropped")
-    p.add_argument("--corrupt-rate", type=float, default=0.0, metavar="P", help="fraction of replies corrupted")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="stop after S seconds")
+    p.add_argument("--drop-rate", type=FRACTION, default=0.0, metavar="P", help="fraction of replies dropped")
+    p.add_argument("--corrupt-rate", type=FRACTION, default=0.0, metavar="P", help="fraction of replies corrupted")
+    p.add_argument("--duration", type=real(above=0.0), default=None, metavar="S", help="stop after S seconds")
 
 
 def robot_description(name: str) -> RobotDescription:
@@ -49,12 +49,19 @@ def robot_description(name: str) -> RobotDescription:
     return shipped(name)
 
 
+def _protocol_hint(description: RobotDescription, protocol: float) -> str | None:
+    """``--protocol`` as the fix only where every servo of the description has a firmware for the other one."""
+    other = 1.0 if protocol >= 2.0 else 2.0
+    try:
+        ServoChain.from_description(description, other)
+    except RegisterError:
+        return None
+    return f"run with --protocol {other:g}"
+
+
 def cmd_emulate(args: argparse.Namespace) -> Result:
     description = robot_description(args.robot)
     protocol = float(args.protocol if args.protocol is not None else description.bus.protocol)
-    for rate, flag in ((args.drop_rate, "--drop-rate"), (args.corrupt_rate, "--corrupt-rate")):
-        if not 0.0 <= rate <= 1.0:
-            raise AdaptError(f"{flag} must be a fraction in 0..1, got {rate}", f"e.g. {flag} 0.01")
     plant = KinematicPlant(len(description.joints), speed=args.speed,
                            initial=[float(j.to_servo(0.0)) for j in description.joints])
     try:
@@ -62,7 +69,7 @@ def cmd_emulate(args: argparse.Namespace) -> Result:
                                             faults=Faults(drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate))
     except RegisterError as exc:
         raise AdaptError(f"cannot emulate {description.name} on protocol {protocol:.1f}: {exc}",
-                         f"run with --protocol {2 if protocol < 2.0 else 1}") from None
+                         "; or ".join(h for h in (exc.hint, _protocol_hint(description, protocol)) if h)) from None
     server = PtyServer(chain, link=args.link, wire_time=args.wire_time)
     models = sorted({s.model.label for s in chain.servos})
     ids = [s.id for s in chain.servos]

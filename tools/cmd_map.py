@@ -23,11 +23,20 @@ import numpy as np
 from hal.errors import AdaptError, ConfigurationError
 from learning import mapfile
 from learning.archive import Archive, CVTArchive, GridArchive
-from learning.evaluation import add_dask_arguments, dask_options, make_evaluator
+from learning.evaluation import make_evaluator
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
 from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask, HexapodOrientationTask, Task
-from tools.common import Result, add_command, add_group, table
+from tools.common import (
+    SEED,
+    Result,
+    add_command,
+    add_dask_arguments,
+    add_group,
+    dask_options,
+    integer,
+    table,
+)
 
 TASKS = ("hexapod-duty", "hexapod-orientation", "hexapod-endpoint", "arm")
 ENDPOINT_SECONDS = 3.0
@@ -40,19 +49,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(group, "new", "build a map with MAP-Elites (checkpointed, resumable)", cmd_new,
                     description=__doc__)
     p.add_argument("--task", choices=TASKS, required=True)
-    p.add_argument("--evals", type=int, required=True, metavar="N", help="total evaluations of the run")
+    p.add_argument("--evals", type=integer(1), required=True, metavar="N", help="total evaluations of the run")
     p.add_argument("--out", required=True, metavar="FILE", help="map file (.npz), also the checkpoint")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="K",
+    where.add_argument("--workers", type=integer(1, 1024), default=None, metavar="K",
                        help="local evaluation processes (default: the CPU count; 1 evaluates in-process)")
     add_dask_arguments(p, where)
-    p.add_argument("--batch", type=int, default=None, metavar="B", help="offspring per batch (default 400)")
-    p.add_argument("--seed", type=int, default=None, metavar="S", help="random seed (default 0)")
-    p.add_argument("--cvt", type=int, default=None, metavar="CELLS",
+    p.add_argument("--batch", type=integer(1, 1_000_000), default=None, metavar="B", help="offspring per batch (default 400)")
+    p.add_argument("--seed", type=SEED, default=None, metavar="S", help="random seed (default 0)")
+    p.add_argument("--cvt", type=integer(2, mapfile.MAX_CELLS), default=None, metavar="CELLS",
                    help="a CVT archive of CELLS cells over the task's descriptor ranges instead of its grid")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
-    p.add_argument("--checkpoint-every", type=int, default=10_000, metavar="K",
+    p.add_argument("--checkpoint-every", type=integer(1), default=10_000, metavar="K",
                    help="evaluations between checkpoints (default 10000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off when stderr is not a tty)")
     p.add_argument("--metrics", metavar="FILE", help="append the map's measures as JSON lines at every checkpoint")

@@ -10,6 +10,7 @@ the control tables (``present_position``, ``return_delay_time``; ROBOTIS names a
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 import warnings
@@ -17,12 +18,12 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from hal.description import JointConfig
+from hal.description import MAX_BAUD, JointConfig
 from hal.dynamixel.bus import DynamixelBus
 from hal.dynamixel.port import DynamixelPort, PingReply, ScanResult
 from hal.dynamixel.tables import BAUD_CODES_2, Model, Register, RegisterError
 from hal.errors import ConfigurationError, CorruptPacket, MissingServo
-from tools.common import Result, add_command, add_group, table
+from tools.common import Result, add_command, add_group, integer, real, table
 
 SCAN_BAUDS_2 = tuple(sorted(set(BAUD_CODES_2.values()) - {4_500_000}))
 SCAN_BAUDS_1 = (1_000_000, 57_600, 115_200, 2_000_000, 3_000_000, 500_000, 400_000, 250_000, 200_000, 9_600)
@@ -51,23 +52,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("state", choices=("on", "off"))
 
     p = _cmd(group, "move", "move a servo to a position (rad from its centre) and wait", cmd_move)
-    p.add_argument("position", type=float, metavar="POSITION")
+    p.add_argument("position", type=real(), metavar="POSITION")
     p.add_argument("--deg", action="store_true", help="POSITION is in degrees")
-    p.add_argument("--timeout", type=float, default=3.0, metavar="S", help="how long to wait (default 3 s)")
-    p.add_argument("--tolerance", type=float, default=0.02, metavar="RAD", help="close enough (default 0.02)")
+    p.add_argument("--timeout", type=real(above=0.0, high=600.0), default=3.0, metavar="S", help="how long to wait (default 3 s)")
+    p.add_argument("--tolerance", type=real(above=0.0, high=6.3), default=0.02, metavar="RAD", help="close enough (default 0.02)")
 
     _cmd(group, "reboot", "reboot servos (clears latched hardware errors; protocol 2.0)", cmd_reboot)
 
     p = _cmd(group, "set-id", "give a servo a new id (EEPROM: torque is switched off)", cmd_set_id)
-    p.add_argument("new_id", type=int, metavar="NEW_ID")
+    p.add_argument("new_id", type=integer(0, 252), metavar="NEW_ID")
 
     p = _cmd(group, "set-baud", "set a servo's baud rate (EEPROM: torque is switched off)", cmd_set_baud)
-    p.add_argument("new_baud", type=int, metavar="BAUD")
+    p.add_argument("new_baud", type=integer(1, MAX_BAUD), metavar="BAUD")
 
     p = _cmd(group, "monitor", "a live table of positions, temperatures, loads and errors", cmd_monitor, ids=False)
     p.add_argument("--ids", type=_id_list, default=None, metavar="IDS", help="ids to watch (default: a scan)")
-    p.add_argument("--rate", type=float, default=5.0, metavar="HZ", help="samples per second (default 5)")
-    p.add_argument("--count", type=int, default=None, metavar="N",
+    p.add_argument("--rate", type=real(above=0.0, high=1000.0), default=5.0, metavar="HZ", help="samples per second (default 5)")
+    p.add_argument("--count", type=integer(1), default=None, metavar="N",
                    help="stop after N samples (default: Ctrl-C; 1 with --json)")
 
 
@@ -85,7 +86,7 @@ def _cmd(group: argparse._SubParsersAction, name: str, help: str, func: Any, ids
 
 def add_port_arguments(p: argparse.ArgumentParser, required: bool = True) -> None:
     p.add_argument("--port", required=required, metavar="PORT", help="serial port, e.g. /dev/ttyUSB0")
-    p.add_argument("--baud", type=int, default=1_000_000, metavar="B", help="baud rate (default 1000000)")
+    p.add_argument("--baud", type=integer(1, MAX_BAUD), default=1_000_000, metavar="B", help="baud rate (default 1000000)")
     p.add_argument("--protocol", type=float, choices=(1.0, 2.0), default=2.0, help="protocol (default 2)")
 
 
@@ -244,7 +245,10 @@ def _parse_value(reg: Register, text: str, si: bool, model: Model) -> int:
                 return model.baud_code(int(float(text)))
             if not reg.unit:
                 raise RegisterError(f"{reg.name} has no SI unit", "give a raw value without --si")
-            raw = int(reg.from_si(float(text)))
+            value = float(text)
+            if not math.isfinite(value):
+                raise ValueError(text)
+            raw = int(reg.from_si(value))
         else:
             raw = int(text, 0)
     except ValueError:

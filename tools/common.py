@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from hal.layouts import HEXAPOD_LEGS
+from learning.evaluation import CONNECT_TIMEOUT_S, DaskOptions
 
 
 class Parser(argparse.ArgumentParser):
@@ -70,8 +71,36 @@ SEED = integer(0, 2**32 - 1)
 """Seeds are what numpy accepts: non-negative, and kept to 32 bits so every generator takes them."""
 LEG = integer(0, HEXAPOD_LEGS - 1)
 TRIALS = integer(1, 1000)
+FRACTION = real(0.0, 1.0)
 SETTLE = real(0.0, 60.0)
 """Seconds at the neutral pose between trials: a minute is already far more than any robot needs."""
+
+# --- Dask ---------------------------------------------------------------------------------------
+
+
+def add_dask_arguments(parser: argparse.ArgumentParser, group: Any = None) -> None:
+    """``--dask`` (into ``group``, e.g. exclusive with ``--workers``) and the options that secure it."""
+    (group or parser).add_argument(
+        "--dask", metavar="ADDR",
+        help="tls://HOST:PORT (or unencrypted tcp://HOST:PORT) of a Dask scheduler, or local:N for a "
+             "TLS-secured cluster of N workers on this machine")
+    files = "(default: Dask's config, distributed.comm.tls.%s)"
+    parser.add_argument("--dask-tls-ca", metavar="PEM",
+                        help=f"certificate authority of the cluster's certificates {files % 'ca-file'}")
+    parser.add_argument("--dask-tls-cert", metavar="PEM",
+                        help=f"this client's certificate {files % 'client.cert'}")
+    parser.add_argument("--dask-tls-key", metavar="PEM",
+                        help=f"this client's private key, unless it is in the certificate file {files % 'client.key'}")
+    parser.add_argument("--dask-timeout", type=real(above=0.0, high=3600.0), default=CONNECT_TIMEOUT_S, metavar="S",
+                        help=f"seconds to try to reach the scheduler (default {CONNECT_TIMEOUT_S:g})")
+
+
+def dask_options(args: argparse.Namespace) -> DaskOptions | None:
+    """What the options of :func:`add_dask_arguments` ask for; None without ``--dask``."""
+    if not args.dask:
+        return None
+    return DaskOptions(args.dask, args.dask_tls_ca, args.dask_tls_cert, args.dask_tls_key, args.dask_timeout)
+
 
 _COMMON = argparse.ArgumentParser(add_help=False)
 _COMMON.add_argument("--json", action="store_true", help="print one JSON document instead of text")

@@ -26,12 +26,35 @@ MAP = "sim/maps/hexapod-duty.npz"
     (["tbr", "--out", "x.npz", "--generations", "0"], "--generations"),
     (["tbr", "--out", "x.npz", "--rho", "-0.1"], "--rho"),
     (["t-resilience", "--budget", "0"], "--budget"),
+    (["map", "new", "--task", "arm", "--out", "x.npz", "--evals", "0"], "--evals"),
+    (["map", "new", "--task", "arm", "--out", "x.npz", "--evals", "10", "--workers", "-3"], "--workers"),
+    (["map", "new", "--task", "arm", "--out", "x.npz", "--evals", "10", "--batch", "-5"], "--batch"),
+    (["map", "new", "--task", "arm", "--out", "x.npz", "--evals", "10", "--cvt", "-5"], "--cvt"),
+    (["map", "new", "--task", "arm", "--out", "x.npz", "--evals", "10", "--seed", "-1"], "--seed"),
+    (["map", "new", "--task", "arm", "--out", "x.npz", "--evals", "10", "--dask", "local:1",
+      "--dask-timeout", "0"], "--dask-timeout"),
+    (["servo", "move", "--port", "/dev/null", "--id", "1", "nan"], "POSITION"),
+    (["servo", "set-id", "--port", "/dev/null", "--id", "1", "300"], "NEW_ID"),
+    (["servo", "monitor", "--port", "/dev/null", "--rate", "0"], "--rate"),
+    (["emulate", "--robot", "hexapod", "--drop-rate", "1.5"], "--drop-rate"),
+    (["emulate", "--robot", "hexapod", "--speed", "-1"], "--speed"),
 ])
 def test_out_of_range_numbers_exit_2_on_one_line(capsys, argv, option):
     assert main(argv) == 2
     captured = capsys.readouterr()
     assert captured.out == ""
     assert captured.err.count("\n") == 1 and f"argument {option}" in captured.err and "expected" in captured.err
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "1e300"])
+def test_a_non_finite_or_huge_si_value_is_one_line(capsys, value):
+    from hal import shipped
+    from hal.dynamixel import PtyServer, ServoChain
+
+    with PtyServer(ServoChain.from_description(shipped("arm"), return_delay=0)) as server:
+        assert main(["servo", "write", "--port", server.path, "--id", "1", "goal_position", value, "--si"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "goal_position" in err
 
 
 @pytest.mark.parametrize(("argv", "message"), [
