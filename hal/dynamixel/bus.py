@@ -178,9 +178,9 @@ class DynamixelBus(ServoBus):
         selected = set(range(len(self.joints))) if joints is None else {self._index(n) for n in joints}
         codec = self.port.codec
         for g in self._torque:
-            items = [(self.ids[i], bytes((int(enabled),))) for i in g.members if i in selected]
+            items = [(self.ids[i], g.register.encode(int(enabled))) for i in g.members if i in selected]
             if items:
-                self.port.send(codec.sync_write(g.register.address, 1, items))
+                self.port.send(codec.sync_write(g.register.address, g.register.size, items))
 
     def _index(self, name: str) -> int:
         try:
@@ -256,7 +256,7 @@ class DynamixelBus(ServoBus):
         got: dict[int, SlotReply] = {}
         bad = False
         codec = port.codec
-        rx = (11 if port.protocol >= 2.0 else 6) + length
+        rx = codec.status_length(length)
         for servo_id in ids:
             replies, corrupt = port.exchange(codec.read(servo_id, address, length), (servo_id,), rx)
             bad |= corrupt
@@ -270,7 +270,7 @@ class DynamixelBus(ServoBus):
         port, codec = self.port, self.port.codec
         silent = []
         for servo_id in missing:
-            got, _ = port.exchange(codec.ping(servo_id), (servo_id,), 14)
+            got, _ = port.exchange(codec.ping(servo_id), (servo_id,), codec.ping_status_length)
             if servo_id not in got:
                 silent.append(servo_id)
         if silent:

@@ -202,6 +202,27 @@ class Codec(ABC):
     max_id: int
     addr_size: int  # bytes of an address (and of a length) in READ/WRITE/SYNC parameters
     broadcast_id = BROADCAST_ID
+    status_overhead: int  # bytes of a status packet around its parameters (before any stuffing)
+    ping_params: int  # parameter bytes of a PING reply
+
+    def status_length(self, params: int) -> int:
+        """Wire bytes of a status packet carrying ``params`` parameter bytes: what a reply costs to wait for."""
+        return self.status_overhead + params
+
+    @property
+    def ping_status_length(self) -> int:
+        return self.status_length(self.ping_params)
+
+    def ping_reply_params(self, model_number: int, firmware: int) -> bytes:
+        """The parameters of a servo's PING reply (protocol 2.0: model number and firmware; 1.0: none)."""
+        return b"" if not self.ping_params else model_number.to_bytes(2, "little") + bytes((firmware,))
+
+    @staticmethod
+    def parse_ping_reply(params: bytes) -> tuple[int, int] | None:
+        """(model number, firmware) from a PING reply's parameters; None when it carries none (protocol 1.0)."""
+        if len(params) < 3:
+            return None
+        return params[0] | params[1] << 8, params[2]
 
     # framing
     @abstractmethod
@@ -357,6 +378,16 @@ class Protocol2(Codec):
     addr_size = 2
     instructions = frozenset(Instruction) - {Instruction.STATUS}
     header = b"\xff\xff\xfd\x00"
+    status_overhead = 11  # header (4), ID, LEN (2), INST, ERR, CRC (2)
+    ping_params = 3
+    fast_slot_overhead = 4  # ERR, ID and CRC (2) around each servo's data in a FAST read reply
+
+    def fast_status_length(self, count: int, length: int) -> int:
+        """Wire bytes of a FAST read reply with ``count`` slots of ``length`` data bytes.
+
+        Header, ID, LEN (2) and INST, then the slots: the last slot's CRC is the packet's.
+        """
+        return len(self.header) + 1 + 2 + 1 + count * (length + self.fast_slot_overhead)
 
     def encode_instruction(self, servo_id: int, instruction: int, params: bytes = b"") -> bytes:
         return self._frame(servo_id, stuff(bytes((instruction,)) + params))
@@ -376,7 +407,7 @@ class Protocol2(Codec):
         """A FAST SYNC/BULK READ reply from (id, error, data) slots."""
         if not slots:
             raise ValueError("a fast read reply needs at least one slot")
-        size = sum(len(d) + 4 for _, _, d in slots)  # ERR ID DATA CRC per slot
+        size = sum(len(d) + self.fast_slot_overhead for _, _, d in slots)
         packet = bytearray(self.header)
         packet.append(BROADCAST_ID)
         packet += (size + 1).to_bytes(2, "little")
@@ -396,7 +427,7 @@ class Protocol2(Codec):
     def parse_fast_status(packet: StatusPacket, length: int) -> list[tuple[int, int, bytes]]:
         """(id, error, data) slots of a FAST SYNC READ reply with ``length`` data bytes per servo."""
         buf = bytes((packet.error,)) + packet.params + b"\0\0"
-        step = length + 4
+        step = length + Protocol2.fast_slot_overhead
         if len(buf) % step:
             raise ValueError(f"fast read reply of {len(buf)} bytes does not split into {step}-byte slots")
         return [(buf[i + 1], buf[i], buf[i + 2:i + 2 + length]) for i in range(0, len(buf), step)]
@@ -440,6 +471,8 @@ class Protocol1(Codec):
     protocol = 1.0
     max_id = 253
     addr_size = 1
+    status_overhead = 6  # header (2), ID, LEN, ERR, checksum
+    ping_params = 0
     instructions = frozenset({
         Instruction.PING, Instruction.READ, Instruction.WRITE, Instruction.REG_WRITE, Instruction.ACTION,
         Instruction.FACTORY_RESET, Instruction.SYNC_WRITE, Instruction.BULK_READ,

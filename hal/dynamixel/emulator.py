@@ -52,6 +52,7 @@ from hal.dynamixel.codec import (
 )
 from hal.dynamixel.plant import KinematicPlant, Plant, PlantState
 from hal.dynamixel.tables import Model, Register, find_model, same_baud
+from hal.dynamixel.transport import wire_seconds
 from hal.errors import AdaptError, ConfigurationError
 
 # firmware error kinds -> protocol 2.0 error numbers and protocol 1.0 bits
@@ -543,9 +544,7 @@ class ServoChain:
         return [r for s in sorted(targets, key=lambda s: s.id) for r in self._pong(s)]
 
     def _pong(self, s: EmulatedServo) -> list[Reply]:
-        params = b"" if self.codec.protocol < 2.0 else s.model.number.to_bytes(2, "little") + bytes(
-            (s.model.firmware,))
-        return self._reply(s, None, params, level=0)
+        return self._reply(s, None, self.codec.ping_reply_params(s.model.number, s.model.firmware), level=0)
 
     def _read(self, p: InstructionPacket, targets: list[EmulatedServo], now: float) -> list[Reply]:
         if p.id == BROADCAST_ID:
@@ -759,7 +758,7 @@ class PtyServer:
             baud = self.line_baud()
             for delay, chunk in self.chain.receive(data, baud):
                 if self.wire_time and baud:
-                    delay += len(chunk) * 10 / baud
+                    delay += wire_seconds(len(chunk), baud)
                 if delay > 0:
                     time.sleep(delay)
                 os.write(self._master, chunk)

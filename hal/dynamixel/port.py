@@ -25,7 +25,7 @@ from hal.dynamixel.codec import (
     codec_for,
 )
 from hal.dynamixel.tables import Model, Register, RegisterError, find_model, model_by_number
-from hal.dynamixel.transport import PortGone, SerialTransport, Transport
+from hal.dynamixel.transport import PortGone, SerialTransport, Transport, wire_seconds
 from hal.errors import CommunicationError, CorruptPacket, HardwareError, MissingServo, SafetyError, ServoError
 
 SCAN_MARGIN = 0.004  # s: id-by-id scans wait less than transactions with servos known to be there
@@ -138,7 +138,7 @@ class DynamixelPort:
     # -- the exchange ---------------------------------------------------------------------------
     def timeout(self, tx_bytes: int, rx_bytes: int, replies: int) -> float:
         """Seconds to wait for ``replies`` status packets totalling ``rx_bytes`` after sending ``tx_bytes``."""
-        wire = (tx_bytes + rx_bytes) * 10.0 / self.transport.baud
+        wire = wire_seconds(tx_bytes + rx_bytes, self.transport.baud)
         return wire + replies * self.return_delay + 2 * self.transport.latency_s + self.margin
 
     def exchange(self, packet: bytes, ids: Sequence[int], rx_bytes: int, timeout: float | None = None,
@@ -187,7 +187,7 @@ class DynamixelPort:
 
     def _one(self, servo_id: int, packet: bytes, rx_params: int, what: str, check: bool = True) -> StatusPacket:
         """A unicast instruction with one status reply, retried; raises what finally went wrong."""
-        rx = (11 if self.protocol >= 2.0 else 6) + rx_params
+        rx = self.codec.status_length(rx_params)
         corrupt = False
         for _ in range(self.retries + 1):
             got, bad = self.exchange(packet, (servo_id,), rx, params=rx_params)
@@ -216,14 +216,15 @@ class DynamixelPort:
     # -- instructions ---------------------------------------------------------------------------
     def ping(self, servo_id: int) -> PingReply:
         """PING one servo (on protocol 1.0 its model is then read from its control table)."""
-        reply = self._one(servo_id, self.codec.ping(servo_id), 3 if self.protocol >= 2.0 else 0, "PING", check=False)
+        reply = self._one(servo_id, self.codec.ping(servo_id), self.codec.ping_params, "PING", check=False)
         return self.identify(self._ping_reply(reply))
 
     def _ping_reply(self, reply: StatusPacket) -> PingReply:
-        if len(reply.params) >= 3:
-            number = reply.params[0] | reply.params[1] << 8
-            return PingReply(reply.id, number, reply.params[2], model_by_number(number))
-        return PingReply(reply.id, None, None, None)
+        parsed = self.codec.parse_ping_reply(reply.params)
+        if parsed is None:
+            return PingReply(reply.id, None, None, None)
+        number, firmware = parsed
+        return PingReply(reply.id, number, firmware, model_by_number(number))
 
     def scan(self, ids: Sequence[int] | None = None, window: float = 0.25,
              retry_time: float = SCAN_RETRY_TIME) -> ScanResult:
@@ -249,11 +250,11 @@ class DynamixelPort:
     def _scan_broadcast(self, window: float, retry_time: float
                         ) -> tuple[dict[int, StatusPacket], int, list[int], bool]:
         """Broadcast PINGs until one sees no corrupt reply (bounded); the replies of all of them."""
-        packet = self.codec.ping(BROADCAST_ID)
-        got, bad = self.exchange(packet, range(253), 0, timeout=window)
+        packet, ids = self.codec.ping(BROADCAST_ID), range(self.codec.max_id + 1)
+        got, bad = self.exchange(packet, ids, 0, timeout=window)
         retry_until, rounds = time.monotonic() + retry_time, 0
         while bad and rounds < self.retries and (not rounds or time.monotonic() < retry_until):
-            replies, bad = self.exchange(packet, range(253), 0, timeout=window)
+            replies, bad = self.exchange(packet, ids, 0, timeout=window)
             got.update(replies)
             rounds += 1
         return got, rounds, [], not bad
@@ -261,18 +262,20 @@ class DynamixelPort:
     def _scan_ids(self, ids: Sequence[int] | None, retry_time: float
                   ) -> tuple[dict[int, StatusPacket], int, list[int], bool]:
         """PING id by id with a short timeout, then retry what gave a corrupt or late reply (and named ids)."""
-        scanned = list(ids) if ids is not None else list(range(self.codec.max_id + 1))
+        codec = self.codec
+        scanned = list(ids) if ids is not None else list(range(codec.max_id + 1))
         got: dict[int, StatusPacket] = {}
         evidence: set[int] = set()  # ids that sent something: corrupt, or valid but late
+        rx = codec.ping_status_length
 
         def ping_each(todo: Sequence[int], timeout: float | None) -> None:
             for servo_id in todo:
-                replies, bad = self.exchange(self.codec.ping(servo_id), (servo_id,), 14, timeout, strays=evidence)
+                replies, bad = self.exchange(codec.ping(servo_id), (servo_id,), rx, timeout, strays=evidence)
                 got.update(replies)
                 if bad:
                     evidence.add(servo_id)
 
-        ping_each(scanned, self.timeout(14, 14, 1) - self.margin + SCAN_MARGIN)
+        ping_each(scanned, self.timeout(len(codec.ping(BROADCAST_ID)), rx, 1) - self.margin + SCAN_MARGIN)
         retry_until, rounds = time.monotonic() + retry_time, 0
         while rounds < self.retries and (not rounds or time.monotonic() < retry_until):
             todo = [i for i in scanned if i not in got and (i in evidence or (ids is not None and not rounds))]
@@ -331,7 +334,7 @@ class DynamixelPort:
         self._one(servo_id, self.codec.reboot(servo_id), 0, "REBOOT")
         deadline = time.monotonic() + wait
         while True:
-            got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), 14, timeout=0.02)
+            got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), self.codec.ping_status_length, timeout=0.02)
             if servo_id in got:
                 return
             if time.monotonic() >= deadline:
@@ -360,7 +363,7 @@ class DynamixelPort:
             self._read_packets[key] = packet
         if mode == "fast":
             assert isinstance(codec, Protocol2)
-            got, bad = self.exchange(packet, (BROADCAST_ID,), 8 + len(ids) * (length + 4))
+            got, bad = self.exchange(packet, (BROADCAST_ID,), codec.fast_status_length(len(ids), length))
             if BROADCAST_ID not in got:
                 return {}, bad
             try:
@@ -368,8 +371,7 @@ class DynamixelPort:
             except ValueError:
                 return {}, True
             return {i: SlotReply(i, e, d) for i, e, d in slots}, bad
-        per = (11 if self.protocol >= 2.0 else 6) + length
-        got, bad = self.exchange(packet, ids, per * len(ids))
+        got, bad = self.exchange(packet, ids, codec.status_length(length) * len(ids))
         return {i: SlotReply(i, p.error, p.params) for i, p in got.items() if len(p.params) == length}, bad
 
     def hardware_errors(self, servo_id: int, model: Model | None = None) -> tuple[str, ...]:

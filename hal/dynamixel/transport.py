@@ -36,6 +36,14 @@ def port_lock(name: str) -> threading.RLock:
         return _locks.setdefault(key, threading.RLock())
 
 
+BITS_PER_BYTE = 10  # a byte on the line: start bit, 8 data bits, stop bit (8N1)
+
+
+def wire_seconds(nbytes: int, baud: int) -> float:
+    """Seconds ``nbytes`` take on a line at ``baud``."""
+    return nbytes * BITS_PER_BYTE / baud
+
+
 GONE_HINT = "check the USB cable, or that the emulator still runs; then open the port again"
 
 

@@ -229,3 +229,18 @@ def test_bulk_read_and_write_parameters_round_trip():
     writes = [(1, 116, b"\x00\x08\x00\x00"), (2, 64, b"\x01")]
     (packet,) = P2.decoder(status=False).feed(P2.bulk_write(writes))
     assert P2.parse_bulk_write(packet.params) == writes
+
+
+@pytest.mark.parametrize("codec", [P1, P2], ids=["1.0", "2.0"])
+def test_named_packet_sizes_match_what_the_codec_encodes(codec):
+    for n in (0, 1, 4, 12):
+        assert codec.status_length(n) == len(codec.encode_status(1, 0, bytes(n)))
+    ping = codec.ping_reply_params(1200, 46)
+    assert len(codec.encode_status(1, 0, ping)) == codec.ping_status_length
+    assert codec.parse_ping_reply(ping) == ((1200, 46) if codec is P2 else None)
+
+
+def test_fast_read_reply_length_matches_its_encoding():
+    for count, length in ((1, 2), (3, 4), (18, 11)):
+        slots = [(i + 1, 0, bytes(length)) for i in range(count)]
+        assert P2.fast_status_length(count, length) == len(P2.encode_fast_status(slots))
