@@ -7,28 +7,31 @@ from pathlib import Path
 from hal.camera import OpenCVCamera
 from hal.description import RobotDescription, load_description
 from hal.errors import ConfigurationError
-from hal.interfaces import Camera, Odometry, ServoBus, WallClock
+from hal.interfaces import Camera, Clock, Odometry, ServoBus, WallClock
 from hal.markers import KalmanOdometry, MarkerOdometry
 from hal.robot import Robot
 
 
-def open_bus(description: RobotDescription, port: str | None = None) -> ServoBus:
-    """The servo bus of a description (``port`` overrides the file's)."""
+def open_bus(description: RobotDescription, port: str | None = None, clock: Clock | None = None) -> ServoBus:
+    """The servo bus of a description (``port`` overrides the file's), stamping its readings with ``clock``.
+
+    Give it the robot's clock: joint states and poses are then compared on one time base.
+    """
     kind = description.bus.type
     if kind == "dynamixel":
         from hal.dynamixel import DynamixelBus
 
-        return DynamixelBus.from_description(description, port=port)
+        return DynamixelBus.from_description(description, port=port, clock=clock)
     if kind == "can":
         from hal.can import CanServoBus
 
-        return CanServoBus.from_description(description, channel=port)
+        return CanServoBus.from_description(description, channel=port, clock=clock)
     raise ConfigurationError(description.source, "bus.type", kind, "\"dynamixel\" or \"can\" for a physical robot",
                              "simulated robots come from sim.make_robot(...)")
 
 
 def open_robot(description: RobotDescription | str | Path, port: str | None = None) -> Robot:
-    """A ``Robot`` on real hardware: bus, wall clock, and the camera/odometry the file describes.
+    """A ``Robot`` on real hardware: bus, wall clock, and the camera/odometry the file describes, all on that clock.
 
     With an ``[odometry] type = "marker"`` section the pose comes from the marker seen by the
     ``[camera]``, fused by a Kalman filter that bridges frames where the marker is not seen.
@@ -46,5 +49,5 @@ def open_robot(description: RobotDescription | str | Path, port: str | None = No
             raise ConfigurationError(description.source, "[camera]", None, "a camera section for marker odometry")
         o = description.odometry
         odometry = KalmanOdometry(MarkerOdometry(camera, o.marker_id, o.marker_size), clock)
-    bus = open_bus(description, port)
+    bus = open_bus(description, port, clock)
     return Robot.from_description(description, bus, clock=clock, odometry=odometry, camera=camera)

@@ -21,7 +21,7 @@ from hal.can.mit import ENTER_MOTOR_MODE, EXIT_MOTOR_MODE, MitCommand, MitState,
 from hal.can.models import MODELS, CanServoModel
 from hal.description import JointConfig, RobotDescription
 from hal.errors import ConfigurationError, MissingServo, PortError, PortNotFound, PortPermissionDenied
-from hal.interfaces import ServoBus
+from hal.interfaces import Clock, ServoBus, WallClock
 from hal.types import JointState
 
 
@@ -45,8 +45,9 @@ class CanServoBus(ServoBus):
     """MIT-mode actuators on one CAN channel, with per-joint calibration from the description."""
 
     def __init__(self, bus: can.BusABC, joints: Sequence[JointConfig], timeout: float = 0.005, retries: int = 3,
-                 channel: str = "can"):
+                 channel: str = "can", clock: Clock | None = None):
         self._bus = bus
+        self.clock = clock or WallClock()  # stamps JointState: give the Robot's clock
         self._joints = tuple(joints)
         self._models: list[CanServoModel] = []
         for j in self._joints:
@@ -65,12 +66,12 @@ class CanServoBus(ServoBus):
 
     @classmethod
     def from_description(cls, description: RobotDescription, channel: str | None = None,
-                         interface: str = "socketcan") -> CanServoBus:
+                         interface: str = "socketcan", clock: Clock | None = None) -> CanServoBus:
         port = channel or description.bus.port
         if port is None:
             raise ConfigurationError(description.source, "bus.port", None, "a CAN channel such as \"can0\"")
         return cls(open_can(port, interface, description.bus.baud), description.joints,
-                   retries=description.bus.retries, channel=port)
+                   retries=description.bus.retries, channel=port, clock=clock)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -118,7 +119,7 @@ class CanServoBus(ServoBus):
             states.append(self._transact(i, data))
         sign = np.array([j.sign for j in self._joints], dtype=float)
         position = np.array([j.to_joint(s.position) for j, s in zip(self._joints, states, strict=True)])
-        return JointState(time.monotonic(), position, velocity=sign * np.array([s.velocity for s in states]),
+        return JointState(self.clock.now(), position, velocity=sign * np.array([s.velocity for s in states]),
                           effort=sign * np.array([s.torque for s in states]))
 
     def set_torque(self, enabled: bool, joints: Sequence[str] | None = None) -> None:

@@ -94,15 +94,8 @@ class DynamixelBus(ServoBus):
         ``transport`` replaces the serial port entirely (e.g. a ``MemoryTransport`` to an emulator).
         ``port_options`` go to ``DynamixelPort`` (``margin``, ``return_delay``).
         """
+        cls.check_description(description)
         bus_cfg = description.bus
-        if bus_cfg.type != "dynamixel":
-            raise ConfigurationError(description.source, "bus.type", bus_cfg.type, '"dynamixel"')
-        for i, j in enumerate(description.joints):  # fail on the description before opening anything
-            try:
-                find_model(j.model, bus_cfg.protocol)
-            except RegisterError as exc:
-                raise ConfigurationError(description.source, f"joints[{i}].model", j.model,
-                                         f"a model for protocol {bus_cfg.protocol:.1f}", exc.one_line()) from None
         if transport is None:
             path = port or bus_cfg.port
             if not path:
@@ -115,6 +108,20 @@ class DynamixelBus(ServoBus):
         except BaseException:
             transport.close()
             raise
+
+    @staticmethod
+    def check_description(description: RobotDescription) -> None:
+        """Refuse a description this bus cannot drive (another bus type, a model unknown on its protocol)
+        before anything is opened."""
+        bus_cfg = description.bus
+        if bus_cfg.type != "dynamixel":
+            raise ConfigurationError(description.source, "bus.type", bus_cfg.type, '"dynamixel"')
+        for i, j in enumerate(description.joints):
+            try:
+                find_model(j.model, bus_cfg.protocol)
+            except RegisterError as exc:
+                raise ConfigurationError(description.source, f"joints[{i}].model", j.model,
+                                         f"a model for protocol {bus_cfg.protocol:.1f}", exc.one_line()) from None
 
     # -- layout ---------------------------------------------------------------------------------
     def _auto_mode(self) -> str:
@@ -332,7 +339,11 @@ class DynamixelBus(ServoBus):
 
 
 def open_robot(description: RobotDescription, port: str | None = None) -> Robot:
-    """A ``hal.Robot`` on the Dynamixel bus of ``description`` (``port`` overrides its port), wall clock."""
-    clock = WallClock()
-    bus = DynamixelBus.from_description(description, port, clock=clock)
-    return Robot.from_description(description, bus, clock=clock)
+    """``hal.connect.open_robot`` for a description of a Dynamixel robot (``port`` overrides its port).
+
+    Refuses a description of another bus, so this name never opens something else.
+    """
+    DynamixelBus.check_description(description)
+    from hal.connect import open_robot as open_physical  # imported here: it brings in the camera's OpenCV
+
+    return open_physical(description, port)

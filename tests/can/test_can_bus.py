@@ -22,6 +22,7 @@ from hal.can.mit import (
 )
 from hal.description import JointConfig
 from hal.robot import JointLimits
+from tests.hal.fakes import FakeClock
 
 AK = MODELS["AK80-9"].ranges
 _channels = itertools.count()
@@ -105,6 +106,14 @@ def test_torque_off_on_close_and_limp_motors_ignore_goals(chain):
     assert not emulator.motors[2].enabled
     bus.close()
     assert not any(m.enabled for m in emulator.motors.values())
+
+
+def test_readings_are_stamped_by_the_clock_it_is_given(chain):
+    bus, _ = chain
+    clock = FakeClock()
+    bus.clock = clock
+    clock.t = 12.5
+    assert bus.read_state().timestamp == 12.5
 
 
 def test_a_silent_motor_is_named_after_bounded_retries(chain):

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hal import CorruptPacket, MissingServo, PortNotFound, Robot, shipped
+from hal import ConfigurationError, CorruptPacket, MissingServo, PortNotFound, Robot, shipped
 from hal.dynamixel import (
     DynamixelBus,
     DynamixelPort,
@@ -250,7 +250,7 @@ def test_from_description_and_open_robot_over_a_pseudo_terminal():
     d = shipped("arm")
     with PtyServer(ServoChain.from_description(d, return_delay=0)) as server:
         robot = open_robot(d, port=server.path)
-        assert isinstance(robot, Robot)
+        assert isinstance(robot, Robot) and robot.bus.clock is robot.clock
         with robot:
             robot.enable()
             sent = robot.write_positions(np.full(8, 3.0))  # clipped by the safety layer
@@ -263,6 +263,13 @@ def test_from_description_and_open_robot_over_a_pseudo_terminal():
         while time.monotonic() < deadline and any(s.torque for s in server.chain.servos):
             time.sleep(0.01)
         assert not any(s.torque for s in server.chain.servos)
+
+
+def test_open_robot_refuses_a_description_of_another_bus():
+    arm = shipped("arm")
+    desc = dataclasses.replace(arm, bus=dataclasses.replace(arm.bus, type="can", port="can0"))
+    with pytest.raises(ConfigurationError, match="bus.type"):
+        open_robot(desc)
 
 
 def test_open_errors_are_named():

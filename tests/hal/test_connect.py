@@ -7,6 +7,7 @@ import pytest
 from hal import ConfigurationError, PortError, shipped
 from hal.connect import open_bus, open_robot
 from hal.description import OdometryConfig
+from hal.dynamixel import PtyServer, ServoChain
 
 
 def test_a_simulated_bus_type_points_to_the_simulator():
@@ -29,3 +30,11 @@ def test_can_robot_on_a_missing_channel_says_so():
     with pytest.raises(PortError) as info:
         open_robot(desc)
     assert "can-missing" in str(info.value)
+
+
+def test_the_bus_stamps_its_readings_with_the_robots_clock():
+    d = shipped("arm")
+    with PtyServer(ServoChain.from_description(d, return_delay=0)) as server, open_robot(d, port=server.path) as robot:
+        assert robot.bus.clock is robot.clock
+        before = robot.clock.now()
+        assert before <= robot.read_state().timestamp <= robot.clock.now()
