@@ -65,16 +65,14 @@ class ServoError(HardwareError):
 class MissingServo(HardwareError):
     """An expected servo id does not answer."""
 
+    hint = ("check that it is powered and daisy-chained, and that its id and baud rate match the description; "
+            "a scan over all baud rates finds it")
+
     def __init__(self, servo_id: int, port: str | None = None, hint: str | None = None):
         self.servo_id = servo_id
         self.port = port
         where = f" on {port}" if port else ""
-        super().__init__(
-            f"servo id {servo_id} does not answer{where}",
-            hint
-            or "check that it is powered and daisy-chained, that its id and baud rate match the description "
-            "(`adapt servo scan --all-bauds`)",
-        )
+        super().__init__(f"servo id {servo_id} does not answer{where}", hint or MissingServo.hint)
 
 
 class PortError(HardwareError):

@@ -132,7 +132,7 @@ class Robot:
         if not np.isfinite(measured).all():
             i = int(np.argmax(~np.isfinite(measured)))
             raise SafetyError(f"joint {self.joint_names[i]} reads {measured[i]}: the step limit has no reference",
-                              "check the servo's feedback (`adapt servo read ... present_position`)")
+                              "check that joint's position feedback (its servo's present position)")
         return measured
 
     def write_positions(self, targets: np.ndarray) -> np.ndarray:

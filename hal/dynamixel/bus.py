@@ -100,7 +100,7 @@ class DynamixelBus(ServoBus):
             path = port or bus_cfg.port
             if not path:
                 raise ConfigurationError(description.source, "bus.port", None, "a serial port",
-                                         "set bus.port in the description or pass --port")
+                                         "set bus.port in the description, or name the port when opening it")
             transport = SerialTransport(path, bus_cfg.baud)
         try:
             link = DynamixelPort(transport, bus_cfg.protocol, retries=bus_cfg.retries, **port_options)
@@ -282,9 +282,7 @@ class DynamixelBus(ServoBus):
                 silent.append(servo_id)
         if silent:
             others = f"; ids {', '.join(map(str, silent[1:]))} are silent too" if len(silent) > 1 else ""
-            raise MissingServo(silent[0], port.name,
-                               "check that it is powered and daisy-chained, and that its id and baud rate match the "
-                               f"description (`adapt servo scan --all-bauds`){others}")
+            raise MissingServo(silent[0], port.name, MissingServo.hint + others)
         raise CorruptPacket(f"servos {', '.join(map(str, missing))} on {port.name}: "
                             f"{'corrupt' if corrupt else 'no'} replies to reads after {port.retries + 1} tries, "
                             "yet they answer PING")

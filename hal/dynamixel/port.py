@@ -33,10 +33,9 @@ SCAN_RETRY_TIME = 1.0  # s: after its first pass and first retry, a scan starts 
 
 #: The fix for each complaint a status packet can carry (both protocols' names).
 ERROR_HINTS = {
-    "access": "the register is read-only, or is in EEPROM and torque is on: turn torque off first "
-              "(`adapt servo torque --id {id} off`)",
-    "data_range": "the value is outside what the register accepts (`adapt servo read --list` shows ranges)",
-    "range": "the value or address is outside what the servo accepts (`adapt servo read --list` shows ranges)",
+    "access": "the register is read-only, or is in EEPROM and torque is on: turn torque off on servo {id} first",
+    "data_range": "the value is outside what the register accepts: keep within the range its control table gives",
+    "range": "the value or address is outside what the servo accepts: keep within its control table's ranges",
     "data_limit": "the goal is outside the servo's limits (min/max_position_limit): move within them",
     "data_length": "the data length does not match the register: write whole registers",
     "instruction_error": "the servo does not know this instruction: check the protocol and the firmware",
@@ -44,10 +43,8 @@ ERROR_HINTS = {
     "crc_error": "the servo received a corrupted packet: check cabling and termination",
     "checksum": "the servo received a corrupted packet: check cabling and termination",
     "result_fail": "the servo cannot do it now (a latched hardware error refuses torque): "
-                   "`adapt servo reboot --id {id}`",
+                   "remove the cause, then reboot servo {id}",
 }
-HARDWARE_HINT = ("a hardware error is latched: remove its cause, then `adapt servo reboot --id {id}` "
-                 "and re-enable torque")
 
 
 @dataclass(frozen=True)
@@ -394,7 +391,7 @@ class DynamixelPort:
             reply = self.ping(servo_id)
             if reply.model is None:
                 raise RegisterError(f"servo {servo_id} reports {reply.model_name}, which has no control table here",
-                                    "name its model with --model (or add its table to hal/dynamixel/tables.py)")
+                                    "name its model (or add its table to hal/dynamixel/tables.py)")
             self._models[servo_id] = reply.model
         return self._models[servo_id]
 
@@ -410,7 +407,7 @@ class DynamixelPort:
         """Write a raw value (range-checked before anything is sent); the id register goes through ``change_id``."""
         reg = self.register(servo_id, key, model)
         if not reg.writable:
-            raise RegisterError(f"{reg.name} is read-only", "choose a writable register (`adapt servo read --list`)")
+            raise RegisterError(f"{reg.name} is read-only", "choose a register its control table marks writable")
         if reg.name == "id":
             self.change_id(servo_id, value, model)
             return

@@ -169,14 +169,14 @@ class Model:
             reg = self._by_address.get(int(key))
             if reg is None:
                 raise RegisterError(f"{self.label} has no register at address {int(key)}",
-                                    "see `adapt servo read --list` for the control table")
+                                    f"the {self.label} control table gives every register's address")
             return reg
         name = key.strip().lower().replace("-", "_").replace(" ", "_")
         try:
             return self._by_name[name]
         except KeyError:
             close = [r.name for r in self.registers if name in r.name or r.name in name]
-            hint = f"did you mean {', '.join(close[:3])}?" if close else "see `adapt servo read --list`"
+            hint = f"did you mean {', '.join(close[:3])}?" if close else f"the {self.label} control table names them"
             raise RegisterError(f"{self.label} has no register named {key!r}", hint) from None
 
     def at(self, address: int) -> Register | None:
