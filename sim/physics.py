@@ -2,20 +2,14 @@
 
 ``FAST`` (every model's default): dt = 10 ms (a 30-ms control tick is 3 steps), semi-implicit Euler
 (joint damping, where the servos' damping lives, is integrated implicitly), Newton solver capped at 10
-iterations and 10 line-search steps (it stops earlier at its tolerance; 3 iterations cost accuracy:
-rank correlation 0.96 instead of 0.98), explicit floor contact pairs only. Against ``REFERENCE``
-(dt = 2 ms, implicitfast, converged solver), measured with ``tests/sim/test_physics.py``:
+iterations and 10 line-search steps (it stops earlier at its tolerance; fewer iterations cost accuracy),
+explicit floor contact pairs only. ``REFERENCE`` is the fine check: dt = 2 ms, implicitfast, a converged
+solver. FAST costs 1/5 of REFERENCE's steps per simulated second.
 
-=======================================  ======  =======  ========  ==========
-                                         FAST    dt 5 ms  REFERENCE dt 1 ms
-=======================================  ======  =======  ========  ==========
-tripod, forward displacement in 5 s (m)  1.28    1.25     1.21      1.21
-64 random gaits: Spearman rho, forward   0.984   0.99     1
-64 random gaits: mean end error (cm)     2.4     1.5      0
-64 random gaits: mean duty-factor error  0.023   0.013    0
-=======================================  ======  =======  ========  ==========
-
-FAST costs 1/5 of REFERENCE's steps per simulated second.
+``bench/bench_physics.py`` measures how far FAST (and its variants: 3 iterations, dt 5 ms) is from
+REFERENCE: the tripod's distance in 5 s and, over random gaits, the rank correlation of the forward
+displacement, the final-position error and the duty-factor error. ``tests/sim/test_physics.py`` holds the
+tolerances FAST must keep.
 """
 
 from __future__ import annotations
