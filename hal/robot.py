@@ -179,19 +179,24 @@ class Robot:
         return self._stopped
 
     def close(self) -> None:
-        """Torque off, then release every device. Safe to call twice."""
+        """Torque off, then release the bus and every other device. Safe to call twice.
+
+        Each step is tried even when an earlier one failed, and only the first failure is raised: when the
+        port has vanished, every later step fails for the same reason and would only bury it.
+        """
         if self._closed:
             return
         self._closed = True
-        try:
-            self.bus.set_torque(False)
-        finally:
+        steps = [lambda: self.bus.set_torque(False), self.bus.close]
+        steps += [device.close for device in (self.camera, self.odometry) if device is not None]
+        first: BaseException | None = None
+        for step in steps:
             try:
-                self.bus.close()
-            finally:
-                for device in (self.camera, self.odometry):
-                    if device is not None:
-                        device.close()
+                step()
+            except BaseException as exc:  # Ctrl-C included: the remaining devices are still released
+                first = first or exc
+        if first is not None:
+            raise first
 
     def __enter__(self) -> Robot:
         self._signals.enter_context(terminate_as_interrupt())

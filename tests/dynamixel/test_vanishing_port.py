@@ -1,8 +1,10 @@
 """A port that goes away mid-session (emulator killed, adapter unplugged): one error, every servo still tried."""
 
+import traceback
+
 import pytest
 
-from hal import shipped
+from hal import Robot, shipped
 from hal.dynamixel import DynamixelBus, DynamixelPort, PtyServer, ServoChain
 from hal.dynamixel.transport import SerialTransport
 from hal.errors import CommunicationError
@@ -49,6 +51,19 @@ def test_closing_the_bus_of_a_vanished_port_tries_every_servo_then_releases_and_
         bus.close()
     assert tried == list(range(1, 19)) and not bus.port.transport._serial.is_open
     bus.close()  # once is enough
+
+
+def test_closing_a_robot_on_a_vanished_port_is_one_error_and_releases_the_port(server):
+    d = shipped("hexapod")
+    bus = DynamixelBus(DynamixelPort(SerialTransport(server.path, d.bus.baud), d.bus.protocol), d.joints)
+    robot = Robot.from_description(d, bus)
+    robot.enable()
+    server.stop()
+    with pytest.raises(CommunicationError, match="the port went away") as info:
+        robot.close()
+    shown = "".join(traceback.format_exception(info.value))
+    assert "During handling" not in shown and "torque off not confirmed" not in shown
+    assert not bus.port.transport._serial.is_open
 
 
 def test_a_failed_torque_off_write_still_turns_every_servo_off_one_by_one():

@@ -6,8 +6,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from hal.interfaces import Clock, Odometry, ServoBus
-from hal.types import JointState, Pose2D
+from hal.interfaces import Camera, Clock, Odometry, ServoBus
+from hal.types import CameraIntrinsics, Frame, JointState, Pose2D
 
 
 class FakeClock(Clock):
@@ -24,9 +24,13 @@ class FakeClock(Clock):
 
 
 class FakeBus(ServoBus):
-    """Servos that reach their goal instantly; records every command and torque change."""
+    """Servos that reach their goal instantly; records every command and torque change.
 
-    def __init__(self, names: Sequence[str], clock: Clock | None = None, fail_on_write: Exception | None = None):
+    ``fail_on_write``, ``fail_on_torque`` and ``fail_on_close`` are raised by those calls (a line that failed).
+    """
+
+    def __init__(self, names: Sequence[str], clock: Clock | None = None, fail_on_write: Exception | None = None,
+                 fail_on_torque: Exception | None = None, fail_on_close: Exception | None = None):
         self._names = tuple(names)
         self.positions = np.zeros(len(self._names))
         self.torque = dict.fromkeys(self._names, False)
@@ -34,6 +38,8 @@ class FakeBus(ServoBus):
         self.closed = 0
         self.clock = clock or FakeClock()
         self.fail_on_write = fail_on_write
+        self.fail_on_torque = fail_on_torque
+        self.fail_on_close = fail_on_close
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -49,11 +55,15 @@ class FakeBus(ServoBus):
         self.positions = np.array(goals, dtype=float)
 
     def set_torque(self, enabled: bool, joints: Sequence[str] | None = None) -> None:
+        if self.fail_on_torque is not None:
+            raise self.fail_on_torque
         for name in joints or self._names:
             self.torque[name] = enabled
 
     def close(self) -> None:
         self.closed += 1
+        if self.fail_on_close is not None:
+            raise self.fail_on_close
         self.set_torque(False)
 
 
@@ -72,3 +82,24 @@ class FakeOdometry(Odometry):
 
     def close(self) -> None:
         self.closed = True
+
+
+class FakeCamera(Camera):
+    """Blank frames; counts ``close`` calls and raises ``fail_on_close`` from them."""
+
+    def __init__(self, clock: Clock, fail_on_close: Exception | None = None) -> None:
+        self.clock = clock
+        self.closed = 0
+        self.fail_on_close = fail_on_close
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics:
+        return CameraIntrinsics(4, 4, 1.0, 1.0, 2.0, 2.0)
+
+    def read(self) -> Frame:
+        return Frame(np.zeros((4, 4, 3), dtype=np.uint8), self.clock.now(), self.intrinsics)
+
+    def close(self) -> None:
+        self.closed += 1
+        if self.fail_on_close is not None:
+            raise self.fail_on_close

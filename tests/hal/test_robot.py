@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from hal import JointLimitError, Robot, RobotStopped, shipped
-from hal.errors import SafetyError
+from hal.errors import CommunicationError, SafetyError
 from hal.interfaces import WallClock
 from hal.robot import JointLimits
-from tests.hal.fakes import FakeBus, FakeClock, FakeOdometry
+from tests.hal.fakes import FakeBus, FakeCamera, FakeClock, FakeOdometry
 
 NAMES = ("a", "b", "c")
 LIMITS = JointLimits(NAMES, np.array([-1.0, -0.5, 0.0]), np.array([1.0, 0.5, 2.0]))
@@ -111,6 +111,29 @@ def test_close_turns_torque_off_and_is_idempotent():
     assert not any(bus.torque.values())
     assert bus.closed == 1
     assert robot.odometry.closed
+
+
+def test_close_on_a_vanished_port_raises_only_the_first_error_and_still_releases_every_device():
+    gone = CommunicationError("/dev/ttyUSB0: the port went away")
+    bus = FakeBus(NAMES, fail_on_torque=gone, fail_on_close=CommunicationError("torque off not confirmed"))
+    camera, odometry = FakeCamera(bus.clock), FakeOdometry(bus.clock)
+    robot = Robot(bus, LIMITS, clock=bus.clock, odometry=odometry, camera=camera)
+    with pytest.raises(CommunicationError) as info:
+        robot.close()
+    assert info.value is gone and info.value.__context__ is None and info.value.__cause__ is None
+    assert bus.closed == 1 and camera.closed == 1 and odometry.closed
+    robot.close()  # closed once, even after a failure
+    assert bus.closed == 1 and camera.closed == 1
+
+
+def test_a_failing_device_does_not_keep_the_others_open():
+    clock = FakeClock()
+    bus, camera, odometry = FakeBus(NAMES, clock), FakeCamera(clock, fail_on_close=OSError("gone")), FakeOdometry(clock)
+    robot = Robot(bus, LIMITS, clock=clock, odometry=odometry, camera=camera)
+    robot.enable()
+    with pytest.raises(OSError, match="gone"):
+        robot.close()
+    assert not any(bus.torque.values()) and bus.closed == 1 and odometry.closed
 
 
 def test_exception_inside_with_block_turns_torque_off():
