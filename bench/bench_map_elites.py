@@ -48,9 +48,9 @@ def bench_insert(total: int = 2_000_000, batches: tuple[int, ...] = (400, 4000, 
 
 
 def _task(name: str) -> Task:
-    from tools.cmd_map import build_task
+    from tools.scenarios import map_task
 
-    return build_task(name)
+    return map_task(name)
 
 
 def bench_overhead(evals: int, task_name: str = "hexapod-duty", batch: int = 400) -> dict[str, Any]:

@@ -22,10 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+from tools.cli import main
 
-from tools.cli import main  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 
 def bench(scans: int, corrupt_rate: float, protocol: float, load: int = 0, nice: int = 0) -> dict[str, object]:

@@ -29,8 +29,8 @@ class Trajectory:
     """What an episode recorded, one row per control tick (at the end of the tick).
 
     ``poses`` are (x, y, yaw) relative to the pose at the start (odometry reset there), NaN without
-    odometry. ``sensed`` holds, stacked over ticks, what robots with a ``sense()`` method report
-    (simulated robots: foot contacts, attitude, validity flags).
+    odometry. ``sensed`` holds, stacked over ticks, what ``robot.sense()`` reports (simulated robots: foot
+    contacts, attitude, validity flags, end effector; empty on robots that sense nothing more).
     """
 
     timestamps: np.ndarray
@@ -57,7 +57,6 @@ def run_episode(robot: Robot, controller: Callable[[float], np.ndarray], duratio
     t0 = clock.now()
     if robot.odometry is not None:
         robot.odometry.reset()
-    sense = getattr(robot, "sense", None)
     n = len(robot.joint_names)
     times = np.empty(len(starts))
     poses = np.full((len(starts), 3), np.nan)
@@ -72,8 +71,7 @@ def run_episode(robot: Robot, controller: Callable[[float], np.ndarray], duratio
         if robot.odometry is not None:
             p = robot.pose()
             poses[k] = (p.x, p.y, p.yaw)
-        if callable(sense):
-            sensed.append(sense())
+        sensed.append(robot.sense())
         if on_tick is not None:
             on_tick(k, float(times[k]))
     stacked = {key: np.array([s[key] for s in sensed]) for key in (sensed[0] if sensed else {})}

@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -147,6 +148,11 @@ class Robot:
 
     def read_positions(self) -> np.ndarray:
         return self.bus.read_positions()
+
+    def sense(self) -> dict[str, Any]:
+        """Readings beyond joints, pose and frames that this backend offers (a simulator: foot contacts,
+        attitude, end effector); empty where it offers none. Episodes record them every tick."""
+        return {}
 
     def pose(self) -> Pose2D:
         if self.odometry is None:

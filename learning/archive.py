@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -77,16 +77,37 @@ class AddResult:
 
 @dataclass(frozen=True)
 class Elites:
-    """The filled cells of an archive, as compact arrays (row i is the elite of cell ``cells[i]``)."""
+    """A set of elites as compact arrays: row i is the elite of cell ``cells[i]`` (its parameters, its
+    descriptor, its performance and its extra fields). The one type for what an archive holds, what a map
+    file loads (``mapfile.Map``), and what IT&E and the baselines search over."""
 
-    cells: np.ndarray
-    params: np.ndarray
     descriptors: np.ndarray
     performance: np.ndarray
-    extras: dict[str, np.ndarray]
+    params: np.ndarray
+    cells: np.ndarray = None  # type: ignore[assignment]  # None: rows 0..N-1
+    extras: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.cells is None:
+            object.__setattr__(self, "cells", np.arange(len(self.performance), dtype=np.int64))
 
     def __len__(self) -> int:
         return len(self.cells)
+
+    @classmethod
+    def of(cls, source: Any) -> Elites:
+        """The elites of an archive (its filled cells), or ``source`` itself when it is a set of elites."""
+        if isinstance(source, Elites):
+            return source
+        if callable(getattr(source, "elites", None)):
+            return source.elites()
+        raise TypeError(f"expected elites or an archive, got {type(source).__name__}")
+
+    def subset(self, rows: np.ndarray) -> Elites:
+        """The elites at ``rows`` (e.g. a smaller map for an exhaustive oracle on few cores)."""
+        rows = np.asarray(rows, dtype=np.int64)
+        return Elites(self.descriptors[rows], self.performance[rows], self.params[rows], self.cells[rows],
+                      {k: v[rows] for k, v in self.extras.items()})
 
 
 ExtraFields = Mapping[str, tuple[Sequence[int], Any]]

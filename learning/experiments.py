@@ -11,24 +11,23 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hal.robot import Robot
+from learning.archive import Elites
 from learning.ite import (
     Episode,
     OnTrial,
     Oracle,
     Recovery,
-    Repertoire,
     RobotTrials,
-    Task,
     random_search,
     recover,
 )
 from learning.mboa import MBOAConfig
+from learning.tasks import Task
 
 
 def spread(values: Sequence[float]) -> tuple[float, float, float]:
@@ -47,18 +46,18 @@ def format_spread(values: Sequence[float], digits: int = 1) -> str:
     return f"{med:.{digits}f} [{lo:.{digits}f}; {hi:.{digits}f}]"
 
 
-def recover_on_robot(robot: Robot, repertoire: Repertoire, task: Task, config: MBOAConfig | None = None,
+def recover_on_robot(robot: Robot, elites: Elites, task: Task, config: MBOAConfig | None = None,
                      seed: int = 0, settle: float = 1.0, on_trial: OnTrial | None = None,
                      episode: Episode | None = None, **options: Any) -> Recovery:
     """One IT&E recovery on ``robot`` (trials through its bus, clock and odometry), torque on first;
     ``options`` go to ``learning.ite.recover`` (``model``, ``refit``, ``prior``)."""
-    trials = RobotTrials(robot, repertoire, task, settle=settle, episode=episode)
+    trials = RobotTrials(robot, elites, task, settle=settle, episode=episode)
     robot.enable()  # servos boot limp on hardware and on the emulated robot
     trials.rest()  # start from the neutral pose, settled
-    return recover(trials, repertoire, task, config=config, seed=seed, on_trial=on_trial, **options)
+    return recover(trials, elites, task, config=config, seed=seed, on_trial=on_trial, **options)
 
 
-def repeated_recoveries(make_robot: Callable[[int], Robot], repertoire: Repertoire, task: Task, runs: int,
+def repeated_recoveries(make_robot: Callable[[int], Robot], elites: Elites, task: Task, runs: int,
                         seed: int = 0, config: MBOAConfig | None = None, settle: float = 1.0,
                         on_trial: Callable[[int, Any], None] | None = None,
                         episode: Episode | None = None, **options: Any) -> list[Recovery]:
@@ -67,7 +66,7 @@ def repeated_recoveries(make_robot: Callable[[int], Robot], repertoire: Repertoi
     for r in range(runs):
         with make_robot(seed + r) as robot:
             log = None if on_trial is None else (lambda rec, r=r: on_trial(r, rec))
-            results.append(recover_on_robot(robot, repertoire, task, config, seed + r, settle, log, episode,
+            results.append(recover_on_robot(robot, elites, task, config, seed + r, settle, log, episode,
                                             **options))
     return results
 
@@ -97,7 +96,7 @@ class Comparison:
         }
 
 
-def compare_on_table(scores: np.ndarray, repertoire: Repertoire, task: Task, seed: int = 0,
+def compare_on_table(scores: np.ndarray, elites: Elites, task: Task, seed: int = 0,
                      config: MBOAConfig | None = None, episode_seconds: float | None = None) -> Comparison:
     """IT&E, random search and zero-prior BO on a table of every elite's score on the damaged robot.
 
@@ -111,49 +110,9 @@ def compare_on_table(scores: np.ndarray, repertoire: Repertoire, task: Task, see
     def table(cell: int) -> float:
         return float(scores[cell])
 
-    ite = recover(table, repertoire, task, config=cfg, seed=seed, episode_seconds=seconds)
+    ite = recover(table, elites, task, config=cfg, seed=seed, episode_seconds=seconds)
     budget = ite.count
-    rnd = random_search(table, repertoire, budget, seed=seed, episode_seconds=seconds)
-    zero = recover(table, repertoire, task, config=cfg.with_(alpha=None, threshold=None, max_trials=budget),
+    rnd = random_search(table, elites, budget, seed=seed, episode_seconds=seconds)
+    zero = recover(table, elites, task, config=cfg.with_(alpha=None, threshold=None, max_trials=budget),
                    prior="zero", seed=seed, episode_seconds=seconds)
     return Comparison(ite, rnd, zero, Oracle(scores), seconds)
-
-
-def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = "",
-                    oracle: float | None = None, ylabel: str = "performance",
-                    references: dict[str, float] | None = None) -> Path:
-    """Measured score per trial and best so far, one line per run; the oracle (and any other reference
-    level, e.g. the undamaged gait on the damaged robot) as horizontal lines."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.ticker import MaxNLocator
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for i, res in enumerate(results):
-        t = [r.trial for r in res.trials]
-        measured = np.array([np.nan if r.measured is None else r.measured for r in res.trials])
-        best = np.fmax.accumulate(measured)
-        color = f"C{i % 10}"
-        single = len(results) == 1
-        ax.plot(t, measured, "o", color=color, alpha=0.6, markersize=4, label="measured" if single else None)
-        ax.plot(t, best, "-", color=color, drawstyle="steps-post", label="best so far" if single else f"run {i}")
-        ax.plot(t, [r.predicted for r in res.trials], "x", color=color, alpha=0.5, markersize=5,
-                label="predicted" if single else None)
-    if oracle is not None and math.isfinite(oracle):
-        ax.axhline(oracle, ls="--", color="k", label="oracle")
-    for i, (name, level) in enumerate((references or {}).items()):
-        if math.isfinite(level):
-            ax.axhline(level, ls=":", color=f"C{(i + 3) % 10}", label=name)
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_xlabel("trial")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title or "IT&E recovery (o measured, x predicted)")
-    ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path

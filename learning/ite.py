@@ -16,158 +16,17 @@ from __future__ import annotations
 
 import math
 import time
-from abc import ABC, abstractmethod
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
-from hal.errors import ConfigurationError
 from hal.robot import Robot
+from learning.archive import Elites
 from learning.gp import GaussianProcess, MapMean, ZeroMean
-from learning.mboa import DEFAULTS, MBOA, DistanceToTarget, MBOAConfig, Step
-
-# --- maps and tasks -------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Repertoire:
-    """What IT&E reads from a behaviour-performance map: one row per filled cell."""
-
-    descriptors: np.ndarray  # (N, d) continuous descriptors (the GP's inputs)
-    performance: np.ndarray  # (N,) performance measured when the map was built
-    params: np.ndarray  # (N, p) controller parameters
-
-    @classmethod
-    def of(cls, source: Any) -> Repertoire:
-        """The filled cells of a loaded map file, an archive, or anything with the three arrays."""
-        if hasattr(source, "elites") and callable(source.elites):
-            source = source.elites()
-        return cls(np.asarray(source.descriptors, dtype=float), np.asarray(source.performance, dtype=float),
-                   np.asarray(source.params, dtype=float))
-
-    def __len__(self) -> int:
-        return len(self.performance)
-
-    def subset(self, rows: np.ndarray) -> Repertoire:
-        """The elites at ``rows`` (a smaller map, e.g. for an exhaustive oracle on few cores)."""
-        return Repertoire(self.descriptors[rows], self.performance[rows], self.params[rows])
-
-
-class Task(ABC):
-    """How to run a behaviour and score it: the controller, the episode, the score and the prior."""
-
-    name: str = "task"
-    duration: float = 5.0
-    period: float = 0.03
-
-    @abstractmethod
-    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
-        """The open-loop controller of an elite."""
-
-    @abstractmethod
-    def score(self, trajectory: Any) -> float:
-        """Score of an episode (a ``controllers.Trajectory``: ``poses`` from the odometry, ``sensed``); NaN
-        when nothing was measured."""
-
-    @abstractmethod
-    def prior(self, repertoire: Repertoire) -> np.ndarray:
-        """What the map predicts each elite scores on the intact robot (the M-BOA prior mean)."""
-
-    def outcome(self, trajectory: Any) -> np.ndarray | None:
-        """The state a state-based model learns (spec 7.1); ``None`` for tasks that model the score only."""
-        return None
-
-    def outcome_prior(self, repertoire: Repertoire) -> np.ndarray | None:
-        """The map's prediction of that state per elite (``None``: no state model)."""
-        return None
-
-    def aggregator(self) -> Callable[[np.ndarray], np.ndarray]:
-        """State -> score, consistent with ``score``."""
-        raise ValueError(f"the {self.name} task has no state model")
-
-    @property
-    def config(self) -> MBOAConfig:
-        """The thesis M-BOA values for this kind of robot."""
-        return DEFAULTS[self.name]
-
-    def check_map(self, repertoire: Repertoire, source: str = "map") -> None:
-        """Refuse a map this task cannot recover with (empty, or with elites its controller does not take:
-        another controller's map, parameters out of range) before a robot is built, not mid-recovery."""
-        if len(repertoire) == 0:
-            raise ConfigurationError(source, "cells", 0, "at least one elite", "use a map with elites")
-        for row, params in enumerate(repertoire.params):
-            try:
-                self.controller(params)
-            except ValueError as exc:
-                raise ConfigurationError(source, f"params[{row}]",
-                                         f"{params.size} values in [{params.min():.4g}, {params.max():.4g}]",
-                                         f"what the {self.name} controller takes ({exc})",
-                                         "use a map built for this robot's controller") from None
-
-
-class Walk(Task):
-    """Hexapod: forward displacement (m, along the start heading) after a 5-s episode of the 36-parameter gait,
-    as the map measured it (``sim.BatchSimulator``'s ``forward``)."""
-
-    name = "hexapod"
-
-    def __init__(self, duration: float = 5.0, period: float = 0.03):
-        self.duration = duration
-        self.period = period
-
-    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
-        from controllers.hexapod import Hexapod36
-
-        return Hexapod36(params)
-
-    def score(self, trajectory: Any) -> float:
-        """x of the final pose: the odometry is reset when the trial starts, so x is along the start heading."""
-        poses = np.asarray(trajectory.poses, dtype=float)
-        return float(poses[-1, 0]) if len(poses) and np.isfinite(poses[-1, 0]) else math.nan
-
-    def prior(self, repertoire: Repertoire) -> np.ndarray:
-        return repertoire.performance
-
-
-class Reach(Task):
-    """Arm: minus the distance (m) from the end effector to ``target`` at the end of the episode.
-
-    The end effector is read from the odometry (a tracker of the end effector reporting its position in the
-    arm's base frame, e.g. a marker seen by a fixed camera) or, on a robot without one, from the episode's
-    ``sensed["end_effector"]`` (the simulator's reading). The arm map's descriptor is the intact
-    end-effector position, so the prior is ``-|descriptor - target|``. Episodes last 3 s: the nominal
-    simulated arm is within 1 cm of its commanded posture after 2 s; with a reality gap (latency, backlash)
-    it keeps oscillating by about 2 cm (median; up to 6 cm), which the arm's noise of 0.03 absorbs.
-    """
-
-    name = "arm"
-
-    def __init__(self, target: Sequence[float], duration: float = 3.0, period: float = 0.03):
-        self.target = np.asarray(target, dtype=float)
-        self.duration = duration
-        self.period = period
-
-    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
-        from controllers.arm import ArmPosture
-
-        return ArmPosture(params)
-
-    def score(self, trajectory: Any) -> float:
-        return -float(np.linalg.norm(end_effector(trajectory) - self.target))
-
-    def prior(self, repertoire: Repertoire) -> np.ndarray:
-        return -np.linalg.norm(repertoire.descriptors[:, :2] - self.target, axis=1)
-
-    def outcome(self, trajectory: Any) -> np.ndarray:
-        return end_effector(trajectory)
-
-    def outcome_prior(self, repertoire: Repertoire) -> np.ndarray:
-        return repertoire.descriptors[:, :2]
-
-    def aggregator(self) -> Callable[[np.ndarray], np.ndarray]:
-        return DistanceToTarget(tuple(float(v) for v in self.target))
+from learning.mboa import MBOA, MBOAConfig, Step
+from learning.tasks import Task
 
 
 def end_effector(trajectory: Any) -> np.ndarray:
@@ -214,10 +73,11 @@ class RobotTrials:
     task scores.
     """
 
-    def __init__(self, robot: Robot, repertoire: Repertoire, task: Task, settle: float = 1.0,
+    def __init__(self, robot: Robot, elites: Elites, task: Task, settle: float = 1.0,
                  neutral: np.ndarray | None = None, episode: Episode | None = None):
+        task.check_robot(robot)
         self.robot = robot
-        self.repertoire = repertoire
+        self.elites = elites
         self.task = task
         self.settle = settle
         self.neutral = np.zeros(len(robot.joint_names)) if neutral is None else np.asarray(neutral, dtype=float)
@@ -230,7 +90,7 @@ class RobotTrials:
         start, wall = clock.now(), time.perf_counter()
         if self.robot.odometry is not None:
             self.robot.odometry.reset()
-        controller = self.task.controller(self.repertoire.params[cell])
+        controller = self.task.controller(self.elites.params[cell])
         traj = episode(self.robot, controller, self.task.duration, self.task.period)
         score = self.task.score(traj)
         outcome = self.task.outcome(traj)
@@ -316,7 +176,7 @@ def _log(result: Recovery, step: Step, trial: TrialResult, on_trial: OnTrial | N
         on_trial(record)
 
 
-def recover(evaluate: Evaluate, repertoire: Repertoire, task: Task | None = None, config: MBOAConfig | None = None,
+def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config: MBOAConfig | None = None,
             prior: str | np.ndarray = "map", seed: int = 0, on_trial: OnTrial | None = None,
             episode_seconds: float | None = None, model: str = "score",
             refit: Callable[[GaussianProcess], object] | None = None) -> Recovery:
@@ -332,36 +192,36 @@ def recover(evaluate: Evaluate, repertoire: Repertoire, task: Task | None = None
     if model not in ("score", "state"):
         raise ValueError(f"model must be 'score' or 'state', got {model!r}")
     if config is None:
-        if task is None:
-            raise ValueError("recover needs a task or a config")
+        if task is None or task.config is None:
+            raise ValueError("recover needs a config, or a task that has one")
         config = task.config
     if isinstance(prior, str):
         if prior not in ("map", "zero"):
             raise ValueError(f"prior must be 'map', 'zero' or an array, got {prior!r}")
         if prior == "map" and task is None:
             raise ValueError("a map prior needs the task that scores the map")
-        values = None if prior == "zero" else task.prior(repertoire)  # type: ignore[union-attr]
+        values = None if prior == "zero" else task.prior(elites)  # type: ignore[union-attr]
         method = "it&e" if prior == "map" else "bo-zero-prior"
     else:
         values, method = np.asarray(prior, dtype=float), "bo-custom-prior"
     if model == "state":
-        if task is None or task.outcome_prior(repertoire) is None:
+        if task is None or task.outcome_prior(elites) is None:
             raise ValueError("a state model needs a task with an outcome prior (e.g. Reach)")
-        states = np.asarray(task.outcome_prior(repertoire), dtype=float)
-        mean: Any = ZeroMean(states.shape[1]) if prior == "zero" else MapMean(repertoire.descriptors, states)
-        mboa = MBOA.from_config(config, repertoire.descriptors, mean, aggregator=task.aggregator(), seed=seed,
+        states = np.asarray(task.outcome_prior(elites), dtype=float)
+        mean: Any = ZeroMean(states.shape[1]) if prior == "zero" else MapMean(elites.descriptors, states)
+        mboa = MBOA.from_config(config, elites.descriptors, mean, aggregator=task.aggregator(), seed=seed,
                                 refit=refit)
         method += "-state"
     else:
-        mboa = MBOA.from_config(config, repertoire.descriptors, values, seed=seed, refit=refit)
+        mboa = MBOA.from_config(config, elites.descriptors, values, seed=seed, refit=refit)
     result = Recovery(method)
-    reason = None
-    while reason is None:
-        cell = mboa.ask()
-        trial = measure(evaluate, cell, episode_seconds)
-        told = trial.score if model == "score" else trial.outcome
-        _log(result, mboa.tell(cell, told), trial, on_trial)
-        reason = mboa.stop_reason()
+    trials: list[TrialResult] = []
+
+    def run_trial(cell: int) -> float | np.ndarray | None:
+        trials.append(measure(evaluate, cell, episode_seconds))
+        return trials[-1].score if model == "score" else trials[-1].outcome
+
+    reason = mboa.run(run_trial, on_step=lambda step: _log(result, step, trials[-1], on_trial))
     best = mboa.best
     result.best_cell = None if best is None else best.cell
     result.best = mboa.best_score
@@ -369,12 +229,12 @@ def recover(evaluate: Evaluate, repertoire: Repertoire, task: Task | None = None
     return result
 
 
-def random_search(evaluate: Evaluate, repertoire: Repertoire, budget: int, seed: int = 0,
+def random_search(evaluate: Evaluate, elites: Elites, budget: int, seed: int = 0,
                   on_trial: OnTrial | None = None, episode_seconds: float | None = None) -> Recovery:
     """Baseline: ``budget`` elites drawn uniformly without replacement; returns the best measured one."""
     rng = np.random.default_rng(seed)
     result = Recovery("random")
-    for cell in rng.choice(len(repertoire), size=min(budget, len(repertoire)), replace=False):
+    for cell in rng.choice(len(elites), size=min(budget, len(elites)), replace=False):
         trial = measure(evaluate, int(cell), episode_seconds)
         measured = trial.score if math.isfinite(trial.score) else None
         _log(result, Step(int(cell), math.nan, math.nan, math.nan, measured), trial, on_trial)
@@ -399,10 +259,10 @@ class Oracle:
         return float(np.nanmax(self.scores))
 
 
-def oracle(evaluate_all: Callable[[np.ndarray], np.ndarray] | Evaluate, repertoire: Repertoire,
+def oracle(evaluate_all: Callable[[np.ndarray], np.ndarray] | Evaluate, elites: Elites,
            batched: bool = False) -> Oracle:
     """Measure every elite; ``batched`` when ``evaluate_all`` takes all cell indices at once (batch simulator)."""
-    cells = np.arange(len(repertoire))
+    cells = np.arange(len(elites))
     if batched:
         scores = np.asarray(evaluate_all(cells), dtype=float)  # type: ignore[arg-type]
     else:

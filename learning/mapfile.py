@@ -80,15 +80,11 @@ class MapWriteError(AdaptError):
     """A map file cannot be written: the path is not a regular file, or another run is writing it."""
 
 
-@dataclass(frozen=True)
-class Map:
-    """A loaded map: the filled cells as compact arrays (row i is the elite of cell ``cells[i]``)."""
+@dataclass(frozen=True, kw_only=True)
+class Map(Elites):
+    """A loaded map: its elites, with the grid they fill, the run's metadata and, for a checkpoint, the
+    driver's state."""
 
-    cells: np.ndarray
-    descriptors: np.ndarray
-    performance: np.ndarray
-    params: np.ndarray
-    extras: dict[str, np.ndarray]
     grid: dict[str, Any]
     """The archive definition: kind, cells, bins/low/high for a grid, replacement rule, extra fields."""
     grid_arrays: dict[str, np.ndarray]
@@ -98,9 +94,6 @@ class Map:
     format_version: int = FORMAT_VERSION
     source: str = "map"
     """The file it was read from, for error messages."""
-
-    def __len__(self) -> int:
-        return len(self.cells)
 
     @property
     def cell_count(self) -> int:
@@ -113,7 +106,7 @@ class Map:
     def archive(self) -> Archive:
         """A live archive holding these elites."""
         archive = from_definition(self.grid, self.grid_arrays)
-        archive.restore(Elites(self.cells, self.params, self.descriptors, self.performance, self.extras))
+        archive.restore(self)
         return archive
 
 

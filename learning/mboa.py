@@ -209,7 +209,6 @@ HEXAPOD = MBOAConfig(length_scale=0.4, noise=0.001, kappa=0.05, alpha=0.9, max_t
 ARM = MBOAConfig(length_scale=0.1, noise=0.03, kappa=0.3, alpha=None, max_trials=20, threshold=-0.05)
 """Nature arm: rho 0.1 m on the end-effector descriptor, noise 0.03, kappa 0.3; stop within 5 cm or 20 trials."""
 
-DEFAULTS: dict[str, MBOAConfig] = {"hexapod": HEXAPOD, "arm": ARM}
 
 
 # --- the optimiser --------------------------------------------------------------------------------
@@ -234,11 +233,12 @@ class MBOA:
         self,
         descriptors: np.ndarray,
         prior: MeanFunction,
+        *,
+        length_scale: float,
+        noise: float,
+        acquisition: Acquisition,
+        stopping: StoppingRule,
         kernel_name: str = "matern52",
-        length_scale: float = 0.4,
-        noise: float = 0.001,
-        acquisition: Acquisition | None = None,
-        stopping: StoppingRule | None = None,
         aggregator: Aggregator | Callable[[np.ndarray], np.ndarray] = first_output,
         seed: int | None = None,
         retry_blacklisted: bool = False,
@@ -249,8 +249,8 @@ class MBOA:
         self.descriptors = np.atleast_2d(np.asarray(descriptors, dtype=float))
         self.gp = GaussianProcess(KERNELS[kernel_name](length_scale=length_scale), noise=noise, mean=prior)
         self.posterior = self.gp.posterior(self.descriptors)
-        self.acquisition = acquisition or UCB(0.05)
-        self.stopping = stopping or AnyOf((AlphaRule(0.9), TrialCap(20)))
+        self.acquisition = acquisition
+        self.stopping = stopping
         self.aggregator = aggregator
         self.rng = np.random.default_rng(seed)
         self.history: list[Step] = []

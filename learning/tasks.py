@@ -11,14 +11,16 @@ because the endpoint map and TBR-Evolution score behaviours with it.
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
+from controllers.episode import DEFAULT_PERIOD
+from hal.errors import AdaptError, ConfigurationError
 from learning.archive import Archive, ExtraFields, GridArchive, Replacement
+from learning.mboa import MBOAConfig
 from learning.variation import DiscreteResample, PolynomialMutation, Variation
 
 
@@ -51,9 +53,26 @@ class Evaluation:
                    seconds=float(sum(p.seconds for p in parts)))
 
 
-class Task(ABC):
-    """What a map is made of: parameters -> (descriptors, performance, valid, extras), plus the
-    defaults of its map (archive, variation operator, batch sizes, QD-score offset)."""
+ENDPOINT_SECONDS = 3.0
+"""The endpoint of a controller is read after 3 s (thesis 3.2.2.2): the endpoint map, TBR-Evolution and
+T-Resilience all use it."""
+
+
+class MissingCapability(AdaptError):
+    """A task asked for something it does not do (a map of a trial-only task, trials of a map-only one)."""
+
+
+class Task:
+    """What the robot should do: the behaviours (a controller of parameters), how an episode is scored,
+    and the map those behaviours fill.
+
+    Two halves, each declared by the methods a task implements: a **map** task evaluates batches of
+    parameters in simulation (``evaluate``) into descriptors and performance and says which archive and
+    variation operator its map uses; a **trial** task runs one elite's controller on a ``hal.Robot`` for
+    ``duration`` s (a command every ``period`` s) and scores what the robot measured, with the map's prior
+    and the M-BOA settings ``config`` (IT&E). A task may do both. Asking a task for a half it lacks raises
+    ``MissingCapability`` naming the task.
+    """
 
     name: str = ""
     param_dim: int = 0
@@ -65,23 +84,79 @@ class Task(ABC):
     """How many random individuals start a run."""
     batch_size: int = 400
     extra_fields: ExtraFields = {}
+    duration: float = 5.0
+    """Seconds of one episode."""
+    period: float = DEFAULT_PERIOD
+    """Seconds between two commands."""
+    config: MBOAConfig | None = None
+    """The M-BOA settings of this task's trials (IT&E)."""
 
-    @abstractmethod
+    def _missing(self, what: str) -> MissingCapability:
+        return MissingCapability(f"the {self.name or type(self).__name__} task {what}",
+                                 "use a task that does (see tools.scenarios for the tasks of each robot)")
+
+    # --- map half -----------------------------------------------------------------------------
+
     def evaluate(self, params: np.ndarray) -> Evaluation:
         """Evaluate a batch (N, param_dim); deterministic per parameter vector."""
+        raise self._missing("builds no map")
 
-    @abstractmethod
     def archive(self) -> Archive:
         """An empty archive of this task's map."""
+        raise self._missing("builds no map")
 
-    @abstractmethod
     def variation(self) -> Variation:
         """The variation operator of this task's map."""
+        raise self._missing("builds no map")
 
     def metadata(self) -> dict[str, Any]:
         """What a map file records about the task (name, robot, controller, model hash...)."""
         return {"task": self.name, "descriptors": list(self.descriptor_names),
                 "performance": self.performance_name, "qd_offset": self.qd_offset}
+
+    # --- trial half ---------------------------------------------------------------------------
+
+    def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
+        """The open-loop controller of an elite."""
+        raise self._missing("runs no trials")
+
+    def score(self, trajectory: Any) -> float:
+        """Score of an episode (a ``controllers.Trajectory``: ``poses`` from the odometry, ``sensed``); NaN
+        when nothing was measured."""
+        raise self._missing("runs no trials")
+
+    def prior(self, elites: Any) -> np.ndarray:
+        """What the map predicts each elite scores on the intact robot (the M-BOA prior mean)."""
+        raise self._missing("has no prior from a map")
+
+    def outcome(self, trajectory: Any) -> np.ndarray | None:
+        """The state a state-based model learns (spec 7.1); ``None`` for tasks that model the score only."""
+        return None
+
+    def outcome_prior(self, elites: Any) -> np.ndarray | None:
+        """The map's prediction of that state per elite (``None``: no state model)."""
+        return None
+
+    def aggregator(self) -> Callable[[np.ndarray], np.ndarray]:
+        """State -> score, consistent with ``score``."""
+        raise self._missing("has no state model")
+
+    def check_robot(self, robot: Any) -> None:
+        """Refuse a robot that cannot measure what ``score`` reads (e.g. no odometry), before any trial."""
+
+    def check_map(self, elites: Any, source: str = "map") -> None:
+        """Refuse a map this task cannot recover with (empty, or with elites its controller does not take:
+        another controller's map, parameters out of range) before a robot is built, not mid-recovery."""
+        if len(elites) == 0:
+            raise ConfigurationError(source, "cells", 0, "at least one elite", "use a map with elites")
+        for row, params in enumerate(elites.params):
+            try:
+                self.controller(params)
+            except ValueError as exc:
+                raise ConfigurationError(source, f"params[{row}]",
+                                         f"{params.size} values in [{params.min():.4g}, {params.max():.4g}]",
+                                         f"what the {self.name} controller takes ({exc})",
+                                         "use a map built for this robot's controller") from None
 
 
 # --- the thesis quality of an endpoint ---------------------------------------------------------------

@@ -229,8 +229,8 @@ class Repertoire:
         centroids = self.endpoints if n else np.zeros((1, 2))
         archive = CVTArchive(centroids, self.params.shape[1] if self.params.ndim == 2 else 24,
                              extra_fields={"yaw": ((), np.float64), "transferability": ((), np.float64)})
-        archive.restore(Elites(np.arange(n), self.params, self.endpoints, self.quality,
-                               {"yaw": self.yaw, "transferability": self.transferability}))
+        archive.restore(Elites(self.endpoints, self.quality, self.params,
+                               extras={"yaw": self.yaw, "transferability": self.transferability}))
         meta = {**self.metadata, "kind": REPERTOIRE_KIND, "repertoire_version": REPERTOIRE_VERSION,
                 "task": "hexapod-endpoint", "descriptors": ["x", "y"], "seed": self.metadata.get("seed"),
                 "performance": "minus orientation error (rad)", "qd_offset": -math.pi,

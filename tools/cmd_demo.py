@@ -21,10 +21,13 @@ from typing import Any
 
 import numpy as np
 
-from learning.experiments import plot_recoveries, recover_on_robot
-from learning.ite import Oracle, Repertoire, RobotTrials, Walk
-from tools.cmd_recover import damage_of, load_repertoire, make_task, trial_printer
-from tools.common import LEG, SEED, SETTLE, TRIALS, Result, add_command, integer
+from learning import mapfile
+from learning.experiments import recover_on_robot
+from learning.ite import Oracle, RobotTrials
+from tools import scenarios
+from tools.common import LEG, SEED, SETTLE, TRIALS, Result, add_command, integer, trial_printer
+from tools.plots import plot_recoveries
+from tools.scenarios import select, worst_leg
 
 SHIPPED_MAP = Path(__file__).resolve().parents[1] / "sim" / "maps" / "hexapod-duty.npz"
 QUICK_ELITES = 12
@@ -46,49 +49,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help=f"smoke run: {QUICK_ELITES} elites, at most {QUICK_TRIALS} trials")
 
 
-def select(repertoire: Repertoire, count: int, seed: int) -> tuple[Repertoire, np.ndarray]:
-    """A seeded subset of ``count`` elites that keeps the map's best (all of them when ``count`` is 0)."""
-    n = len(repertoire)
-    if count <= 0 or count >= n:
-        return repertoire, np.arange(n)
-    best = int(np.argmax(repertoire.performance))
-    others = np.setdiff1d(np.arange(n), [best])
-    rows = np.sort(np.append(np.random.default_rng(seed).choice(others, count - 1, replace=False), best))
-    return repertoire.subset(rows), rows
-
-
-def worst_leg(params: np.ndarray, reality_gap: int, duration: float) -> int:
-    """The leg whose removal shortens this gait's walk the most (six batched episodes)."""
-    import sim
-
-    forward = []
-    for leg in range(6):
-        batch = sim.BatchSimulator(damage=f"C4:{leg}", reality_gap=reality_gap, duration=duration)
-        try:
-            forward.append(float(batch.evaluate(params[None]).forward[0]))
-        finally:
-            batch.close()
-    return int(np.argmin(forward))
-
-
 def run(args: argparse.Namespace) -> Result:
-    import sim
-
     quick = args.quick
     elites = QUICK_ELITES if quick else args.elites
     max_trials = QUICK_TRIALS if quick and args.max_trials is None else args.max_trials
-    full, metadata = load_repertoire(args.map)
+    full = mapfile.load(args.map)
     repertoire, rows = select(full, elites, args.seed)
     gap = args.seed
     best_row = int(np.argmax(repertoire.performance))
-    scenario = argparse.Namespace(robot="hexapod", damage="C4", leg=[args.leg], map=args.map, target=None)
-    task = make_task(scenario, metadata)
-    assert isinstance(task, Walk)
+    task = scenarios.trial_task("hexapod", full.metadata, source=str(args.map))
     task.check_map(full, str(args.map))
     if args.leg is None:
         args.leg = worst_leg(repertoire.params[best_row], gap, task.duration)
-        scenario.leg = [args.leg]
-    damage = damage_of(scenario)
+    hexapod = scenarios.scenario("hexapod")
+    damage = hexapod.damage("C4", [args.leg])
     config = task.config if max_trials is None else task.config.with_(max_trials=max_trials)
     live = not args.json
 
@@ -101,10 +75,10 @@ def run(args: argparse.Namespace) -> Result:
     show(f"robot: simulated hexapod with reality gap {gap}; damage: leg {args.leg} removed (C4)")
 
     # 1. the undamaged gait, intact then damaged
-    with sim.make_robot("hexapod", reality_gap=gap, seed=args.seed) as intact:
+    with hexapod.simulated(None, gap, args.seed) as intact:
         intact.enable()
         on_intact = RobotTrials(intact, repertoire, task, settle=0.0)(best_row).score
-    robot = sim.make_robot("hexapod", damage=damage, reality_gap=gap, seed=args.seed)
+    robot = hexapod.simulated(damage, gap, args.seed)
     with robot:
         robot.enable()
         on_damaged = RobotTrials(robot, repertoire, task, settle=args.settle)(best_row).score
@@ -119,7 +93,7 @@ def run(args: argparse.Namespace) -> Result:
     show(f"stopped: {result.stopped}")
 
     # 2. the oracle: every elite on the damaged robot
-    batch = sim.BatchSimulator(damage=damage, reality_gap=gap, duration=task.duration)
+    batch = hexapod.batch(damage, gap, task.duration)
     try:
         oracle = Oracle(np.asarray(batch.evaluate(repertoire.params).forward, dtype=float))
     finally:

@@ -13,14 +13,13 @@ import argparse
 import json
 import signal
 import sys
-from pathlib import Path
 
-from hal.description import SHIPPED_DIR, RobotDescription, load_description, shipped
+from hal.description import RobotDescription
 from hal.dynamixel.emulator import Faults, PtyServer, ServoChain
 from hal.dynamixel.plant import KinematicPlant
 from hal.dynamixel.tables import RegisterError
 from hal.errors import AdaptError
-from tools.common import FRACTION, Result, add_command, integer, real, to_jsonable
+from tools.common import FRACTION, Result, add_command, integer, real, robot_description, to_jsonable
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,14 +38,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--drop-rate", type=FRACTION, default=0.0, metavar="P", help="fraction of replies dropped")
     p.add_argument("--corrupt-rate", type=FRACTION, default=0.0, metavar="P", help="fraction of replies corrupted")
     p.add_argument("--duration", type=real(above=0.0), default=None, metavar="S", help="stop after S seconds")
-
-
-def robot_description(name: str) -> RobotDescription:
-    """A description file (``*.toml`` or any existing file), else a shipped description by name."""
-    path = Path(name)
-    if path.suffix == ".toml" or (path.is_file() and not (SHIPPED_DIR / f"{name}.toml").exists()):
-        return load_description(path)
-    return shipped(name)
 
 
 def _protocol_hint(description: RobotDescription, protocol: float) -> str | None:

@@ -26,7 +26,8 @@ from learning.archive import Archive, CVTArchive, GridArchive
 from learning.evaluation import make_evaluator
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
-from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask, HexapodOrientationTask, Task
+from learning.tasks import Task
+from tools import scenarios
 from tools.common import (
     SEED,
     Result,
@@ -38,8 +39,8 @@ from tools.common import (
     table,
 )
 
-TASKS = ("hexapod-duty", "hexapod-orientation", "hexapod-endpoint", "arm")
-ENDPOINT_SECONDS = 3.0
+build_task = scenarios.map_task
+"""The map task of ``--task`` on its robot's simulator (a name, so that tests can swap the simulator)."""
 """The endpoint map reads the displacement after 3 s, so its episodes stop there (spec 3.3)."""
 
 
@@ -48,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = add_command(group, "new", "build a map with MAP-Elites (checkpointed, resumable)", cmd_new,
                     description=__doc__)
-    p.add_argument("--task", choices=TASKS, required=True)
+    p.add_argument("--task", choices=scenarios.map_task_names(), required=True)
     p.add_argument("--evals", type=integer(1), required=True, metavar="N", help="total evaluations of the run")
     p.add_argument("--out", required=True, metavar="FILE", help="map file (.npz), also the checkpoint")
     where = p.add_mutually_exclusive_group()
@@ -79,25 +80,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 # --- new ------------------------------------------------------------------------------------------
-
-
-def build_task(name: str) -> Task:
-    """The task ``name`` on the simulator (imported here: the learning code never imports ``sim``).
-
-    Each simulator runs one thread: parallelism comes from --workers / --dask, so that K workers use
-    K cores and no more.
-    """
-    import sim
-    from controllers.episode import tick_schedule
-
-    if name == "arm":
-        return ArmTask(sim.ArmKinematics())
-    if name == "hexapod-endpoint":
-        simulator = sim.BatchSimulator(robot="hexapod", controller="24", duration=ENDPOINT_SECONDS, nthread=1)
-        steps = len(tick_schedule(simulator.duration, simulator.period)[1])
-        return HexapodEndpointTask(simulator, contact_steps=steps)
-    simulator = sim.BatchSimulator(robot="hexapod", controller="36", duration=5.0, nthread=1)
-    return HexapodDutyTask(simulator) if name == "hexapod-duty" else HexapodOrientationTask(simulator)
 
 
 def cmd_new(args: argparse.Namespace) -> Result:

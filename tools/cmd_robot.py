@@ -18,8 +18,7 @@ from hal.dynamixel.port import DynamixelPort
 from hal.dynamixel.tables import Model, RegisterError, find_model
 from hal.dynamixel.transport import SerialTransport, latency_fix
 from hal.errors import CommunicationError, ConfigurationError, HardwareError
-from tools.cmd_emulate import robot_description
-from tools.common import Result, add_command, add_group, table
+from tools.common import Result, add_command, add_group, robot_description, table
 
 POSITION_MODES = {3: "position", 4: "extended position", 5: "current-based position"}
 EPS = 1e-3  # rad: one tick is 1.5e-3

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from hal.errors import ConfigurationError
-from tools.common import LEG, SEED, Result, add_command, add_group, integer, real, table
+from tools.common import LEG, SEED, Result, add_command, add_group, damage_of, integer, real, table
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -85,8 +85,6 @@ def _controller(params: np.ndarray, robot: str, missing_legs: tuple[int, ...]) -
 def cmd_run(args: argparse.Namespace) -> Result:
     import sim
     from controllers import run_episode
-    from tools.cmd_recover import damage_of
-
     damage = damage_of(args)
     params = load_params(args.gait, args.robot, args.seed)
     robot = sim.make_robot(args.robot, damage=damage, reality_gap=args.reality_gap, seed=args.seed)

@@ -19,26 +19,23 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from hal.errors import ConfigurationError
-from learning.metrics import ROI_HALF_ANGLE, ROI_MAX_ARC
+from hal.errors import AdaptError
 from learning.t_resilience import SELECTIONS, TResilience, TResilienceConfig, TResilienceResult
-from learning.tasks import desired_yaw
+from learning.tasks import ENDPOINT_SECONDS
 from learning.tbr import VARIANTS, Repertoire, TBREvolution, TBRResult
 from learning.transferability import MODELS, RobotEpisodes, make_model
-from tools.cmd_recover import BACKENDS, robot_factory
-from tools.common import LEG, SEED, Result, add_command, integer, real, table
+from tools import scenarios
+from tools.common import LEG, SEED, Result, add_command, integer, real, robot_factory_of, table, to_jsonable
+from tools.plots import plot_recovery, plot_repertoire, plot_transferability_map
 
-ENDPOINT_SECONDS = 3.0  # the endpoint of a controller is read after 3 s (thesis 3.2.2.2)
-DEFAULT_LEGS = {"C2": [0], "C3": [0], "C4": [0], "C5": [0, 3], "C6": [0]}
-"""Legs damaged when ``--damage`` names none [choose]: the front-left leg, and for C5 also the rear-right one."""
+ENDPOINTS = tuple(k for k, s in scenarios.SCENARIOS.items() if s.endpoint_simulator is not None)
+"""The robots with endpoint controllers to evolve and transfer."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "tbr", "evolve a behavioural repertoire with TBR-Evolution (or NS / NSLC)", cmd_tbr,
                     description=__doc__)
-    p.add_argument("--robot", choices=("hexapod",), default="hexapod")
+    p.add_argument("--robot", choices=ENDPOINTS, default="hexapod")
     _robot_arguments(p)
     p.add_argument("--variant", choices=sorted(VARIANTS), default="tbr",
                    help="tbr (default), tbr-sim (no robot), ns (novelty search), nslc (NS with local competition)")
@@ -63,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = add_command(sub, "t-resilience", "recover from damage with T-Resilience (self-model + a budget of tests)",
                     cmd_t_resilience, description=__doc__)
-    p.add_argument("--robot", choices=("hexapod",), default="hexapod")
+    p.add_argument("--robot", choices=ENDPOINTS, default="hexapod")
     p.add_argument("--damage", default="C4", help="hexapod damage C1..C6 (legs from --leg, or C4:2)")
     p.add_argument("--leg", type=LEG, action="append", default=[],
                    help="damaged leg 0-5 (twice for C5); default leg 0, and legs 0 and 3 for C5")
@@ -79,7 +76,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _robot_arguments(p: argparse.ArgumentParser, damage: bool = True) -> None:
-    p.add_argument("--backend", choices=BACKENDS, default="sim",
+    p.add_argument("--backend", choices=scenarios.BACKENDS, default="sim",
                    help="the robot transfers run on: sim (reality-gap MuJoCo), emulated (serial), hardware")
     p.add_argument("--config", help="robot description (TOML) for --backend hardware")
     p.add_argument("--port", help="serial port overriding the description's (hardware)")
@@ -111,20 +108,13 @@ def _progress(args: argparse.Namespace, total: int, unit: str) -> tuple[Callable
     return update, bar
 
 
-def _simulator(duration: float, nthread: int | None, damage: Any = None) -> Any:
-    import sim
-
-    return sim.BatchSimulator(robot="hexapod", controller="24", duration=duration, damage=damage, nthread=nthread)
+def _simulator(duration: float, nthread: int | None, damage: Any = None, kind: str = "hexapod") -> Any:
+    """The batched simulator of the robot's endpoint controllers (the self-model of T-Resilience)."""
+    return scenarios.scenario(kind).needs("endpoint_simulator")(duration, nthread, damage)
 
 
 def _transfer_robot(args: argparse.Namespace, duration: float) -> RobotEpisodes:
-    from controllers import Hexapod24
-
-    make = robot_factory(args, args.backend)
-    if args.backend == "hardware":
-        robot = make(args.seed)  # one robot, put back at the start by its operator between episodes
-        return RobotEpisodes(robot, Hexapod24, duration=duration)
-    return RobotEpisodes(lambda: make(args.seed), Hexapod24, duration=duration)
+    return scenarios.transfer_robot(args.robot, robot_factory_of(args), args.backend, args.seed, duration)
 
 
 # --- adapt tbr ------------------------------------------------------------------------------------------
@@ -142,16 +132,18 @@ def cmd_tbr(args: argparse.Namespace) -> Result:
     try:
         config = VARIANTS[variant](**options)
     except ValueError as exc:
-        raise ConfigurationError("adapt tbr", "options", options, str(exc)) from None
+        raise AdaptError(f"TBR-Evolution options {options}: {exc}") from None
     robot = _transfer_robot(args, ENDPOINT_SECONDS) if config.transferability else None
-    algo = TBREvolution(_simulator(ENDPOINT_SECONDS, args.nthread), config, robot, make_model(args.model))
+    algo = TBREvolution(_simulator(ENDPOINT_SECONDS, args.nthread, kind=args.robot), config, robot,
+                        make_model(args.model))
     update, bar = _progress(args, args.generations, "gen")
     try:
         res = algo.run(update)
     finally:
         bar.close()
     rep = res.repertoire
-    rep.metadata.update(robot=args.robot, controller="24", duration=ENDPOINT_SECONDS, variant=variant,
+    rep.metadata.update(robot=args.robot, controller=str(rep.params.shape[1]), duration=ENDPOINT_SECONDS,
+                        variant=variant,
                         backend=args.backend if robot else None,
                         reality_gap=None if not robot or args.no_reality_gap else
                         (args.seed if args.reality_gap is None else args.reality_gap))
@@ -180,105 +172,6 @@ def _tbr_text(doc: dict[str, Any]) -> str:
     return table(["measure", "value"], rows) + f"\nwrote {doc['out']}"
 
 
-# --- plots ------------------------------------------------------------------------------------------------
-
-
-def _axes(figsize: tuple[float, float] = (7.0, 6.0)) -> tuple[Any, Any]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=figsize)
-    return fig, ax
-
-
-def _roi_outline(ax: Any) -> None:
-    """The region of interest: the +-60 degree lines and the arcs of curvilinear abscissa 0.6 m."""
-    for side in (1.0, -1.0):
-        psi = np.linspace(-ROI_HALF_ANGLE, ROI_HALF_ANGLE, 60)
-        chord = ROI_MAX_ARC * np.where(np.abs(psi) > 1e-9, np.sin(np.abs(psi)) / np.maximum(np.abs(psi), 1e-9), 1.0)
-        x, y = side * chord * np.cos(psi), chord * np.sin(psi)
-        ax.plot(np.r_[0, x, 0], np.r_[0, y, 0], color="0.6", lw=0.8, zorder=0)
-
-
-def _save(fig: Any, path: str | Path) -> None:
-    import matplotlib.pyplot as plt
-
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-
-
-def draw_repertoire(ax: Any, rep: Repertoire, length: float = 0.03, title: str | None = None) -> None:
-    """Endpoints as dots, the final orientation as a solid line, the desired one dashed (Fig. 3.4)."""
-    e, yaw = rep.endpoints, rep.yaw
-    beta = desired_yaw(e) if len(e) else np.zeros(0)
-    for angle, style in ((beta, dict(color="0.55", ls="--", lw=0.7)), (yaw, dict(color="C0", lw=0.9))):
-        dx, dy = length * np.cos(angle), length * np.sin(angle)
-        segs = np.stack([np.column_stack([e[:, 0], e[:, 1]]), np.column_stack([e[:, 0] + dx, e[:, 1] + dy])], axis=1)
-        from matplotlib.collections import LineCollection
-
-        ax.add_collection(LineCollection(segs, linestyles=style.get("ls", "-"), colors=style["color"],
-                                         linewidths=style["lw"]))
-    ax.scatter(e[:, 0], e[:, 1], s=5, color="k", zorder=3)
-    _roi_outline(ax)
-    ax.set_aspect("equal")
-    ax.set_xlim(-0.8, 0.8)
-    ax.set_ylim(-0.6, 0.6)
-    ax.set_xlabel("x (m, forward)")
-    ax.set_ylabel("y (m, left)")
-    s = rep.summary()
-    ax.set_title(title or f"{s['controllers']} controllers, sparseness {s['sparseness_cm']:.2f} cm, "
-                          f"orientation error {s['orientation_error_deg']:.2f} deg", fontsize=9)
-
-
-def plot_repertoire(rep: Repertoire, path: str | Path, title: str | None = None) -> None:
-    fig, ax = _axes()
-    draw_repertoire(ax, rep, title=title)
-    _save(fig, path)
-
-
-def transferability_image(rep: Repertoire, step: float = 0.01, radius: float = 0.05,
-                          extent: tuple[float, float, float, float] = (-0.8, 0.8, -0.6, 0.6)) -> np.ndarray:
-    """For each point of a ``step`` grid, the predicted sim-to-real error (m) of the nearest controller
-    within ``radius`` (NaN beyond), as the thesis' transferability map (Fig. 3.10, centre)."""
-    from scipy.spatial import cKDTree
-
-    xs = np.arange(extent[0], extent[1] + step / 2, step)
-    ys = np.arange(extent[2], extent[3] + step / 2, step)
-    gx, gy = np.meshgrid(xs, ys)
-    img = np.full(gx.shape, np.nan)
-    if len(rep):
-        d, i = cKDTree(rep.endpoints).query(np.column_stack([gx.ravel(), gy.ravel()]))
-        vals = -rep.transferability[i]
-        vals[d > radius] = np.nan
-        img = vals.reshape(gx.shape)
-    return img
-
-
-def plot_transferability_map(rep: Repertoire, path: str | Path) -> None:
-    extent = (-0.8, 0.8, -0.6, 0.6)
-    fig, ax = _axes()
-    img = transferability_image(rep, extent=extent)
-    finite = img[np.isfinite(img)]
-    vmax = max(0.3, float(np.nanpercentile(finite, 95))) if finite.size else 0.3
-    im = ax.imshow(img, origin="lower", extent=extent, cmap="magma", vmin=0.0, vmax=vmax)
-    fig.colorbar(im, ax=ax, label="predicted |E_sim - E_real| (m)")
-    tr = rep.transfers
-    if len(tr.get("simulated", [])):
-        ax.scatter(tr["simulated"][:, 0], tr["simulated"][:, 1], marker="s", s=14, facecolors="none",
-                   edgecolors="c", label="transferred (simulated endpoint)")
-        ax.legend(loc="lower right", fontsize=8)
-    _roi_outline(ax)
-    ax.set_xlabel("x (m, forward)")
-    ax.set_ylabel("y (m, left)")
-    n_ok = int(np.sum(rep.transferability > -0.15)) if len(rep) else 0
-    ax.set_title(f"transferability map: {n_ok} of {len(rep)} controllers predicted within 15 cm", fontsize=9)
-    _save(fig, path)
-
-
 def cmd_plot(args: argparse.Namespace) -> Result:
     rep = Repertoire.load(args.file)
     if args.kind == "transferability":
@@ -297,11 +190,12 @@ def cmd_t_resilience(args: argparse.Namespace) -> Result:
         config = TResilienceConfig(budget=args.budget, pop_size=args.pop_size, generations=args.generations,
                                    selection=args.selection, model=args.model, seed=args.seed)
     except ValueError as exc:
-        raise ConfigurationError("adapt t-resilience", "options", vars(args).get("budget"), str(exc)) from None
+        raise AdaptError(f"T-Resilience options: {exc}") from None
     head = (args.damage or "").split(":")[0].upper()
-    if not args.leg and ":" not in (args.damage or "") and head in DEFAULT_LEGS:
-        args.leg = list(DEFAULT_LEGS[head])
-    self_model = _simulator(args.duration, args.nthread)  # the intact robot, never updated
+    default_legs = scenarios.scenario(args.robot).default_legs
+    if not args.leg and ":" not in (args.damage or "") and head in default_legs:
+        args.leg = list(default_legs[head])
+    self_model = _simulator(args.duration, args.nthread, kind=args.robot)  # the intact robot, never updated
     robot = _transfer_robot(args, args.duration)
     update, bar = _progress(args, args.generations, "gen")
     rows: list[list[Any]] = []
@@ -318,8 +212,6 @@ def cmd_t_resilience(args: argparse.Namespace) -> Result:
         import json
 
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        from tools.common import to_jsonable
-
         Path(args.out).write_text(json.dumps(to_jsonable(doc), indent=2) + "\n")
     if args.plot:
         plot_recovery(res, args.plot, f"T-Resilience, {args.damage}")
@@ -337,16 +229,3 @@ def _t_resilience_doc(args: argparse.Namespace, res: TResilienceResult) -> dict[
             "log": [{"test": t.index + 1, "generation": t.generation, "simulated": t.simulated,
                      "measured": t.measured if math.isfinite(t.measured) else None,
                      "predicted_gap": t.predicted_gap} for t in res.tests]}
-
-
-def plot_recovery(res: TResilienceResult, path: str | Path, title: str = "") -> None:
-    fig, ax = _axes((6.0, 4.0))
-    n = np.arange(1, len(res.tests) + 1)
-    ax.plot(n, [t.measured for t in res.tests], "o", ms=4, label="measured on the robot")
-    ax.plot(n, [t.simulated for t in res.tests], "x", ms=4, label="self-model")
-    ax.plot(n, res.best_so_far(), "-", label="best so far")
-    ax.set_xlabel("test on the robot")
-    ax.set_ylabel("forward displacement (m)")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    _save(fig, path)

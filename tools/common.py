@@ -8,10 +8,13 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from hal.description import SHIPPED_DIR, RobotDescription, load_description, shipped
+from hal.errors import AdaptError
 from hal.layouts import HEXAPOD_LEGS
 from learning.evaluation import CONNECT_TIMEOUT_S, DaskOptions
 
@@ -74,6 +77,67 @@ TRIALS = integer(1, 1000)
 FRACTION = real(0.0, 1.0)
 SETTLE = real(0.0, 60.0)
 """Seconds at the neutral pose between trials: a minute is already far more than any robot needs."""
+
+# --- what several commands share -------------------------------------------------------------------
+
+
+def damage_of(args: argparse.Namespace) -> Any:
+    """The damage conditions ``--damage`` and ``--leg`` name for ``--robot`` (None: intact)."""
+    from tools import scenarios
+
+    if not args.damage:
+        if args.leg:
+            raise AdaptError(f"--leg {args.leg[0]} without --damage", "add --damage C1..C6 to say what happens to it")
+        return None
+    try:
+        return scenarios.parse_damage(args.robot, args.damage, args.leg)
+    except AdaptError as exc:
+        raise AdaptError(f"--damage {args.damage}: {exc}", exc.hint) from None
+
+
+def reality_gap_of(args: argparse.Namespace) -> int | str | None:
+    """``--reality-gap SEED`` / ``--no-reality-gap`` / the run's own seed (``scenarios.RUN_SEED``)."""
+    from tools.scenarios import RUN_SEED
+
+    if args.no_reality_gap:
+        return None
+    return RUN_SEED if args.reality_gap is None else args.reality_gap
+
+
+def robot_factory_of(args: argparse.Namespace) -> Callable[[int], Any]:
+    """The robot of ``--robot``, ``--backend``, ``--damage``, the reality gap, ``--config`` and ``--port``."""
+    from tools import scenarios
+
+    if args.backend == "hardware" and not args.config:
+        raise AdaptError("--backend hardware needs the robot's description",
+                         "pass --config ROBOT.toml, e.g. a copy of hal/descriptions/hexapod.toml")
+    damage = damage_of(args) if args.backend != "hardware" else None
+    return scenarios.robot_factory(args.robot, args.backend, damage, reality_gap_of(args), args.config, args.port)
+
+
+def robot_description(name: str) -> RobotDescription:
+    """A description file (``*.toml`` or any existing file), else a shipped description by name."""
+    path = Path(name)
+    if path.suffix == ".toml" or (path.is_file() and not (SHIPPED_DIR / f"{name}.toml").exists()):
+        return load_description(path)
+    return shipped(name)
+
+
+TRIAL_COLUMNS = ["run", "trial", "cell", "predicted", "measured", "elapsed_s"]
+
+
+def trial_printer(stream: Any = None) -> Callable[[int, Any], None]:
+    """Print each IT&E trial as a row of the live table (header first)."""
+    out = stream or sys.stdout
+    print("  ".join(f"{c:>10}" for c in TRIAL_COLUMNS), file=out, flush=True)
+
+    def show(run: int, rec: Any) -> None:
+        measured = "no data" if rec.measured is None else f"{rec.measured:.4f}"
+        print(f"{run:>10}  {rec.trial:>10}  {rec.cell:>10}  {rec.predicted:>10.4f}  {measured:>10}  "
+              f"{rec.elapsed:>10.1f}", file=out, flush=True)
+
+    return show
+
 
 # --- Dask ---------------------------------------------------------------------------------------
 

@@ -21,6 +21,31 @@ HEXAPOD_MAP = REPO / "sim" / "maps" / "hexapod-duty.npz"
 DESCRIPTION = REPO / "hal" / "descriptions" / "hexapod.toml"
 
 
+def blind_hexapod(folder: Path) -> Path:
+    """The shipped hexapod with marker odometry on a "camera" that plays a blank video: trials run (torque
+    on, commands sent) and see no marker, as a real robot whose camera looks away."""
+    import cv2
+    import numpy as np
+
+    video = folder / "blank.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30.0, (64, 48))
+    for _ in range(3000):
+        writer.write(np.zeros((48, 64, 3), np.uint8))
+    writer.release()
+    path = folder / "hexapod.toml"
+    path.write_text(DESCRIPTION.read_text() + f"""
+[camera]
+type = "opencv"
+device = "{video}"
+width = 64
+height = 48
+
+[odometry]
+type = "marker"
+""")
+    return path
+
+
 def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl"}
 
@@ -49,12 +74,13 @@ def _terminate(chain: ServoChain, proc: subprocess.Popen[str], signum: int) -> t
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
-def test_cli_recover_on_the_serial_robot_turns_torque_off_on_termination(signum: int) -> None:
+def test_cli_recover_on_the_serial_robot_turns_torque_off_on_termination(signum: int, tmp_path: Path) -> None:
     chain = ServoChain.from_description(shipped("hexapod"), return_delay=0)
     with PtyServer(chain) as server:
         proc = subprocess.Popen(
             [sys.executable, "-m", "tools.cli", "recover", "--map", str(HEXAPOD_MAP), "--robot", "hexapod",
-             "--backend", "hardware", "--config", str(DESCRIPTION), "--port", server.path, "--max-trials", "5"],
+             "--backend", "hardware", "--config", str(blind_hexapod(tmp_path)), "--port", server.path,
+             "--max-trials", "5"],
             cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         code, err = _terminate(chain, proc, signum)
         assert code == 128 + signum, err

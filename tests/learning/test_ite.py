@@ -12,9 +12,12 @@ import pytest
 from hal.interfaces import Clock, Odometry, ServoBus
 from hal.robot import JointLimits, Robot
 from hal.types import JointState, Pose2D
-from learning.ite import Oracle, Reach, Repertoire, RobotTrials, Task, oracle, random_search, recover
+from learning.archive import Elites
+from learning.ite import Oracle, RobotTrials, oracle, random_search, recover
 from learning.mboa import HEXAPOD
+from learning.tasks import Task
 from learning.transferability import outcome_from_poses
+from tools.scenarios import Reach
 
 JOINTS = ("a", "b", "c")
 
@@ -105,9 +108,10 @@ def episode(robot: Robot, controller: Callable[[float], np.ndarray], duration: f
 class Posture(Task):
     """A held posture; its score is the forward displacement."""
 
-    name = "hexapod"
+    name = "posture"
     duration = 2.0
     period = 0.1
+    config = HEXAPOD
 
     def controller(self, params: np.ndarray) -> Callable[[float], np.ndarray]:
         return lambda t: params
@@ -115,7 +119,7 @@ class Posture(Task):
     def score(self, trajectory) -> float:
         return outcome_from_poses(trajectory.poses, self.duration).forward
 
-    def prior(self, elites: Repertoire) -> np.ndarray:
+    def prior(self, elites: Elites) -> np.ndarray:
         return elites.performance
 
 
@@ -128,14 +132,14 @@ def broken(q: np.ndarray) -> float:
 
 
 @pytest.fixture
-def elites() -> Repertoire:
+def elites() -> Elites:
     rng = np.random.default_rng(0)
     params = rng.uniform(-1, 1, (200, 3))
     perf = np.array([Posture.duration * intact(q) for q in params])
-    return Repertoire(params.copy(), perf, params)
+    return Elites(params.copy(), perf, params)
 
 
-def test_trial_runs_the_elite_measures_and_returns_to_neutral(elites: Repertoire) -> None:
+def test_trial_runs_the_elite_measures_and_returns_to_neutral(elites: Elites) -> None:
     robot, world = make_robot(broken)
     trials = RobotTrials(robot, elites, Posture(), settle=0.5, episode=episode)
     first = trials(7)
@@ -146,7 +150,7 @@ def test_trial_runs_the_elite_measures_and_returns_to_neutral(elites: Repertoire
     assert second.score == pytest.approx(first.score, rel=1e-9) and world.resets == 2
 
 
-def test_recovery_on_a_robot_takes_the_same_decisions_as_on_a_table(elites: Repertoire) -> None:
+def test_recovery_on_a_robot_takes_the_same_decisions_as_on_a_table(elites: Elites) -> None:
     robot, _ = make_robot(broken)
     on_robot = recover(RobotTrials(robot, elites, Posture(), settle=0.2, episode=episode), elites, Posture())
     table = np.array([Posture.duration * broken(q) for q in elites.params])
@@ -158,7 +162,7 @@ def test_recovery_on_a_robot_takes_the_same_decisions_as_on_a_table(elites: Repe
     assert on_robot.trials[0].cell == int(np.argmax(elites.performance))
 
 
-def test_recovery_log_and_summary(elites: Repertoire) -> None:
+def test_recovery_log_and_summary(elites: Elites) -> None:
     table = np.array([Posture.duration * broken(q) for q in elites.params])
     seen = []
     result = recover(lambda c: table[c], elites, Posture(), on_trial=seen.append)
@@ -168,7 +172,7 @@ def test_recovery_log_and_summary(elites: Repertoire) -> None:
     assert doc["stopped"].startswith(("alpha", "cap")) and len(doc["log"]) == result.count
 
 
-def test_failed_trial_is_blacklisted(elites: Repertoire) -> None:
+def test_failed_trial_is_blacklisted(elites: Elites) -> None:
     table = np.array([Posture.duration * broken(q) for q in elites.params])
     best = int(np.argmax(elites.performance))
     table[best] = math.nan
@@ -177,7 +181,7 @@ def test_failed_trial_is_blacklisted(elites: Repertoire) -> None:
     assert best not in [t.cell for t in result.trials[1:]]
 
 
-def test_baselines_same_budget(elites: Repertoire) -> None:
+def test_baselines_same_budget(elites: Elites) -> None:
     table = np.array([Posture.duration * broken(q) for q in elites.params])
     rnd = random_search(lambda c: table[c], elites, budget=6, seed=3)
     assert rnd.count == 6 and len({t.cell for t in rnd.trials}) == 6
@@ -198,7 +202,7 @@ def test_reach_task_scores_the_end_effector() -> None:
     sensed = {"end_effector": np.array([[0.0, 0.62, 0.0], [0.3, 0.25, 0.0]])}
     assert task.score(SimpleNamespace(poses=np.full((2, 3), np.nan), sensed=sensed)) == pytest.approx(-0.05)
     assert math.isnan(task.score(SimpleNamespace(poses=np.full((2, 3), np.nan), sensed={})))
-    elites = Repertoire(np.array([[0.3, 0.2], [0.0, 0.0]]), np.zeros(2), np.full((2, 8), 0.5))
+    elites = Elites(np.array([[0.3, 0.2], [0.0, 0.0]]), np.zeros(2), np.full((2, 8), 0.5))
     np.testing.assert_allclose(task.prior(elites), [0.0, -math.hypot(0.3, 0.2)])
     assert task.config.threshold == -0.05
 
@@ -211,7 +215,7 @@ def test_state_model_recovery_matches_m_boa_on_positions() -> None:
     rng = np.random.default_rng(3)
     intact = rng.uniform(-0.5, 0.5, (300, 2))
     real = intact + np.array([0.06, -0.04]) + 0.02 * np.sin(5 * intact)
-    rep = Repertoire(intact, np.zeros(300), np.full((300, 8), 0.5))
+    rep = Elites(intact, np.zeros(300), np.full((300, 8), 0.5))
     task = Reach((0.2, 0.1))
     score = -np.linalg.norm(real - task.target, axis=1)
     result = recover(lambda c: TrialResult(float(score[c]), 4.0, 0.0, real[c]), rep, task, model="state")

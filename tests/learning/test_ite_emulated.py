@@ -19,10 +19,11 @@ import pytest
 
 import sim
 from controllers import TRIPOD_PARAMS, run_episode, tripod
+from learning.archive import Elites
 from learning.experiments import recover_on_robot
-from learning.ite import Reach, Repertoire, Walk
 from learning.mapfile import load
 from sim.emulated import make_emulated_robot
+from tools.scenarios import Reach, Walk
 
 TICK = 2 * np.pi / 4096
 ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
@@ -62,7 +63,7 @@ def test_emulated_servos_boot_limp_and_answer_on_the_pty() -> None:
 def test_hexapod_recovery_takes_the_same_decisions() -> None:
     rng = np.random.default_rng(1)
     params = np.clip(TRIPOD_PARAMS + rng.choice([-0.15, 0.0, 0.15], (40, 36)), 0, 1)
-    rep = Repertoire(rng.uniform(0, 1, (40, 6)).round(2), rng.uniform(0.2, 0.8, 40), params)
+    rep = Elites(rng.uniform(0, 1, (40, 6)).round(2), rng.uniform(0.2, 0.8, 40), params)
     task = TickWalk()
     config = task.config.with_(max_trials=3)
     results = []
@@ -83,7 +84,7 @@ class TickReach(Reach):
 
 @pytest.mark.slow
 def test_arm_recovery_takes_the_same_decisions() -> None:
-    rep = Repertoire.of(load(ARM_MAP))
+    rep = Elites.of(load(ARM_MAP))
     results = []
     for make, task in ((sim.make_robot, TickReach((0.3, 0.3))), (make_emulated_robot, Reach((0.3, 0.3)))):
         with make("arm", damage="offset4", reality_gap=2, seed=0) as robot:
@@ -94,7 +95,7 @@ def test_arm_recovery_takes_the_same_decisions() -> None:
 
 
 def test_arm_postures_land_within_a_millimetre_of_the_unquantised_simulation() -> None:
-    rep = Repertoire.of(load(ARM_MAP))
+    rep = Elites.of(load(ARM_MAP))
     task = Reach((0.3, 0.3))
     ends = []
     for make in (sim.make_robot, make_emulated_robot):

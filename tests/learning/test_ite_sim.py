@@ -10,9 +10,11 @@ import pytest
 
 import sim
 from controllers import TRIPOD_PARAMS
+from learning.archive import Elites
 from learning.experiments import recover_on_robot
-from learning.ite import Reach, Repertoire, RobotTrials, Walk
+from learning.ite import RobotTrials
 from learning.mapfile import load
+from tools.scenarios import Reach, Walk
 
 ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
 
@@ -20,7 +22,7 @@ ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
 def test_hexapod_trial_matches_the_batched_simulator() -> None:
     rng = np.random.default_rng(0)
     params = np.clip(TRIPOD_PARAMS + rng.choice([-0.1, 0.0, 0.1], (2, 36)), 0, 1)
-    rep = Repertoire(rng.uniform(0, 1, (2, 6)), np.zeros(2), params)
+    rep = Elites(rng.uniform(0, 1, (2, 6)), np.zeros(2), params)
     batch = sim.BatchSimulator(damage="C4:1", reality_gap=4, nthread=1).evaluate(params[:1])
     robot = sim.make_robot("hexapod", damage="C4:1", reality_gap=4, seed=0)
     with robot:
@@ -35,7 +37,7 @@ def test_hexapod_trial_matches_the_batched_simulator() -> None:
 @pytest.mark.parametrize(("damage", "gap", "target"), [("stuck3", None, (0.3, 0.3)),
                                                       ("offset2+stuck5", 2, (-0.3, 0.3))])
 def test_arm_recovers_within_five_centimetres(damage: str, gap: int | None, target: tuple[float, float]) -> None:
-    rep = Repertoire.of(load(ARM_MAP))
+    rep = Elites.of(load(ARM_MAP))
     task = Reach(target)
     kinematics = sim.ArmKinematics(damage).evaluate(rep.params).endpoints
     robot = sim.make_robot("arm", damage=damage, reality_gap=gap, seed=0)

@@ -15,6 +15,7 @@ from learning.mboa import (
     ARM,
     HEXAPOD,
     MBOA,
+    UCB,
     AlphaRule,
     AnyOf,
     DistanceToTarget,
@@ -120,7 +121,7 @@ def test_state_based_arm_model_predicts_positions() -> None:
     ee = rng.uniform(-0.6, 0.6, (500, 2))
     target = (0.3, 0.2)
     agg = DistanceToTarget(target)
-    mboa = MBOA(ee, MapMean(ee, ee), length_scale=0.1, noise=0.03, aggregator=agg,
+    mboa = MBOA(ee, MapMean(ee, ee), length_scale=0.1, noise=0.03, acquisition=UCB(0.3), aggregator=agg,
                 stopping=AnyOf((Threshold(-0.05), TrialCap(20))))
     first = mboa.ask()
     assert first == int(np.argmin(np.linalg.norm(ee - np.array(target), axis=1)))
@@ -153,9 +154,9 @@ def test_zero_prior_breaks_ties_from_the_seed() -> None:
 def test_acquisition_and_stopping_are_swappable() -> None:
     d, p = synthetic_map()
     truth = damaged(d, p)
-    greedy = MBOA(d, MapMean(d, p), acquisition=lambda score, std, best: score, stopping=TrialCap(3))
+    greedy = MBOA(d, MapMean(d, p), length_scale=HEXAPOD.length_scale, noise=HEXAPOD.noise, acquisition=lambda score, std, best: score, stopping=TrialCap(3))
     assert greedy.run(lambda c: truth[c]) == "cap: 3 trials"
-    ei = MBOA(d, MapMean(d, p), acquisition=ExpectedImprovement(), stopping=TrialCap(4))
+    ei = MBOA(d, MapMean(d, p), length_scale=HEXAPOD.length_scale, noise=HEXAPOD.noise, acquisition=ExpectedImprovement(), stopping=TrialCap(4))
     ei.run(lambda c: truth[c])
     assert len({s.cell for s in ei.history}) == 4
 
@@ -181,14 +182,14 @@ def test_state_model_transfers_from_target_to_target() -> None:
     intact, damaged = _arm_world()
     stop = AnyOf((Threshold(-0.03), TrialCap(20)))
     first, second = (0.3, 0.3), (0.25, 0.35)
-    mboa = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03,
+    mboa = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03, acquisition=UCB(0.05),
                 aggregator=DistanceToTarget(first), stopping=stop)
     mboa.run(lambda c: damaged[c])
     seen = mboa.gp.n_observations
     mboa.retarget(DistanceToTarget(second))
     mboa.run(lambda c: damaged[c])
     assert mboa.gp.n_observations == seen + len(mboa.history)
-    fresh = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03,
+    fresh = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03, acquisition=UCB(0.05),
                  aggregator=DistanceToTarget(second), stopping=stop)
     fresh.run(lambda c: damaged[c])
     assert mboa.best_score >= -0.03 and len(mboa.history) < len(fresh.history)
@@ -206,7 +207,7 @@ def test_learned_affine_prior_corrects_an_unknown_camera_frame() -> None:
     for name, refit in [("plain", None), ("learned", learned_prior())]:
         total = 0
         for target in [(-0.2, 0.4), (0.0, 0.5), (-0.4, 0.2)]:
-            mboa = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03, refit=refit,
+            mboa = MBOA(intact, MapMean(intact, intact), length_scale=0.1, noise=0.03, acquisition=UCB(0.05), refit=refit,
                         aggregator=DistanceToTarget(tuple(camera(np.array(target)))),
                         stopping=AnyOf((Threshold(-0.05), TrialCap(20))))
             mboa.run(lambda c: camera(damaged[c]))

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from learning.ite import Repertoire
+from learning.archive import Elites
 from tools.cli import main
 from tools.cmd_demo import SHIPPED_MAP, select
 
@@ -33,7 +33,7 @@ def test_quick_demo_json(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> 
 
 def test_subset_keeps_the_best_gait() -> None:
     rng = np.random.default_rng(0)
-    rep = Repertoire(rng.uniform(size=(50, 6)), rng.uniform(size=50), rng.uniform(size=(50, 36)))
+    rep = Elites(rng.uniform(size=(50, 6)), rng.uniform(size=50), rng.uniform(size=(50, 36)))
     sub, rows = select(rep, 10, seed=3)
     assert len(sub) == 10 and int(np.argmax(rep.performance)) in rows
     np.testing.assert_array_equal(sub.params, rep.params[rows])

@@ -141,4 +141,22 @@ def test_recover_on_hardware_without_odometry_fails_naming_the_sensor(capsys: py
         code, _, err = run_cli(capsys, "recover", "--map", str(short), "--backend", "hardware", "--config",
                                str(description), "--port", server.path, "--max-trials", "2", "--settle", "0")
     assert code == 2
-    assert "none of the 2 trials could be measured" in err and "[odometry]" in err
+    assert err.count("\n") == 1 and "has no odometry" in err and "[odometry]" in err
+
+
+def test_recover_fails_when_the_odometry_never_saw_the_robot(capsys: pytest.CaptureFixture[str],
+                                                              tmp_path: Path) -> None:
+    from hal import shipped
+    from hal.dynamixel import PtyServer, ServoChain
+    from tests.hal.test_signals import blind_hexapod
+
+    archive = GridArchive.centred([5] * 6, [0.0] * 6, [1.0] * 6, 36)
+    archive.add(TRIPOD_PARAMS[None], np.full((1, 6), 0.5), np.array([0.5]))
+    short = mapfile.save(tmp_path / "short.npz", archive, {"robot": "hexapod", "task": "hexapod-duty",
+                                                           "duration": 0.3})
+    with PtyServer(ServoChain.from_description(shipped("hexapod"), return_delay=0)) as server:
+        code, _, err = run_cli(capsys, "recover", "--map", str(short), "--backend", "hardware", "--config",
+                               str(blind_hexapod(tmp_path)), "--port", server.path, "--max-trials", "2",
+                               "--settle", "0", "--json")
+    assert code == 2
+    assert err.count("\n") == 1 and "marker 0 not visible" in err

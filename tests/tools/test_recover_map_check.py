@@ -23,7 +23,7 @@ def no_robot(monkeypatch):
             raise AssertionError("a robot was built for a map that cannot run on it")
         return make
 
-    monkeypatch.setattr(cmd_recover, "robot_factory", factory)
+    monkeypatch.setattr(cmd_recover, "robot_factory_of", factory)
 
 
 def _recover(capsys, path: Path, robot: str) -> tuple[int, str]:

@@ -17,7 +17,7 @@ from tools.cli import main
 def fakes(monkeypatch):
     made = {}
 
-    def simulator(duration, nthread, damage=None):
+    def simulator(duration, nthread, damage=None, kind="hexapod"):
         made["sim"] = FakeEndpointSim()
         return made["sim"]
 
