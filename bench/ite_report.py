@@ -13,7 +13,9 @@ with a reality gap. Success is a measured end effector within 5 cm of the target
 (spec 7.1) models the end-effector position (two outputs, prior: the map's intact positions) instead of the
 score.
 
-Run: ``.venv/bin/python bench/ite_report.py`` (about 10 minutes on two cores; ``--quick`` for a smoke run).
+Run: ``.venv/bin/python bench/ite_report.py`` (about 10 minutes on two cores; ``--quick`` for a smoke run). It
+writes ``ite-report.json`` and the page from it; ``--from-json docs/ite-report.json`` rewrites the page from a
+stored run without running anything.
 """
 
 from __future__ import annotations
@@ -41,39 +43,24 @@ HEXAPOD_MAP = ROOT / "sim" / "maps" / "hexapod-duty.npz"
 ARM_MAP = ROOT / "sim" / "maps" / "arm.npz"
 HEXAPOD_CONDITIONS = ("C1", "C2", "C3", "C4", "C5", "C6")
 SETTLE = 1.0  # s at the neutral pose between trials, counted in the robot seconds
-NOTES = """## Discussion (of the run of 2026-12-15 on the shipped map at 90,200 evaluations)
+DAMAGED = ("C2", "C3", "C4", "C5")  # the conditions the targets and the thesis' damaged figures are about
+HEXAPOD_FIGURE, ARM_FIGURE = "ite-hexapod.png", "ite-arm.png"
 
-- **Hexapod, against the targets.** Median 3 trials over C2-C5 (target <= 8) and 88% of the oracle (target
-  >= 80%); every run stopped by the alpha rule, none by the cap. Per condition, C5 (two legs missing) falls
-  short: 69% [35; 97] of the oracle in 4 [3; 7] trials; C4 (one leg missing) is at 84%. IT&E beats random search
-  over the elites and BO with a zero prior at the same budget in every condition (22% and 23% of the oracle over
-  C2-C5): the map's prior is what makes a handful of trials enough.
-- **Why fewer trials than the thesis (3 vs 8).** The map is young (4,222 elites, best 1.15 m, against about
-  13,000 elites and 2.2 m for the original maps), so few cells promise much more than the first trials measure,
-  and the alpha rule (best >= 0.9 x max predicted) trips early. The 300-elite subsets are not the reason: on the
-  whole map (`--elites 0 --conditions C4 C5 --replicates 2 --hal 0 --no-arm`, 9 minutes) C4 took 2 and 1 trials
-  (78% and 93% of the oracle), C5 6 and 2 trials (55% and 96%). The numbers say M-BOA works as specified on
-  this map, not that the thesis' figures are reproduced: that needs a map of the original's size and quality.
-- **Through the HAL.** The end-to-end runs on `sim.make_robot` (odometry noise, each trial starting where the
-  previous one left the robot) take as many trials as the table runs (2.5 [1.4; 4.3] over C2-C5) and reach 80%
-  [66; 98] of the oracle: the oracle is measured from the settled start pose, a trial from wherever the last one
-  ended, and the damaged robot is sensitive to that.
-- **Trial-to-trial noise.** The damaged hexapod's contact dynamics are chaotic: a one-tick (0.088 degree) change
-  of the goals changed the 5-s displacement of a damaged tripod gait by about 40 cm
-  (`tests/learning/test_ite_emulated.py` compares the emulated robot with the simulated one at the servos'
-  resolution for that reason). A single trial is one sample of a wide distribution, which the 0.001 noise of
-  the thesis' GP does not model.
-- **Arm.** 41 of the 140 targets cannot be reached within 5 cm by any elite of the map on the damaged arm (the
-  oracle fails); IT&E succeeds in 78 of the 99 others (79%), median 18 trials, often at the cap. Random search
-  (6/140) and BO with a zero prior (14/140) at IT&E's budget show how much of the speed comes from the map. The
-  state-based variant (spec 7.1, modelling the end-effector position) does about as well (76/140). Through the
-  HAL with a reality gap the arm succeeds less often (11/28): with latency and backlash the simulated arm keeps
-  oscillating about 2 cm (up to 6 cm) around its posture, so what a trial measures differs from the kinematics.
-""".splitlines()
-THESIS = {  # physical hexapod, median [5th; 95th] (spec 4)
-    "C1": "3 [2; 5] trials, 24 [16; 41] s", "C6": "3.5 [2; 10] trials",
-    "damaged": "8 [3; 16] trials, 66 [24; 134] s over the five damage conditions",
-}
+# The original's published results. Trials and robot seconds of the physical hexapod as median, 5th and 95th
+# percentile (spec 4; each condition 8 maps x 5 runs); the original duty-factor maps as the lowest and highest
+# of their elite counts and best gaits (m in 5 s), and the evaluations per map (spec 3.1).
+THESIS_UNDAMAGED = {"trials": (3, 2, 5), "seconds": (24, 16, 41)}
+THESIS_REPAIRED = {"trials": (3.5, 2, 10)}  # the makeshift repair (C6)
+THESIS_DAMAGED = {"trials": (8, 3, 16), "seconds": (66, 24, 134)}  # over the five damage conditions
+THESIS_MAPS = {"elites": (13_122, 13_239), "best_m": (2.09, 2.30), "evaluations": 40_000_000}
+# What this report checks over C2-C5: at most the thesis' median trials, at least this share of the oracle.
+TARGET_TRIALS = THESIS_DAMAGED["trials"][0]
+TARGET_RATIO = 0.8
+
+
+def hexapod_task(meta: dict[str, Any]) -> Walk:
+    """Trials as long as the map's episodes."""
+    return Walk(duration=float(meta.get("duration") or 5.0))
 
 
 def damage_for(condition: str, rng: np.random.Generator) -> str:
@@ -94,8 +81,7 @@ def subset(rep: Repertoire, count: int, rng: np.random.Generator) -> Repertoire:
 
 def hexapod_section(args: argparse.Namespace, out: Path, hexapod_map: Any) -> tuple[list[dict[str, Any]], list[str]]:
     full = Repertoire.of(hexapod_map)
-    meta = hexapod_map.metadata
-    task = Walk(duration=float(meta.get("duration") or 5.0))
+    task = hexapod_task(hexapod_map.metadata)
     seconds = task.duration + SETTLE
     rows: list[dict[str, Any]] = []
     for ci, condition in enumerate(HEXAPOD_CONDITIONS):
@@ -197,16 +183,16 @@ def plot_hexapod(rows: list[dict[str, Any]], out: Path) -> str:
                              label={"ite_ratio": "IT&E", "zero_prior_ratio": "BO, zero prior",
                                     "random_ratio": "random elites"}[key] if i == 0 else None)
     ax1.set_xticks(range(len(conds)), conds)
-    ax1.axhline(8, ls=":", color="k", label="thesis target (median <= 8)")
+    ax1.axhline(TARGET_TRIALS, ls=":", color="k", label=f"target (median <= {TARGET_TRIALS:g}, the thesis' median)")
     ax1.set_ylabel("trials to stop")
     ax1.legend(fontsize=8)
     ax2.set_xticks(range(len(conds)), conds)
-    ax2.axhline(0.8, ls=":", color="k")
+    ax2.axhline(TARGET_RATIO, ls=":", color="k")
     ax2.set_ylabel("best found / oracle (median [5th; 95th])")
     ax2.legend(fontsize=8)
     fig.suptitle("Hexapod: IT&E trials and recovered performance, same budget for the baselines")
     fig.tight_layout()
-    path = out / "ite-hexapod.png"
+    path = out / HEXAPOD_FIGURE
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path.name
@@ -228,7 +214,7 @@ def plot_arm(rows: list[dict[str, Any]], out: Path) -> str:
     ax.legend(fontsize=8, ncol=5)
     ax.set_title("Arm: success within 5 cm, 14 damage conditions (baselines at IT&E's budget)")
     fig.tight_layout()
-    path = out / "ite-arm.png"
+    path = out / ARM_FIGURE
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path.name
@@ -244,7 +230,7 @@ def hexapod_table(rows: list[dict[str, Any]]) -> list[str]:
              "zero-prior BO / oracle | oracle (m) | HAL runs: trials, IT&E / oracle |",
              "|---|---|---|---|---|---|---|---|---|"]
     groups = [(c, [r for r in rows if r["condition"] == c]) for c in HEXAPOD_CONDITIONS]
-    groups.append(("C2-C5", [r for r in rows if r["condition"] in ("C2", "C3", "C4", "C5")]))
+    groups.append(("C2-C5", [r for r in rows if r["condition"] in DAMAGED]))
     for name, rs in groups:
         hal = [r for r in rs if "hal_trials" in r]
         hal_text = (f"{format_spread([r['hal_trials'] for r in hal])}, {_pct([r['hal_ratio'] for r in hal])}"
@@ -285,30 +271,147 @@ def map_info(args: argparse.Namespace, full: Any) -> dict[str, Any]:
     meta = full.metadata
     return {"map": args.map_label, "map_written": meta.get("written", "undated"), "map_elites": len(full),
             "map_evaluations": meta.get("evaluations"), "map_best": float(full.performance.max()),
+            "episode_s": hexapod_task(meta).duration,
             "replicates": args.replicates, "elites": args.elites, "hal": args.hal, "arm_runs": args.arm_runs,
             "arm_hal": args.arm_hal, "seed": args.seed, "bench_line": args.bench_line}
 
 
-def write_report(info: dict[str, Any], hexa: list[dict[str, Any]], arm: list[dict[str, Any]],
-                 figures: list[str], out: Path) -> Path:
-    damaged = [r for r in hexa if r["condition"] in ("C2", "C3", "C4", "C5")]
-    med_trials = spread([r["trials"] for r in damaged])[0]
-    med_ratio = spread([r["ite_ratio"] for r in damaged])[0]
+def _n(x: float) -> str:
+    """A median as the prose writes it: one decimal at most."""
+    return f"{round(x, 1):g}"
+
+
+def _ref(values: tuple[float, float, float]) -> str:
+    """A thesis figure, ``median [5th; 95th]``."""
+    return "{:g} [{:g}; {:g}]".format(*values)
+
+
+def _than(value: float, reference: float, fewer: str, more: str) -> str:
+    return "as many as" if round(value, 1) == round(reference, 1) else fewer if value < reference else more
+
+
+def _median(rows: list[dict[str, Any]], key: str) -> float:
+    return spread([r[key] for r in rows])[0]
+
+
+def hexapod_findings(info: dict[str, Any], hexa: list[dict[str, Any]]) -> list[str]:
+    """The hexapod's findings: every figure, and the direction of every comparison, from the rows."""
+    damaged = [r for r in hexa if r["condition"] in DAMAGED]
+    if not damaged:
+        return []
+    conditions = [c for c in HEXAPOD_CONDITIONS if any(r["condition"] == c for r in hexa)]
+    by = {c: [r for r in hexa if r["condition"] == c] for c in conditions}
+    trials, ratio = _median(damaged, "trials"), _median(damaged, "ite_ratio")
+    alpha = sum(r["stopped"].startswith("alpha") for r in hexa)
+    capped = sum(r["stopped"].startswith("cap") for r in hexa)
+    short = [f"{c} ({_pct([r['ite_ratio'] for r in by[c]])} of the oracle in "
+             f"{format_spread([r['trials'] for r in by[c]])} trials)"
+             for c in conditions if _median(by[c], "ite_ratio") < TARGET_RATIO]
+    behind = [c for c in conditions
+              if _median(by[c], "ite_ratio") <= max(_median(by[c], "random_ratio"), _median(by[c], "zero_prior_ratio"))]
+    target = ("Below the performance target: " + "; ".join(short) + "." if short else
+              "Every condition reaches the performance target.")
+    where = ("every condition" if not behind else
+             f"{len(conditions) - len(behind)} of the {len(conditions)} conditions (not in {', '.join(behind)})")
+    lines = [
+        f"- **Hexapod, against the targets.** Median {_n(trials)} trials over C2-C5 (target <= {TARGET_TRIALS:g}) "
+        f"and {100 * ratio:.0f}% of the oracle (target >= {100 * TARGET_RATIO:.0f}%); of the {len(hexa)} runs, "
+        f"{alpha} stopped by the alpha rule and {capped} at the {HEXAPOD.max_trials}-trial cap. {target} "
+        f"IT&E beats random search over the elites and BO with a zero prior at the same budget in {where}; over "
+        f"C2-C5 they reach {100 * _median(damaged, 'random_ratio'):.0f}% and "
+        f"{100 * _median(damaged, 'zero_prior_ratio'):.0f}% of the oracle"
+        + (": the map's prior is what makes a handful of trials enough." if not behind else "."),
+    ]
+    thesis = THESIS_DAMAGED["trials"]
+    smaller = info["map_elites"] < THESIS_MAPS["elites"][0] and info["map_best"] < THESIS_MAPS["best_m"][0]
+    lines.append(
+        f"- **Trials against the thesis.** {_n(trials)} trials over C2-C5, "
+        f"{_than(trials, thesis[0], 'fewer than', 'more than')} the thesis' {_ref(thesis)} on the physical robot. "
+        f"The map has {info['map_elites']:,} elites, best {info['map_best']:.2f} m, against "
+        "{:,}-{:,} elites and {:.2f}-{:.2f} m for the original maps".format(*THESIS_MAPS["elites"],
+                                                                        *THESIS_MAPS["best_m"])
+        + (f": with fewer and slower elites, fewer cells promise much more than the first trials measure, and "
+           f"the alpha rule (best >= {HEXAPOD.alpha} x max predicted) trips early. The numbers say that M-BOA "
+           "works as specified on this map, not that the thesis' figures are reproduced: that needs a map of "
+           "the original's size and quality." if smaller and trials < thesis[0] else ".")
+        + (f" Whether the {info['elites']}-elite subsets play a part shows on the whole map (`--elites 0 --conditions C4 C5 "
+           "--hal 0 --no-arm`)." if info["elites"] else ""))
+    hal = [r for r in damaged if "hal_trials" in r]
+    if hal:
+        hal_ratio, table_ratio = _median(hal, "hal_ratio"), _median(hal, "ite_ratio")
+        lines.append(
+            "- **Through the HAL.** The end-to-end runs on `sim.make_robot` (odometry noise, each trial starting "
+            f"where the previous one left the robot) take {format_spread([r['hal_trials'] for r in hal])} trials "
+            f"over C2-C5, {_than(_median(hal, 'hal_trials'), _median(hal, 'trials'), 'fewer than', 'more than')} "
+            f"the same scenarios on the table ({format_spread([r['trials'] for r in hal])}), and reach "
+            f"{_pct([r['hal_ratio'] for r in hal])} of the oracle against {_pct([r['ite_ratio'] for r in hal])}"
+            + (": the oracle is measured from the settled start pose, a trial from wherever the last one ended, "
+               "and the damaged robot is sensitive to that." if hal_ratio < table_ratio else "."))
+    lines.append(
+        "- **Trial-to-trial noise.** The damaged hexapod's contact dynamics are chaotic: a change of the goals by "
+        "one servo tick can move a damaged gait's displacement by centimetres (`tests/learning/test_ite_emulated.py` "
+        "compares the emulated robot with the simulated one at the servos' resolution for that reason). A single "
+        f"trial is one sample of a wide distribution, which the {HEXAPOD.noise:g} noise of the thesis' GP does "
+        "not model.")
+    return lines
+
+
+def arm_findings(arm: list[dict[str, Any]]) -> list[str]:
+    """The arm's findings, from the rows."""
+    if not arm:
+        return []
+    n = len(arm)
+    radius = -100 * ARM.threshold
+    feasible = [r for r in arm if r["oracle_success"]]
+    ite = sum(r["success"] for r in arm)
+    reached = sum(r["success"] for r in feasible)
+    capped = sum(r["stopped"].startswith("cap") for r in arm)
+    random, zero, state = (sum(r[k] for r in arm) for k in ("random_success", "zero_prior_success", "state_success"))
+    hal = [r for r in arm if "hal_trials" in r]
+    hal_success, table_success = sum(r["hal_success"] for r in hal), sum(r["success"] for r in hal)
+    text = (
+        f"- **Arm.** {n - len(feasible)} of the {n} targets cannot be reached within {radius:g} cm by any elite of "
+        f"the map on the damaged arm (the oracle fails); IT&E succeeds in {reached} of the {len(feasible)} others "
+        f"({100 * reached / max(1, len(feasible)):.0f}%), median {_n(_median(arm, 'trials'))} trials, {capped} of "
+        f"the {n} runs ending at the {ARM.max_trials}-trial cap. Random search ({random}/{n}) and BO with a zero "
+        f"prior ({zero}/{n}) at IT&E's budget "
+        + ("show how much of the speed comes from the map. " if max(random, zero) < ite else
+           f"do as well as IT&E ({ite}/{n}) or better. ")
+        + f"The state-based variant (spec 7.1, modelling the end-effector position) succeeds in {state}/{n}, "
+        f"IT&E in {ite}/{n}.")
+    if hal:
+        text += (f" Through the HAL with a reality gap the arm succeeds in {hal_success}/{len(hal)} runs, against "
+                 f"{table_success}/{len(hal)} for the same targets on the kinematics"
+                 + (": with latency and backlash the simulated arm does not hold its posture still, so what a "
+                    "trial measures differs from the kinematics the map was built on." if hal_success < table_success
+                    else "."))
+    return [text]
+
+
+def render(saved: dict[str, Any]) -> str:
+    """The page for a results file (``{"info", "hexapod", "arm"}``): tables, figures and findings all computed
+    from it, so that it is rewritten, never edited, when the numbers change."""
+    info, hexa, arm = saved["info"], saved["hexapod"], saved["arm"]
+    maps = THESIS_MAPS
+    episode = info.get("episode_s", Walk().duration)  # runs before it was stored used the default
     text = [
         "# Intelligent Trial and Error: the thesis table in simulation",
         "",
         "Regenerate with `.venv/bin/python bench/ite_report.py "
         f"--map {info['map']} --replicates {info['replicates']} --elites {info['elites']} --hal {info['hal']} "
-        f"--arm-runs {info['arm_runs']} --seed {info['seed']}` ({info['elapsed'] / 60:.0f} min on two shared cores); "
-        "the raw rows are in `docs/ite-report.json` (`--render` rewrites this page from them).",
+        f"--arm-runs {info['arm_runs']} --arm-hal {info['arm_hal']} --seed {info['seed']}` "
+        f"({info['elapsed'] / 60:.0f} min on two shared cores); the raw rows are in `docs/ite-report.json`, and "
+        "`.venv/bin/python bench/ite_report.py --from-json docs/ite-report.json` rewrites this page from them "
+        "(`--plots` also redraws the figures).",
         "",
         "## Setup",
         "",
         f"- Hexapod map: `{info['map']}`{info.get('map_source', '')} (written {info['map_written']}): "
-        f"{info['map_elites']} elites, "
-        f"{info['map_evaluations']} evaluations, best {info['map_best']:.2f} m in 5 s "
-        "(the original maps: about 13,000 elites, 2.1-2.3 m, from 40 M evaluations).",
-        f"- Each hexapod scenario draws its damaged leg(s), a reality gap (`sim.RealityGap`: friction, masses, "
+        f"{info['map_elites']} elites, {info['map_evaluations']} evaluations, best {info['map_best']:.2f} m in "
+        f"{episode:g} s (the original maps: "
+        f"{maps['elites'][0]:,}-{maps['elites'][1]:,} elites, {maps['best_m'][0]:.2f}-{maps['best_m'][1]:.2f} m, "
+        f"from about {maps['evaluations'] / 1e6:g} M evaluations each).",
+        "- Each hexapod scenario draws its damaged leg(s), a reality gap (`sim.RealityGap`: friction, masses, "
         f"servo gains, backlash, latency) and a subset of {info['elites']} elites of the map, so that the oracle "
         "(every elite measured on the damaged robot with the batched simulator) fits two cores. IT&E and the "
         "baselines run on that table; the baselines get IT&E's trial count as their budget (random search: "
@@ -317,38 +420,38 @@ def write_report(info: dict[str, Any], hexa: list[dict[str, Any]], arm: list[dic
         "odometry noise, each trial starting where the previous one left the robot): the `HAL runs` column.",
         f"- M-BOA: the thesis values, hexapod rho {HEXAPOD.length_scale}, noise {HEXAPOD.noise}, "
         f"kappa {HEXAPOD.kappa}, alpha {HEXAPOD.alpha}, at most {HEXAPOD.max_trials} trials; arm rho "
-        f"{ARM.length_scale}, noise {ARM.noise}, kappa {ARM.kappa}, stop within 5 cm or {ARM.max_trials} trials.",
-        f"- Robot seconds: {SETTLE:g} s at the neutral pose plus the episode (5 s hexapod, 3 s arm) per trial.",
+        f"{ARM.length_scale}, noise {ARM.noise}, kappa {ARM.kappa}, stop within {-100 * ARM.threshold:g} cm or "
+        f"{ARM.max_trials} trials.",
+        f"- Robot seconds: {SETTLE:g} s at the neutral pose plus the episode ({episode:g} s "
+        f"hexapod, {Reach(np.zeros(2)).duration:g} s arm) per trial.",
         "- Statistics: median [5th; 95th percentile] over scenarios.",
         "",
         "## Hexapod",
         "",
         *hexapod_table(hexa),
         "",
-        f"![hexapod]({figures[0]})",
+        f"![hexapod]({HEXAPOD_FIGURE})",
         "",
-        f"Thesis (physical robot): undamaged {THESIS['C1']}; makeshift repair {THESIS['C6']}; {THESIS['damaged']}.",
-        "",
-        f"Against the targets: median trials over C2-C5 {med_trials:.1f} (target <= 8), median recovered "
-        f"performance {100 * med_ratio:.0f}% of the oracle (target >= 80%).",
-        "",
-        "## Arm (14 conditions)",
-        "",
-        *arm_table(arm),
-        "",
-        f"![arm]({figures[1]})",
-        "",
-        *NOTES,
-        "",
-        "## M-BOA iteration time",
-        "",
-        f"`{info['bench_line']}` (bench/bench_mboa.py: GP update + UCB over a 15,625-cell map; target <= 10 ms).",
+        f"Thesis (physical robot, spec 4): undamaged {_ref(THESIS_UNDAMAGED['trials'])} trials, "
+        f"{_ref(THESIS_UNDAMAGED['seconds'])} s; makeshift repair {_ref(THESIS_REPAIRED['trials'])} trials; "
+        f"{_ref(THESIS_DAMAGED['trials'])} trials, {_ref(THESIS_DAMAGED['seconds'])} s over the five damage "
+        "conditions.",
         "",
     ]
+    if arm:
+        text += [f"## Arm ({len({r['condition'] for r in arm})} conditions)", "", *arm_table(arm), "",
+                 f"![arm]({ARM_FIGURE})", ""]
+    findings = hexapod_findings(info, hexa) + arm_findings(arm)
+    if findings:
+        text += ["## Discussion", "", *findings, ""]
+    text += ["## M-BOA iteration time", "",
+             f"`{info['bench_line']}` (bench/bench_mboa.py: one GP update and UCB over a full map).", ""]
+    return "\n".join(text)
+
+
+def write_report(saved: dict[str, Any], out: Path) -> Path:
     path = out / "ite-report.md"
-    path.write_text("\n".join(text) + "\n")
-    (out / "ite-report.json").write_text(json.dumps({"info": info, "hexapod": hexa, "arm": arm}, indent=1,
-                                                    default=float) + "\n")
+    path.write_text(render(saved))
     return path
 
 
@@ -368,13 +471,17 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=str(ROOT / "docs"))
     parser.add_argument("--quick", action="store_true", help="smoke run: 1 replicate, 40 elites, 2 arm targets")
-    parser.add_argument("--render", action="store_true", help="rewrite the page and plots from --out's JSON")
+    parser.add_argument("--from-json", type=Path, metavar="FILE",
+                        help="run nothing: rewrite --out's page from a results file of an earlier run")
+    parser.add_argument("--plots", action="store_true", help="with --from-json, also redraw the figures")
     args = parser.parse_args()
     out = Path(args.out)
-    if args.render:
-        saved = json.loads((out / "ite-report.json").read_text())
-        figures = [plot_hexapod(saved["hexapod"], out), plot_arm(saved["arm"], out)]
-        print(f"wrote {write_report(saved['info'], saved['hexapod'], saved['arm'], figures, out)}")
+    if args.from_json:
+        saved = json.loads(args.from_json.read_text())
+        if args.plots:
+            plot_hexapod(saved["hexapod"], out)
+            plot_arm(saved["arm"], out)
+        print(f"wrote {write_report(saved, out)}")
         return
     if args.map_label is None:
         args.map_label = "sim/maps/hexapod-duty.npz" if Path(args.map) == HEXAPOD_MAP else Path(args.map).name
@@ -385,12 +492,13 @@ def main() -> None:
     args.bench_line = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_mboa.py")], capture_output=True,
                                      text=True, check=True).stdout.strip()
     hexapod_map = load(args.map)  # once: a map still being built is replaced on disk as it grows
-    arm, arm_figs = ([], ["ite-arm.png"]) if args.no_arm else arm_section(args, out)
-    hexa, hexa_figs = hexapod_section(args, out, hexapod_map)
+    arm = [] if args.no_arm else arm_section(args, out)[0]
+    hexa = hexapod_section(args, out, hexapod_map)[0]
     info = map_info(args, hexapod_map)
     info["elapsed"] = time.perf_counter() - start
-    path = write_report(info, hexa, arm, hexa_figs + arm_figs, out)
-    print(f"wrote {path}")
+    saved = {"info": info, "hexapod": hexa, "arm": arm}
+    (out / "ite-report.json").write_text(json.dumps(saved, indent=1, default=float) + "\n")
+    print(f"wrote {write_report(saved, out)}")
 
 
 if __name__ == "__main__":

@@ -11,9 +11,14 @@ B. against the reality-gap robot: TBR with transferability vs without; the 30-re
 C. T-Resilience vs IT&E (the duty-factor map of ``sim/maps/hexapod-duty.npz``) per hexapod damage
    condition: tests on the robot and the 5-s forward displacement recovered.
 
-Run all of it (about 20 minutes on one core)::
+Run all of it (about 20 minutes on one core); the results file and the page written from it,
+``<out>/transferability-report.md``, land in ``--out``::
 
     .venv/bin/python bench/tbr_validation.py --parts A B C --out docs
+
+Rewrite the page from stored results without running anything::
+
+    .venv/bin/python bench/tbr_validation.py --from-json docs/transferability-results.json
 
 Every run is seeded (``--seed``); the same command gives the same numbers.
 """
@@ -120,7 +125,8 @@ def part_a(args: argparse.Namespace, results: dict[str, Any]) -> None:
         evals = out.get("evaluations", evals)
     elif out.get("evaluations") != evals:
         out = {}
-    out.update(evaluations=evals, pop_size=pop, generations=evals // pop - 1)
+    out.update(evaluations=evals, pop_size=pop, generations=evals // pop - 1, seed=args.seed,
+               target_pop=args.target_pop, settings={k: getattr(TBRConfig(), k) for k in ("k", "rho", "tau")})
     for key in ("curves", "final", "populations"):
         out.setdefault(key, {})
     todo = args.algorithms
@@ -202,7 +208,7 @@ def part_b(args: argparse.Namespace, results: dict[str, Any]) -> None:
         return RobotEpisodes(lambda: sim.make_robot("hexapod", reality_gap=gap, seed=gap), Hexapod24)
 
     out: dict[str, Any] = {"evaluations": args.evals, "generations": gens, "transfer_every": args.transfer_every,
-                           "reality_gap": gap}
+                           "reality_gap": gap, "seed": args.seed}
     log(f"B: TBR with transferability, {gens} generations, a transfer every {args.transfer_every}")
     robot = real()
     res = TBREvolution(simulator(args.nthread), TBRConfig(pop_size=pop, generations=gens,
@@ -265,6 +271,7 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
     loaded = mapfile.load(duty_map) if duty_map.is_file() else None
     ite_rep = MapRepertoire.of(loaded) if loaded is not None else None
     out: dict[str, Any] = {"budget": args.budget, "generations": args.tres_generations, "pop_size": args.tres_pop,
+                           "seed": args.seed,
                            "duty_map": str(duty_map) if ite_rep else None,
                            "duty_map_elites": len(ite_rep) if ite_rep else None,
                            "duty_map_evaluations": loaded.evaluations if loaded is not None else None,
@@ -292,7 +299,8 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
                                "t_resilience": {
             "tests": len(tres.tests), "best_3s_m": tres.best_measured, "best_5s_m": five,
             "first_test_3s_m": first.measured, "robot_seconds": tres.robot_seconds,
-            "best_found_at_test": tres.best_test.index + 1, "curve_3s_m": tres.best_so_far()}}
+            "best_found_at_test": tres.best_test.index + 1, "curve_3s_m": tres.best_so_far(),
+            "self_model_evaluations": tres.evaluations}}
         if ite_rep is not None:
             log(f"C: {cond}: IT&E on the duty-factor map")
             with sim.make_robot("hexapod", damage=damage) as damaged:
@@ -304,7 +312,18 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
     results["C"] = out
 
 
-# --- tables for the report -----------------------------------------------------------------------------------
+# --- the report ------------------------------------------------------------------------------------------------
+
+# The original's published results (spec 3.3 and 5; the per-target sparseness: thesis 3.2, Fig. 3.7).
+THESIS_EVALUATIONS = 1_000_000  # per simulated repertoire
+THESIS_ENDPOINT = {  # after 1 M evaluations, median of 40 runs
+    "MAP-Elites": {"controllers": 1271, "sparseness_cm": 1.74, "orientation_error_deg": 0.06},
+    "TBR-Evolution": {"controllers": 468.5, "sparseness_cm": 2.10, "orientation_error_deg": 1.83},
+}
+THESIS_PER_TARGET = {"targets": 100, "nearest_sparseness_cm": 3, "orientation_sparseness_cm": 4}
+THESIS_REAL = {"transfers": 60, "tested": 30, "median_error_cm": 13.5, "within_15cm": 217}  # the physical run
+THESIS_NS_QUOTE = "TBR-Evolution tends to slightly reduce the exploration abilities of NS"
+CHOICES = "docs/transferability-choices.md"
 
 
 def _f(v: Any, digits: int = 2) -> str:
@@ -313,54 +332,358 @@ def _f(v: Any, digits: int = 2) -> str:
     return f"{v:.{digits}f}" if isinstance(v, float) else str(v)
 
 
+def _span(values: list[float], digits: int = 0) -> str:
+    """``low-high`` of values, one number when they agree at ``digits``."""
+    lo, hi = f"{min(values):.{digits}f}", f"{max(values):.{digits}f}"
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def _names(names: list[str]) -> str:
+    return ", ".join(names[:-1]) + f" and {names[-1]}" if len(names) > 1 else "".join(names)
+
+
+def table_a(a: dict[str, Any]) -> list[str]:
+    lines = [f"Simulation only, {a['evaluations']} evaluations each (population {a['pop_size']}, "
+             f"{a['generations']} generations):", "",
+             "| algorithm | controllers | sparseness (cm) | orientation error (deg) |", "|---|---|---|---|"]
+    for name, row in a["final"].items():
+        lines.append(f"| {name} | {row['controllers']} | {_f(row['sparseness_cm'])} | "
+                     f"{_f(row['orientation_error_deg'])} |")
+    for name, row in a.get("populations", {}).items():
+        lines.append(f"| {name} population | {a['pop_size']} | {_f(row['sparseness_cm'])} | "
+                     f"{_f(row['orientation_error_deg'])} |")
+    return lines + [""]
+
+
+def table_b(b: dict[str, Any]) -> list[str]:
+    w, wo = b["with_transferability"], b["without_transferability"]
+    return [f"Against the reality-gap robot (seed {b['reality_gap']}), {b['evaluations']} evaluations, a "
+            f"transfer every {b['transfer_every']} generations:", "",
+            "| repertoire | controllers | transfers | tested | median error (cm) | within 15 cm | "
+            "transfers per controller |", "|---|---|---|---|---|---|---|",
+            f"| with transferability | {w['controllers']} | {w['transfers']} | {w['tested']} | "
+            f"{_f(w['median_error_cm'])} | {_f(w['fraction_within_15cm'])} | "
+            f"{_f(w['transfers_per_controller'], 3)} ({w['predicted_within_15cm']} predicted within 15 cm); "
+            f"{_f(w['transfers_per_tested_controller'])} per tested |",
+            f"| without | {wo['controllers']} | 0 | {wo['tested']} | {_f(wo['median_error_cm'])} | "
+            f"{_f(wo['fraction_within_15cm'])} | - |", "",
+            f"Median error of the transferred controllers during the run: {_f(w['median_transfer_error_cm'])} cm; "
+            f"correlation of predicted and measured error on the tested ones: "
+            f"{_f(w['prediction_correlation'])}.", ""]
+
+
+def table_c(c: dict[str, Any]) -> list[str]:
+    lines = [f"T-Resilience (budget {c['budget']}, population {c['pop_size']}, {c['generations']} "
+             f"generations, 3-s tests) vs IT&E (map {c['duty_map']}, {c['duty_map_elites']} elites, "
+             "5-s trials); forward displacement of the returned gait in 5 s on the damaged robot:", "",
+             "| condition | self-model's best gait | T-Res tests | T-Res best (test no.) | IT&E trials | "
+             "IT&E best | IT&E first trial |", "|---|---|---|---|---|---|---|"]
+    for cond, row in c["conditions"].items():
+        t, i = row["t_resilience"], row.get("ite", {})
+        ref = row.get("self_model_best", {})
+        lines.append(f"| {cond} {row['legs'] or ''} | {_f(ref.get('measured_5s_m'))} | {t['tests']} | "
+                     f"{_f(t['best_5s_m'])} ({t['best_found_at_test']}) | {i.get('trials', '-')} | "
+                     f"{_f(i.get('best_5s_m'))} | {_f(i.get('first_trial_5s_m'))} |")
+    return lines + [""]
+
+
+def wall_time(results: dict[str, Any]) -> str:
+    return "Wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items())
+
+
 def tables(results: dict[str, Any]) -> str:
     """The report's tables, in Markdown, from a results file."""
     lines: list[str] = []
+    for part, table in (("A", table_a), ("B", table_b), ("C", table_c)):
+        if part in results:
+            lines += table(results[part])
+    if "seconds" in results:
+        lines.append(wall_time(results))
+    return "\n".join(lines)
+
+
+def _crossing(first: dict[str, list], second: dict[str, list], key: str) -> int | None:
+    """Evaluations from which ``first``'s curve stays below ``second``'s (interpolated at ``first``'s points);
+    None when it never gets there or is below from the start."""
+    ours = np.asarray(first[key], dtype=float)
+    theirs = np.interp(first["evaluations"], second["evaluations"], second[key])
+    above = np.flatnonzero(ours >= theirs)
+    if ours[-1] >= theirs[-1] or above.size == 0:
+        return None
+    return int(first["evaluations"][above[-1] + 1])
+
+
+def findings_a(a: dict[str, Any]) -> list[str]:
+    """Part A compared with the thesis; every figure and direction from the results."""
+    f, pops, curves = a["final"], a.get("populations", {}), a.get("curves", {})
+    lines: list[str] = []
+    if {"MAP-Elites", "TBR-Evolution", "NS", "NSLC"} <= f.keys():
+        tbr, me, ns, nslc = (f[k] for k in ("TBR-Evolution", "MAP-Elites", "NS", "NSLC"))
+        err = {k: v["orientation_error_deg"] for k, v in f.items()}
+        below = err["TBR-Evolution"] < min(err["NS"], err["NSLC"])
+        text = (f"- Orientation: TBR-Evolution ends with an orientation error of {err['TBR-Evolution']:.1f} deg, "
+                f"{'below' if below else 'not below'} novelty search ({err['NS']:.1f}) and NS with local "
+                f"competition ({err['NSLC']:.1f})"
+                + (", whose add-only archives keep the first behaviour found at each place where TBR-Evolution's "
+                   "replaces it by a better-oriented one." if below else "."))
+        if "NS" in pops and "NSLC" in pops:
+            p_ns, p_nslc = pops["NS"]["orientation_error_deg"], pops["NSLC"]["orientation_error_deg"]
+            text += (f" NSLC's population is {'better' if p_nslc < p_ns else 'worse'} oriented than NS's "
+                     f"({p_nslc:.1f} vs {p_ns:.1f} deg).")
+        thesis = {k: v["orientation_error_deg"] for k, v in THESIS_ENDPOINT.items()}
+        text += (f" MAP-Elites ends {'better' if err['MAP-Elites'] < err['TBR-Evolution'] else 'worse'} oriented "
+                 f"than TBR-Evolution ({err['MAP-Elites']:.1f} vs {err['TBR-Evolution']:.1f} deg; the thesis after "
+                 f"{THESIS_EVALUATIONS / 1e6:g} M evaluations: {thesis['MAP-Elites']:g} vs {thesis['TBR-Evolution']:g})")
+        crossing = (_crossing(curves["MAP-Elites"], curves["TBR-Evolution"], "orientation_error_deg")
+                    if {"MAP-Elites", "TBR-Evolution"} <= curves.keys() else None)
+        text += (f", but only from about {crossing:,} evaluations on: before that TBR-Evolution's error is the "
+                 "lower one (curves)." if crossing else ".")
+        lines.append(text)
+        lines.append(f"- Coverage: novelty search ends with {'more' if ns['controllers'] > tbr['controllers'] else 'no more'} "
+                     f"controllers than TBR-Evolution ({ns['controllers']:,} vs {tbr['controllers']:,}); the thesis "
+                     f"observed that \"{THESIS_NS_QUOTE}\".")
+        t_me, t_tbr = THESIS_ENDPOINT["MAP-Elites"], THESIS_ENDPOINT["TBR-Evolution"]
+        agrees = ((tbr["controllers"] < me["controllers"]) == (t_tbr["controllers"] < t_me["controllers"])
+                  and (tbr["sparseness_cm"] < me["sparseness_cm"]) == (t_tbr["sparseness_cm"] < t_me["sparseness_cm"]))
+        lines.append(
+            f"- Density: TBR-Evolution ends with {'more' if tbr['controllers'] > me['controllers'] else 'fewer'} "
+            f"controllers ({tbr['controllers']:,} vs {me['controllers']:,}) and a "
+            f"{'lower' if tbr['sparseness_cm'] < me['sparseness_cm'] else 'higher'} sparseness "
+            f"({tbr['sparseness_cm']:.2f} vs {me['sparseness_cm']:.2f} cm) than MAP-Elites after {a['evaluations']:,} "
+            f"evaluations ({100 * a['evaluations'] / THESIS_EVALUATIONS:g}% of the thesis budget); the thesis found "
+            f"{t_tbr['controllers']:,} vs {t_me['controllers']:,} controllers and {t_tbr['sparseness_cm']:.2f} vs "
+            f"{t_me['sparseness_cm']:.2f} cm"
+            + (", the same order." if agrees else
+               f", the opposite order: what sets the size of each archive is in `{CHOICES}`."))
+    if {"nearest", "orientation"} <= f.keys():
+        near, orient = f["nearest"], f["orientation"]
+        lowest = orient["orientation_error_deg"] <= min(v["orientation_error_deg"] for v in f.values())
+        lines.append(
+            f"- The \"orientation\" control reaches {'the lowest' if lowest else 'an'} orientation error "
+            f"({orient['orientation_error_deg']:.1f} deg) but only on its {len(a.get('targets', []))} targets; "
+            f"\"nearest\" ends at {near['orientation_error_deg']:.1f} deg. Their sparseness ({near['sparseness_cm']:.1f} "
+            f"and {orient['sparseness_cm']:.1f} cm) is set by their target count; the thesis' "
+            f"{THESIS_PER_TARGET['targets']} targets gave {THESIS_PER_TARGET['nearest_sparseness_cm']:g} and "
+            f"{THESIS_PER_TARGET['orientation_sparseness_cm']:g} cm.")
+    return lines
+
+
+def findings_b(b: dict[str, Any]) -> list[str]:
+    """Part B compared with the thesis' physical run."""
+    w, wo = b["with_transferability"], b["without_transferability"]
+    real = THESIS_REAL
+    ok_w, ok_wo = round(w["fraction_within_15cm"] * w["tested"]), round(wo["fraction_within_15cm"] * wo["tested"])
+    closer = w["median_error_cm"] < wo["median_error_cm"]
+    lines = [
+        f"- With {w['transfers']} transfers the repertoire's selected controllers land {w['median_error_cm']:.1f} cm "
+        f"(median) from where the simulator put them, against {wo['median_error_cm']:.1f} cm for the repertoire "
+        f"evolved without transfers (the thesis: {real['median_error_cm']:g} cm with {real['transfers']} transfers "
+        "on the real robot).",
+        f"- {w['predicted_within_15cm']:,} of the repertoire's {w['controllers']:,} controllers are predicted within "
+        f"15 cm, and {ok_w} of the {w['tested']} tested are within 15 cm ({ok_wo} of {wo['tested']} without "
+        f"transferability). Transfers per usable controller: {w['transfers']} / {w['predicted_within_15cm']:,} = "
+        f"{_f(w['transfers_per_controller'], 3)} (thesis: {real['transfers']} / {real['within_15cm']} = "
+        f"{real['transfers'] / real['within_15cm']:.2f}); per tested controller {w['transfers']} / {w['tested']} = "
+        f"{w['transfers_per_tested_controller']:.1f} (thesis: {real['transfers']} / {real['tested']} = "
+        f"{real['transfers'] / real['tested']:g}).",
+    ]
+    r = w.get("prediction_correlation")
+    costs = []
+    if w["orientation_error_deg"] > wo["orientation_error_deg"]:
+        costs.append(f"orientation ({w['orientation_error_deg']:.1f} vs {wo['orientation_error_deg']:.1f} deg)")
+    if w["controllers"] < wo["controllers"]:
+        costs.append(f"density ({w['controllers']:,} vs {wo['controllers']:,} controllers)")
+    text = ""
+    if r is not None:
+        strength = "weakly" if abs(r) < 0.3 else "moderately" if abs(r) < 0.6 else "well"
+        text = (f"- The model ranks the tested controllers {strength} (correlation {r:.2f} between predicted and "
+                f"measured error, from {w['transfers']} transfers; the odometry noise alone is "
+                f"{100 * sim.reality_gap.ODOMETRY_POSITION_SIGMA:g} cm and {sim.reality_gap.ODOMETRY_YAW_SIGMA:g} rad "
+                "per reading). ")
+    text += (f"With transferability the repertoire is {'more' if closer else 'not more'} accurate"
+             + (f" and pays in {_names(costs)}" if costs else "") + ".")
+    return lines + [text]
+
+
+def findings_c(c: dict[str, Any]) -> list[str]:
+    """Part C: tests spent and distance recovered by each method, per condition."""
+    rows = c["conditions"]
+    tres = {k: v["t_resilience"] for k, v in rows.items()}
+    ite = {k: v["ite"] for k, v in rows.items() if "ite" in v}
+    found = [t["best_found_at_test"] for t in tres.values()]
+    tests = [t["tests"] for t in tres.values()]
+    spent = f"all {c['budget']}" if min(tests) == c["budget"] else f"{_span(tests)} of its {c['budget']}"
+    text = (f"- Real tests used: T-Resilience spends {spent} tests "
+            f"({_span([t['robot_seconds'] for t in tres.values()])} s of robot time); its best "
+            f"gait was found at test {_span(found)}" + (", so the budget binds" if max(found) == c["budget"] else ""))
+    if ite:
+        text += (f"; IT&E stopped after {_span([i['trials'] for i in ite.values()])} trials "
+                 f"({_span([i['robot_seconds'] for i in ite.values()])} s of robot time; the thesis' IT&E figures "
+                 "are in `docs/ite-report.md`)")
+    lines = [text + "."]
+    if ite:
+        t5 = {k: round(tres[k]["best_5s_m"], 2) for k in ite}
+        i5 = {k: round(ite[k]["best_5s_m"], 2) for k in ite}
+        t_wins = [k for k in ite if t5[k] > i5[k]]
+        i_wins = [k for k in ite if i5[k] > t5[k]]
+        ties = [k for k in ite if t5[k] == i5[k]]
+        text = ("- Performance recovered (5 s on the damaged robot): T-Resilience's gait beats IT&E's on "
+                f"{_names(t_wins) or 'no condition'} and IT&E's beats T-Resilience's on {_names(i_wins) or 'no condition'}"
+                + (f", a tie on {_names(ties)}" if ties else "") + ".")
+        if t_wins:
+            k = max(t_wins, key=lambda k: tres[k]["best_5s_m"] - ite[k]["best_5s_m"])
+            ref = rows[k].get("self_model_best", {})
+            t, i = tres[k]["best_5s_m"], ite[k]["best_5s_m"]
+            text += (f" The largest gain is on {k}: "
+                     + (f"the intact robot's best gait covers {ref['measured_5s_m']:.2f} m in 5 s "
+                        f"({ref['measured_3s_m']:.2f} m in 3 s) while " if ref else "")
+                     + f"T-Resilience finds {t:.2f} m"
+                     + (f", {100 * (t / i - 1):.0f}% more than IT&E's {i:.2f} m." if i > 0 else
+                        f" where IT&E's gait covers {i:.2f} m."))
+        lines.append(text)
+    refs = {k: round(v["self_model_best"]["measured_5s_m"], 2) for k, v in rows.items() if "self_model_best" in v}
+    beaten = [k for k in refs if refs[k] > round(tres[k]["best_5s_m"], 2)]
+    rescued = [k for k in refs if refs[k] < round(tres[k]["best_5s_m"], 2)]
+    if beaten:
+        text = (f"- The self-model's best gait, tested once, beats T-Resilience's on {_names(beaten)} "
+                f"({_span([refs[k] for k in beaten], 2)} m): there the best intact gait still walks, and "
+                "the tests T-Resilience spends on early, slow populations and its transferability objective hold its "
+                "own search back")
+        text += (f"; where the damage breaks that gait ({_names(rescued)}), learning the sim-to-real gap is what "
+                 "recovers the robot." if rescued else ".")
+        lines.append(text)
+    evaluations = [t["self_model_evaluations"] for t in tres.values() if "self_model_evaluations" in t]
+    lines.append(
+        "- The two methods search different controllers (the 24- and the 36-parameter one, spec 2.2 and 2.1) with "
+        "different budgets"
+        + (f" ({_span(evaluations)} self-model evaluations per condition" if evaluations else "")
+        + (f"{'; ' if evaluations else ' ('}a map of {c['duty_map_evaluations']:,} evaluations"
+           if c.get("duty_map_evaluations") else "")
+        + (")" if evaluations or c.get("duty_map_evaluations") else "")
+        + ": the comparison is of the procedures as specified, not of equal computation.")
+    return lines
+
+
+def _command(results: dict[str, Any]) -> str:
+    """The command that reruns the stored parts with the stored settings."""
+    a, b, c = results.get("A", {}), results.get("B", {}), results.get("C", {})
+    flags = [("--evals", a.get("evaluations") or b.get("evaluations")), ("--pop-size", a.get("pop_size")),
+             ("--targets", len(a["targets"]) if "targets" in a else None), ("--target-pop", a.get("target_pop")),
+             ("--reality-gap", b.get("reality_gap")), ("--transfer-every", b.get("transfer_every")),
+             ("--budget", c.get("budget")), ("--tres-pop", c.get("pop_size")),
+             ("--tres-generations", c.get("generations")), ("--seed", a.get("seed", b.get("seed", c.get("seed"))))]
+    parts = " ".join(p for p in "ABC" if p in results)
+    return (f".venv/bin/python bench/tbr_validation.py --parts {parts} --out docs "
+            + " ".join(f"{flag} {value}" for flag, value in flags if value is not None))
+
+
+def _legs(conditions: dict[str, Any]) -> str:
+    groups: dict[str, list[str]] = {}
+    for cond, row in conditions.items():
+        if row["legs"]:
+            legs = row["legs"]
+            key = f"leg {legs[0]}" if len(legs) == 1 else "legs " + _names([str(x) for x in legs])
+            groups.setdefault(key, []).append(cond)
+    return "; ".join(f"{key} for {_names(conds)}" for key, conds in groups.items())
+
+
+def setup(results: dict[str, Any]) -> list[str]:
+    """What ran, from the results and from the code's definitions of the methods."""
+    lines = [f"- Robot: the MuJoCo hexapod (`sim/`), 24-parameter controller (spec 2.2), endpoint = body "
+             f"displacement after {ENDPOINT_SECONDS:g} s in the start frame, quality = minus the orientation error "
+             "(`learning.tasks.endpoint_quality`).",
+             "- Measures (`learning.metrics`, spec 3.5): sparseness = mean distance from a grid over the region of "
+             "interest to the nearest controller; orientation error = mean over the controllers inside the region."]
     if "A" in results:
         a = results["A"]
-        lines += [f"Simulation only, {a['evaluations']} evaluations each (population {a['pop_size']}, "
-                  f"{a['generations']} generations):", "",
-                  "| algorithm | controllers | sparseness (cm) | orientation error (deg) |", "|---|---|---|---|"]
-        for name, row in a["final"].items():
-            lines.append(f"| {name} | {row['controllers']} | {_f(row['sparseness_cm'])} | "
-                         f"{_f(row['orientation_error_deg'])} |")
-        for name, row in a.get("populations", {}).items():
-            lines.append(f"| {name} population | {a['pop_size']} | {_f(row['sparseness_cm'])} | "
-                         f"{_f(row['orientation_error_deg'])} |")
-        lines.append("")
+        cfg = a.get("settings") or {k: getattr(TBRConfig(), k) for k in ("k", "rho", "tau")}
+        task = HexapodEndpointTask
+        span = np.subtract(task.high, task.low)
+        lines += [
+            f"- TBR-Evolution, NS, NSLC: population {a['pop_size']}, {a['generations']} generations "
+            f"({a['evaluations']:,} evaluations), k = {cfg['k']}, novelty threshold rho = {cfg['rho']:g} m, "
+            f"tau = {cfg['tau']:g} m, NSGA-II with the genotypic-diversity objective and `nsga2.Breeding`'s "
+            "variation (SBX and polynomial mutation).",
+            f"- MAP-Elites: the endpoint map of spec 3.3 ({task.bins[0]} x {task.bins[1]} cells over {span[0]:g} m x "
+            f"{span[1]:g} m, {task.initial_batch} random then batches of {task.batch_size}), same "
+            f"{a['evaluations']:,} evaluations.",
+            f"- Per-target controls: {len(a.get('targets', []))} k-means targets in the region of interest (thesis: "
+            f"{THESIS_PER_TARGET['targets']}), one NSGA-II each minimising (distance to target, orientation error)"
+            + (f", population {a['target_pop']}" if "target_pop" in a else "")
+            + f", the {a['evaluations']:,} evaluations split evenly; \"nearest\" keeps the Pareto-front controller "
+            "closest to each target, \"orientation\" the best-oriented one near it (`tbr.per_target_controls`)."]
     if "B" in results:
-        b = results["B"]
-        w, wo = b["with_transferability"], b["without_transferability"]
-        lines += [f"Against the reality-gap robot (seed {b['reality_gap']}), {b['evaluations']} evaluations, a "
-                  f"transfer every {b['transfer_every']} generations:", "",
-                  "| repertoire | controllers | transfers | tested | median error (cm) | within 15 cm | "
-                  "transfers per controller |", "|---|---|---|---|---|---|---|",
-                  f"| with transferability | {w['controllers']} | {w['transfers']} | {w['tested']} | "
-                  f"{_f(w['median_error_cm'])} | {_f(w['fraction_within_15cm'])} | "
-                  f"{_f(w['transfers_per_controller'], 3)} ({w['predicted_within_15cm']} predicted within 15 cm); "
-                  f"{_f(w['transfers_per_tested_controller'])} per tested |",
-                  f"| without | {wo['controllers']} | 0 | {wo['tested']} | {_f(wo['median_error_cm'])} | "
-                  f"{_f(wo['fraction_within_15cm'])} | - |", "",
-                  f"Median error of the transferred controllers during the run: {_f(w['median_transfer_error_cm'])} cm; "
-                  f"correlation of predicted and measured error on the tested ones: "
-                  f"{_f(w['prediction_correlation'])}.", ""]
+        lines.append(f"- The \"real\" robot of part B: `sim.make_robot(\"hexapod\", reality_gap={results['B']['reality_gap']})` "
+                     "(friction, masses, servo gains, backlash, latency and odometry noise perturbed, "
+                     "`sim.RealityGap`), driven through the HAL (`controllers.run_episode`), one episode per transfer.")
     if "C" in results:
         c = results["C"]
-        lines += [f"T-Resilience (budget {c['budget']}, population {c['pop_size']}, {c['generations']} "
-                  f"generations, 3-s tests) vs IT&E (map {c['duty_map']}, {c['duty_map_elites']} elites, "
-                  "5-s trials); forward displacement of the returned gait in 5 s on the damaged robot:", "",
-                  "| condition | self-model's best gait | T-Res tests | T-Res best (test no.) | IT&E trials | "
-                  "IT&E best | IT&E first trial |", "|---|---|---|---|---|---|---|"]
-        for cond, row in c["conditions"].items():
-            t, i = row["t_resilience"], row.get("ite", {})
-            ref = row.get("self_model_best", {})
-            lines.append(f"| {cond} {row['legs'] or ''} | {_f(ref.get('measured_5s_m'))} | {t['tests']} | "
-                         f"{_f(t['best_5s_m'])} ({t['best_found_at_test']}) | {i.get('trials', '-')} | "
-                         f"{_f(i.get('best_5s_m'))} | {_f(i.get('first_trial_5s_m'))} |")
-        lines.append("")
+        lines.append(
+            f"- Part C: damage on the MuJoCo hexapod (`sim.damage`), {_legs(c['conditions'])}, no reality gap. "
+            f"T-Resilience: self-model = the intact batched simulator, population {c['pop_size']}, {c['generations']} "
+            f"generations, {c['budget']} tests of {ENDPOINT_SECONDS:g} s on the damaged robot. IT&E: the duty-factor "
+            f"map `{c['duty_map']}` ({c['duty_map_elites']:,} elites) with the thesis M-BOA settings "
+            "(`learning.mboa.HEXAPOD`), 5-s trials. Both returned gaits are then measured for 5 s on the damaged "
+            "robot.")
+    return lines
+
+
+def report(results: dict[str, Any]) -> str:
+    """The page for a results file: tables, figures and findings computed from it, so that it is rewritten,
+    never edited, when the numbers change. Method notes that name no measured figure live in ``CHOICES``."""
+    a = results.get("A", {})
+    evals = a.get("evaluations") or results.get("B", {}).get("evaluations")
+    text = ["# Transferability: TBR-Evolution and T-Resilience, validated at a two-core scale", "",
+            "What was measured, how to reproduce it, and how it compares with the thesis (\"Creative Adaptation "
+            "through Learning\", chapters 3.2 and 4.2; spec sections 5 and 6). The original experiments ran "
+            f"{THESIS_EVALUATIONS / 1e6:g} M evaluations per repertoire on a cluster"
+            + (f"; the searches here ran {evals:,}, about 1/{THESIS_EVALUATIONS / evals:.0f} of that, so the numbers "
+               "are to be read as trends, not as replications" if evals else "")
+            + f". The choices the thesis leaves open, and why, are in `{CHOICES}`.", "",
+            "Rerun the experiments (the figures and `transferability-results.json` land in `docs/`), then rewrite "
+            "this page from the stored results without running anything:", "",
+            f"    {_command(results)}",
+            "    .venv/bin/python bench/tbr_validation.py --from-json docs/transferability-results.json", ""]
+    note = "Every search is seeded and the simulator is deterministic, so the same command on the same code gives " \
+           "the same numbers."
+    if "provenance" in results:
+        note += f" The numbers below come from {results['provenance']}."
     if "seconds" in results:
-        lines.append("Wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items()))
-    return "\n".join(lines)
+        note += f" The stored run took about {sum(results['seconds'].values()) / 60:.0f} minutes."
+    text += [note, "", "## Set-up", "", *setup(results), ""]
+    if "A" in results:
+        text += ["## A. Simulation only: MAP-Elites vs TBR-Evolution vs NS vs NSLC vs the per-target controls", "",
+                 *table_a(a), "![repertoires](transferability-repertoires.png)", "",
+                 "![curves](transferability-curves.png)", "",
+                 f"*Figures: the archives after {a['evaluations']:,} evaluations (as thesis Figs. 3.4, 3.5, 3.14: dots "
+                 "are endpoints, solid lines the final orientation, dashed the desired one) and the curves of "
+                 "controllers, sparseness and orientation error against evaluations (as Figs. 3.7 and 3.15).*", "",
+                 *findings_a(a), ""]
+    if "B" in results:
+        b = results["B"]
+        text += ["## B. Against the reality-gap robot: TBR with vs without transferability", "", *table_b(b),
+                 "![transferability map](transferability-map.png) ![accuracy](transferability-accuracy.png)", "",
+                 "*Left: transferability map (as Fig. 3.10, centre): for each point, the predicted |E_sim - E_real| "
+                 "of the nearest controller; squares are the transferred controllers. Right: errors of the "
+                 f"{b['with_transferability']['tested']} and {b['without_transferability']['tested']} controllers "
+                 "selected in the test regions (`tbr.evaluation_regions`; best T^ per region with transferability, "
+                 "best quality per region without), each run once on the reality-gap robot through the HAL.*", "",
+                 *findings_b(b), ""]
+    if "C" in results:
+        text += ["## C. T-Resilience vs IT&E per damage condition", "", *table_c(results["C"]),
+                 "*Distances are forward displacement (m) in 5 s on the damaged robot. \"Self-model's best gait\": the "
+                 "same T-Resilience search given a single test at its end (before any test T^ is constant, so the "
+                 "test is the self-model's fastest gait): what the search gives without learning from the robot. "
+                 "IT&E: the thesis' M-BOA settings.*", "", *findings_c(results["C"]), ""]
+    if "seconds" in results:
+        text += [wall_time(results) + ".", ""]
+    return "\n".join(text)
+
+
+def write_report(results: dict[str, Any], where: Path) -> Path:
+    path = where / "transferability-report.md"
+    path.write_text(report(results))
+    return path
 
 
 def main() -> int:
@@ -384,9 +707,14 @@ def main() -> int:
                    help="which searches of part A to (re)run; the others are read from --cache (none: replot)")
     p.add_argument("--cache", default="/tmp/tbr-validation", help="repertoires of part A, for the plots")
     p.add_argument("--tables", action="store_true", help="print the report's tables from the results and exit")
+    p.add_argument("--from-json", type=Path, metavar="FILE",
+                   help="run nothing: rewrite --out's transferability-report.md from a results file")
     args = p.parse_args()
     where = Path(args.out)
     where.mkdir(parents=True, exist_ok=True)
+    if args.from_json:
+        log(f"wrote {write_report(json.loads(args.from_json.read_text()), where)}")
+        return 0
     path = where / "transferability-results.json"
     results: dict[str, Any] = json.loads(path.read_text()) if path.is_file() else {}
     if args.tables:
@@ -398,7 +726,7 @@ def main() -> int:
         {"A": part_a, "B": part_b, "C": part_c}[part](args, results)
         results.setdefault("seconds", {})[part] = time.perf_counter() - t0
         path.write_text(json.dumps(to_jsonable(results), indent=1) + "\n")
-    log(f"done in {time.perf_counter() - started:.0f} s; wrote {path}")
+    log(f"done in {time.perf_counter() - started:.0f} s; wrote {path} and {write_report(json.loads(path.read_text()), where)}")
     return 0 if all(math.isfinite(v) for v in results.get("seconds", {}).values()) else 1
 
 

@@ -1,0 +1,110 @@
+"""The report pages are computed from their results files: the committed pages are what ``--from-json`` writes,
+they quote the stored numbers, and no sentence about the numbers survives a change of the data."""
+
+from __future__ import annotations
+
+import copy
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from bench import ite_report, tbr_validation
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+
+# Paragraphs about the method, the thesis or the spec: they name no measured figure, so they may stay put.
+FIXED = {
+    "ite": ("- M-BOA: the thesis values", "- Robot seconds:", "- Statistics:", "Thesis (physical robot",
+            "- **Trial-to-trial noise.**"),
+    "tbr": ("- Robot:", "- Measures", "*Distances are forward displacement", "- The two methods search"),
+}
+
+
+def _load(name: str) -> dict[str, Any]:
+    return json.loads((DOCS / name).read_text())
+
+
+def _ite(data: dict[str, Any]) -> str:
+    return ite_report.render(data)
+
+
+def _tbr(data: dict[str, Any]) -> str:
+    return tbr_validation.report(data)
+
+
+def _scrambled(data: Any) -> Any:
+    """Every stored number changed: floats scaled and shifted, integers moved, flags flipped."""
+    if isinstance(data, dict):
+        return {k: _scrambled(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_scrambled(v) for v in data]
+    if isinstance(data, bool):
+        return not data
+    if isinstance(data, int):
+        return data + 3
+    if isinstance(data, float):
+        return data * 1.37 + 0.011
+    return data
+
+
+def _prose(text: str) -> list[str]:
+    """Paragraphs and list items that hold a figure, outside headings, tables, images and commands."""
+    parts = (p.strip() for p in re.split(r"\n\s*\n|\n(?=- )", text))
+    return [p for p in parts if re.search(r"\d", p) and not p.startswith(("#", "|", "![", ".venv/"))]
+
+
+@pytest.mark.parametrize(("json_name", "page", "render"), [
+    ("ite-report.json", "ite-report.md", _ite),
+    ("transferability-results.json", "transferability-report.md", _tbr),
+])
+def test_the_committed_page_is_what_from_json_writes(json_name: str, page: str, render: Any) -> None:
+    assert (DOCS / page).read_text() == render(_load(json_name))
+
+
+@pytest.mark.parametrize(("json_name", "kind", "render"), [
+    ("ite-report.json", "ite", _ite),
+    ("transferability-results.json", "tbr", _tbr),
+])
+def test_no_sentence_about_the_numbers_survives_new_data(json_name: str, kind: str, render: Any) -> None:
+    data = _load(json_name)
+    changed = _scrambled(data)
+    if kind == "ite":
+        changed["info"]["bench_line"] = "another measurement"
+    before, after = _prose(render(data)), set(_prose(render(changed)))
+    survivors = [p for p in before if p in after and not p.startswith(FIXED[kind])]
+    assert survivors == []
+
+
+def test_ite_findings_follow_the_rows() -> None:
+    data = _load("ite-report.json")
+    arm = data["arm"]
+    text = _ite(data)
+    assert "Median 3 trials over C2-C5" in text and "fewer than the thesis' 8 [3; 16]" in text
+    assert f"{sum(not r['oracle_success'] for r in arm)} of the {len(arm)} targets cannot be reached" in text
+    assert f"{data['info']['map_elites']:,} elites" in text and data["info"]["bench_line"] in text
+
+    slow = copy.deepcopy(data)
+    for row in slow["hexapod"]:
+        if row["condition"] in ite_report.DAMAGED:
+            row["trials"] = 12
+    text = _ite(slow)
+    assert "Median 12 trials over C2-C5" in text and "more than the thesis' 8 [3; 16]" in text
+    assert "trips early" not in text  # the explanation of fewer trials goes with them
+
+
+def test_transferability_findings_follow_the_results() -> None:
+    data = _load("transferability-results.json")
+    w = data["B"]["with_transferability"]
+    text = _tbr(data)
+    assert f"land {w['median_error_cm']:.1f} cm" in text and "the repertoire is more accurate" in text
+    assert "IT&E's beats T-Resilience's on C3 and C6" in text
+
+    worse = copy.deepcopy(data)
+    worse["B"]["with_transferability"]["median_error_cm"] = 9.25
+    worse["C"]["conditions"]["C5"]["ite"]["best_5s_m"] = 0.9
+    text = _tbr(worse)
+    assert "land 9.2 cm" in text and "the repertoire is not more accurate" in text
+    assert "IT&E's beats T-Resilience's on C3, C5 and C6" in text
