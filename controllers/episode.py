@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -76,3 +78,39 @@ def run_episode(robot: Robot, controller: Callable[[float], np.ndarray], duratio
             on_tick(k, float(times[k]))
     stacked = {key: np.array([s[key] for s in sensed]) for key in (sensed[0] if sensed else {})}
     return Trajectory(times, poses, positions, commands, stacked)
+
+
+def hold_pose(robot: Robot, pose: np.ndarray, seconds: float, period: float = DEFAULT_PERIOD) -> None:
+    """Command ``pose`` every ``period`` for ``seconds`` of robot time (nothing for ``seconds <= 0``)."""
+    clock = robot.clock
+    end = clock.now() + seconds
+    while clock.now() < end:
+        robot.write_positions(pose)
+        clock.sleep_until(min(end, clock.now() + period))
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One measured trial: what the robot recorded, the robot time it took (settle + episode) and the wall time."""
+
+    trajectory: Trajectory
+    robot_seconds: float
+    wall_seconds: float
+
+
+Episode = Callable[[Robot, Callable[[float], np.ndarray], float, float], Any]
+
+
+def run_trial(robot: Robot, controller: Callable[[float], np.ndarray], duration: float,
+              period: float = DEFAULT_PERIOD, settle: float = 1.0, neutral: np.ndarray | None = None,
+              episode: Episode | None = None) -> Trial:
+    """The one way a controller is tried on a robot, by IT&E as by transfers: hold the neutral pose for
+    ``settle`` s so that the trial starts from rest, then run the episode (its odometry reset at the start).
+    ``episode(robot, controller, duration, period)`` defaults to ``run_episode``."""
+    clock = robot.clock
+    start, wall = clock.now(), time.perf_counter()
+    hold_pose(robot, np.zeros(len(robot.joint_names)) if neutral is None else neutral, settle, period)
+    if robot.odometry is not None:  # whatever the episode function does, the trial is measured from here
+        robot.odometry.reset()
+    trajectory = (episode or run_episode)(robot, controller, duration, period)
+    return Trial(trajectory, clock.now() - start, time.perf_counter() - wall)

@@ -53,7 +53,6 @@ def recover_on_robot(robot: Robot, elites: Elites, task: Task, config: MBOAConfi
     ``options`` go to ``learning.ite.recover`` (``model``, ``refit``, ``prior``)."""
     trials = RobotTrials(robot, elites, task, settle=settle, episode=episode)
     robot.enable()  # servos boot limp on hardware and on the emulated robot
-    trials.rest()  # start from the neutral pose, settled
     return recover(trials, elites, task, config=config, seed=seed, on_trial=on_trial, **options)
 
 

@@ -22,31 +22,19 @@ from typing import Any
 
 import numpy as np
 
+from controllers.episode import Episode, run_trial
 from hal.robot import Robot
 from learning.archive import Elites
 from learning.gp import GaussianProcess, MapMean, ZeroMean
 from learning.mboa import MBOA, MBOAConfig, Step
 from learning.tasks import Task
 
-
-def end_effector(trajectory: Any) -> np.ndarray:
-    """Final end-effector (x, y) of an episode: the odometry's when it has one, else the sensed one (NaN:
-    neither)."""
-    poses = np.asarray(trajectory.poses, dtype=float)
-    if len(poses) and np.all(np.isfinite(poses[-1, :2])):
-        return poses[-1, :2]
-    sensed = getattr(trajectory, "sensed", {}) or {}
-    if "end_effector" in sensed and len(sensed["end_effector"]):
-        return np.asarray(sensed["end_effector"], dtype=float)[-1, :2]
-    return np.full(2, math.nan)
-
-
 # --- trials on a robot ----------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class TrialResult:
-    """One trial: its score, the robot time it took (episode + return + settle) and the wall time."""
+    """One trial as IT&E scores it: the score, the robot time it took (settle + episode) and the wall time."""
 
     score: float
     robot_seconds: float
@@ -54,23 +42,13 @@ class TrialResult:
     outcome: np.ndarray | None = None  # the measured state of a state-based task (e.g. end-effector position)
 
 
-Episode = Callable[[Robot, Callable[[float], np.ndarray], float, float], Any]
-
-
-def _default_episode() -> Episode:
-    from controllers import run_episode  # the HAL control loop lives with the controllers
-
-    return run_episode
-
-
 class RobotTrials:
-    """``evaluate(cell)`` on a ``Robot``: run the elite, read the odometry, go back to neutral and settle.
+    """``evaluate(cell)`` on a ``Robot``: settle at the neutral pose, run the elite, score what the robot measured.
 
-    Odometry is reset at the start of each trial, so the score is measured in the robot's current frame.
-    ``neutral`` is the joint vector of the neutral pose (zeros: the calibrated neutral); ``settle`` is how long
-    (robot seconds) it holds there before the next trial. ``episode(robot, controller, duration, period)``
-    defaults to ``controllers.run_episode`` (it resets the odometry itself) and returns a trajectory the
-    task scores.
+    Each trial is ``controllers.run_trial``: ``settle`` robot seconds at ``neutral`` (zeros: the calibrated
+    neutral pose), then the task's episode with the odometry reset at its start, so the score is measured in
+    the robot's current frame. ``episode(robot, controller, duration, period)`` defaults to
+    ``controllers.run_episode`` and returns a trajectory the task scores.
     """
 
     def __init__(self, robot: Robot, elites: Elites, task: Task, settle: float = 1.0,
@@ -80,36 +58,18 @@ class RobotTrials:
         self.elites = elites
         self.task = task
         self.settle = settle
-        self.neutral = np.zeros(len(robot.joint_names)) if neutral is None else np.asarray(neutral, dtype=float)
+        self.neutral = neutral
         self._episode = episode
         self.results: list[TrialResult] = []
 
     def __call__(self, cell: int) -> TrialResult:
-        episode = self._episode or _default_episode()
-        clock = self.robot.clock
-        start, wall = clock.now(), time.perf_counter()
-        if self.robot.odometry is not None:
-            self.robot.odometry.reset()
         controller = self.task.controller(self.elites.params[cell])
-        traj = episode(self.robot, controller, self.task.duration, self.task.period)
-        score = self.task.score(traj)
-        outcome = self.task.outcome(traj)
-        self.rest()
-        result = TrialResult(score, clock.now() - start, time.perf_counter() - wall, outcome)
+        trial = run_trial(self.robot, controller, self.task.duration, self.task.period, self.settle, self.neutral,
+                          self._episode)
+        result = TrialResult(self.task.score(trial.trajectory), trial.robot_seconds, trial.wall_seconds,
+                             self.task.outcome(trial.trajectory))
         self.results.append(result)
         return result
-
-    def rest(self) -> None:
-        """Command the neutral pose and hold it for ``settle`` robot seconds."""
-        clock = self.robot.clock
-        end = clock.now() + self.settle
-        period = self.task.period
-        while True:
-            self.robot.write_positions(self.neutral)
-            now = clock.now()
-            if now >= end:
-                return
-            clock.sleep_until(min(end, now + period))
 
 
 # --- the recovery loop ----------------------------------------------------------------------------

@@ -191,9 +191,13 @@ def endpoint_quality(endpoints: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 class EpisodeSimulator(Protocol):
     """The batched hexapod simulator (``sim.BatchSimulator``): its ``evaluate`` returns arrays
     ``forward (N,)``, ``duty_factor (N, 6)``, ``orientation (N, 6)``, ``endpoint (N, 2)`` (3 s),
-    ``endpoint_yaw (N,)``, ``contacts (N, 6, T)``, ``valid (N,)``."""
+    ``endpoint_yaw (N,)``, ``contacts (N, 6, T)``, ``valid (N,)``. ``controller`` names the controller it
+    runs, ``model_hash`` the compiled model (maps record it, and refuse to resume on another)."""
 
     controller: str
+    model_hash: str
+    damage: Any
+    duration: float
 
     def evaluate(self, params: np.ndarray) -> Any: ...
 
@@ -201,12 +205,10 @@ class EpisodeSimulator(Protocol):
 class ArmSimulator(Protocol):
     """The arm's forward kinematics: ``evaluate(params (N, 8))`` gives the end-effector (N, 2)."""
 
+    model_hash: str
+    damage: Any
+
     def evaluate(self, params: np.ndarray) -> Any: ...
-
-
-def _model_hash(simulator: Any) -> str | None:
-    value = getattr(simulator, "model_hash", None)
-    return None if value is None else str(value)
 
 
 class _HexapodTask(Task):
@@ -215,7 +217,7 @@ class _HexapodTask(Task):
     controller = "36"
 
     def __init__(self, simulator: EpisodeSimulator):
-        found = str(getattr(simulator, "controller", self.controller))
+        found = str(simulator.controller)
         if found != self.controller:
             raise ValueError(f"{self.name} needs the {self.controller}-parameter controller, "
                              f"the simulator runs the {found}-parameter one")
@@ -224,9 +226,8 @@ class _HexapodTask(Task):
 
     def metadata(self) -> dict[str, Any]:
         meta = super().metadata()
-        meta.update(robot="hexapod", controller=self.controller, model_hash=_model_hash(self.simulator),
-                    damage=_plain(getattr(self.simulator, "damage", None)),
-                    duration=getattr(self.simulator, "duration", None))
+        meta.update(robot="hexapod", controller=self.controller, model_hash=str(self.simulator.model_hash),
+                    damage=_plain(self.simulator.damage), duration=self.simulator.duration)
         return meta
 
     def variation(self) -> Variation:
@@ -348,8 +349,8 @@ class ArmTask(Task):
 
     def metadata(self) -> dict[str, Any]:
         meta = super().metadata()
-        meta.update(robot="arm", controller="arm-8", model_hash=_model_hash(self.kinematics),
-                    damage=_plain(getattr(self.kinematics, "damage", None)))
+        meta.update(robot="arm", controller="arm-8", model_hash=str(self.kinematics.model_hash),
+                    damage=_plain(self.kinematics.damage))
         return meta
 
 

@@ -25,6 +25,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from controllers.episode import DEFAULT_PERIOD, run_trial
 from hal.robot import Robot
 
 # --- descriptors -----------------------------------------------------------------------------------
@@ -209,7 +210,8 @@ class RobotEpisodes:
     """
 
     def __init__(self, robot: Any, controller: Callable[[np.ndarray], Any], duration: float = 3.0,
-                 period: float = 0.03, episode: Callable[..., Any] | None = None, settle: float | None = None):
+                 period: float = DEFAULT_PERIOD, episode: Callable[..., Any] | None = None,
+                 settle: float | None = None):
         self.robot = robot
         self.controller = controller
         self.duration = duration
@@ -220,31 +222,16 @@ class RobotEpisodes:
         self.count = 0
 
     def __call__(self, params: np.ndarray) -> Outcome:
-        run = self._episode
-        if run is None:
-            from controllers import run_episode as run  # the HAL loop lives in controllers/
         robot = self.robot() if self.fresh else self.robot
         try:
             robot.enable()
-            hold_neutral(robot, self.settle, self.period)
-            traj = run(robot, self.controller(np.asarray(params, dtype=float)), self.duration, self.period)
+            trial = run_trial(robot, self.controller(np.asarray(params, dtype=float)), self.duration, self.period,
+                              self.settle, episode=self._episode)
         finally:
             if self.fresh:
                 robot.close()
         self.count += 1
-        return outcome_from_poses(np.asarray(traj.poses, dtype=float), self.duration)
-
-
-def hold_neutral(robot: Robot, seconds: float, period: float = 0.03) -> None:
-    """Command the neutral pose (all joints at 0) every ``period`` for ``seconds`` of robot time."""
-    if seconds <= 0:
-        return
-    clock = robot.clock
-    end = clock.now() + seconds
-    neutral = np.zeros(len(robot.joint_names))
-    while clock.now() < end:
-        robot.write_positions(neutral)
-        clock.sleep_until(min(end, clock.now() + period))
+        return outcome_from_poses(np.asarray(trial.trajectory.poses, dtype=float), self.duration)
 
 
 def outcome_from_poses(poses: np.ndarray, duration: float) -> Outcome:

@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> Result:
     gap = None if args.no_reality_gap else (args.reality_gap if args.reality_gap is not None else "seed")
     doc: dict[str, Any] = {
         "map": str(args.map), "robot": args.robot, "damage": (args.damage or "C1") if simulated else None,
-        "legs": scenarios.damaged_legs(damage_of(args)) if simulated else [], "backend": args.backend,
+        "legs": list(scenarios.scenario(args.robot).legs_of(damage_of(args))) if simulated else [], "backend": args.backend,
         "seed": args.seed, "elites": len(elites), "reality_gap": gap if simulated else None,
         "model": args.model, "learn_prior": args.learn_prior,
         "config": vars(config), "runs": [r.summary() for r in results],

@@ -28,14 +28,16 @@ from tools import scenarios
 from tools.common import LEG, SEED, Result, add_command, integer, real, robot_factory_of, table, to_jsonable
 from tools.plots import plot_recovery, plot_repertoire, plot_transferability_map
 
-ENDPOINTS = tuple(k for k, s in scenarios.SCENARIOS.items() if s.endpoint_simulator is not None)
-"""The robots with endpoint controllers to evolve and transfer."""
+
+def _endpoint_robots() -> tuple[str, ...]:
+    """The robots with endpoint controllers to evolve and transfer."""
+    return tuple(k for k, s in scenarios.SCENARIOS.items() if s.endpoint_simulator is not None)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "tbr", "evolve a behavioural repertoire with TBR-Evolution (or NS / NSLC)", cmd_tbr,
                     description=__doc__)
-    p.add_argument("--robot", choices=ENDPOINTS, default="hexapod")
+    p.add_argument("--robot", choices=_endpoint_robots(), default="hexapod")
     _robot_arguments(p)
     p.add_argument("--variant", choices=sorted(VARIANTS), default="tbr",
                    help="tbr (default), tbr-sim (no robot), ns (novelty search), nslc (NS with local competition)")
@@ -60,7 +62,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = add_command(sub, "t-resilience", "recover from damage with T-Resilience (self-model + a budget of tests)",
                     cmd_t_resilience, description=__doc__)
-    p.add_argument("--robot", choices=ENDPOINTS, default="hexapod")
+    p.add_argument("--robot", choices=_endpoint_robots(), default="hexapod")
     p.add_argument("--damage", default="C4", help="hexapod damage C1..C6 (legs from --leg, or C4:2)")
     p.add_argument("--leg", type=LEG, action="append", default=[],
                    help="damaged leg 0-5 (twice for C5); default leg 0, and legs 0 and 3 for C5")

@@ -157,6 +157,8 @@ class Scenario:
     default_target: tuple[float, float] | None = None
     default_legs: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
     """Legs a damage condition hits when none are named (the conditions the thesis' figures show)."""
+    legs_of: Callable[[Any], Sequence[int]] = lambda damage: ()
+    """The legs parsed damage hits (whether the legs were named apart or in the condition's string)."""
 
     def needs(self, what: str) -> Any:
         """The scenario's ``what`` (e.g. ``"batch"``), or a one-line error when this robot has none."""
@@ -236,11 +238,6 @@ def parse_damage(kind: str, text: str | None, legs: Sequence[int] = ()) -> Any:
     if not text:
         return None
     return scenario(kind).needs("damage")(text, legs)
-
-
-def damaged_legs(conditions: Sequence[Any] | None) -> list[int]:
-    """The legs damage conditions hit (whether ``--leg`` or the condition's string named them)."""
-    return sorted({leg for c in conditions or () for leg in c.legs})
 
 
 def transfer_robot(kind: str, make: RobotFactory, backend: str, seed: int, duration: float) -> RobotEpisodes:
@@ -342,6 +339,12 @@ def _arm_map() -> Task:
     return ArmTask(sim.ArmKinematics())
 
 
+def _hexapod_legs(damage: Any) -> list[int]:
+    from sim.damage import damaged_legs
+
+    return list(damaged_legs(damage or ()))
+
+
 def _endpoint_controller(params: np.ndarray) -> Controller:
     from controllers.hexapod import Hexapod24
 
@@ -358,6 +361,7 @@ register(Scenario(
     simulated=_sim_robot("hexapod"),
     emulated=_emulated_robot("hexapod"),
     damage=_damage("hexapod"),
+    legs_of=_hexapod_legs,
     batch=lambda damage, reality_gap, duration: _hexapod_batch("36")(damage, reality_gap, duration),
     endpoint_simulator=lambda duration, nthread, damage: _hexapod_batch("24")(damage, None, duration, nthread),
     endpoint_controller=_endpoint_controller,

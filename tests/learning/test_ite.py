@@ -31,6 +31,7 @@ class World:
         self.x = 0.0
         self.goals = np.zeros(len(JOINTS))
         self.resets = 0
+        self.commands: list[np.ndarray] = []
 
     def advance(self, t: float) -> None:
         if t > self.t:
@@ -51,6 +52,7 @@ class FakeBus(ServoBus):
 
     def write_positions(self, goals: np.ndarray) -> None:
         self.world.goals = np.asarray(goals, dtype=float).copy()
+        self.world.commands.append(self.world.goals)
 
     def set_torque(self, enabled: bool, joints: Sequence[str] | None = None) -> None:
         pass
@@ -139,14 +141,15 @@ def elites() -> Elites:
     return Elites(params.copy(), perf, params)
 
 
-def test_trial_runs_the_elite_measures_and_returns_to_neutral(elites: Elites) -> None:
+def test_trial_settles_at_neutral_then_runs_the_elite_and_measures(elites: Elites) -> None:
     robot, world = make_robot(broken)
     trials = RobotTrials(robot, elites, Posture(), settle=0.5, episode=episode)
     first = trials(7)
     assert first.score == pytest.approx(Posture.duration * broken(elites.params[7]), rel=1e-9)
     assert first.robot_seconds == pytest.approx(Posture.duration + 0.5)
-    np.testing.assert_array_equal(world.goals, 0.0)
+    world.commands.clear()
     second = trials(7)  # the odometry is reset: the score does not include the first trial's distance
+    np.testing.assert_array_equal(world.commands[0], 0.0)  # back to neutral before the elite runs again
     assert second.score == pytest.approx(first.score, rel=1e-9) and world.resets == 2
 
 
