@@ -32,11 +32,13 @@ from typing import Any
 import numpy as np
 
 import sim
+from learning.archive import Elites
 from learning.experiments import compare_on_table, format_spread, recover_on_robot, spread
-from learning.ite import Reach, Repertoire, TrialResult, Walk, recover
+from learning.ite import TrialResult, recover
 from learning.mapfile import load
 from learning.mboa import ARM, HEXAPOD
 from sim.damage import ARM_CONDITIONS
+from tools.scenarios import Reach, Walk
 
 ROOT = Path(__file__).resolve().parents[1]
 HEXAPOD_MAP = ROOT / "sim" / "maps" / "hexapod-duty.npz"
@@ -73,14 +75,14 @@ def damage_for(condition: str, rng: np.random.Generator) -> str:
     return f"{condition}:{int(rng.integers(6))}"
 
 
-def subset(rep: Repertoire, count: int, rng: np.random.Generator) -> Repertoire:
+def subset(rep: Elites, count: int, rng: np.random.Generator) -> Elites:
     if count <= 0 or count >= len(rep):
         return rep
     return rep.subset(np.sort(rng.choice(len(rep), count, replace=False)))
 
 
 def hexapod_section(args: argparse.Namespace, out: Path, hexapod_map: Any) -> tuple[list[dict[str, Any]], list[str]]:
-    full = Repertoire.of(hexapod_map)
+    full = Elites.of(hexapod_map)
     task = hexapod_task(hexapod_map.metadata)
     seconds = task.duration + SETTLE
     rows: list[dict[str, Any]] = []
@@ -127,7 +129,7 @@ def arm_targets(count: int, rng: np.random.Generator) -> np.ndarray:
 
 
 def arm_section(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any]], list[str]]:
-    rep = Repertoire.of(load(ARM_MAP))
+    rep = Elites.of(load(ARM_MAP))
     rows: list[dict[str, Any]] = []
     for ci, (name, conditions) in enumerate(ARM_CONDITIONS.items()):
         endpoints = sim.ArmKinematics(conditions).evaluate(rep.params).endpoints

@@ -35,20 +35,17 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import sim  # noqa: E402
-from controllers import Hexapod24  # noqa: E402
-from controllers.episode import tick_schedule  # noqa: E402
-from learning import mapfile  # noqa: E402
-from learning.experiments import recover_on_robot  # noqa: E402
-from learning.ite import Repertoire as MapRepertoire  # noqa: E402
-from learning.ite import Walk  # noqa: E402
-from learning.map_elites import MapElites  # noqa: E402
-from learning.metrics import mean_orientation_error, sparseness  # noqa: E402
-from learning.t_resilience import TResilience, TResilienceConfig  # noqa: E402
-from learning.tasks import HexapodEndpointTask  # noqa: E402
-from learning.tbr import (  # noqa: E402
+import sim
+from controllers import Hexapod24
+from controllers.episode import tick_schedule
+from learning import mapfile
+from learning.archive import Elites
+from learning.experiments import recover_on_robot
+from learning.map_elites import MapElites
+from learning.metrics import mean_orientation_error, sparseness
+from learning.t_resilience import TResilience, TResilienceConfig
+from learning.tasks import ENDPOINT_SECONDS, HexapodEndpointTask
+from learning.tbr import (
     Repertoire,
     Snapshot,
     TBRConfig,
@@ -58,11 +55,12 @@ from learning.tbr import (  # noqa: E402
     reality_check,
     run_variant,
 )
-from learning.transferability import RobotEpisodes  # noqa: E402
-from tools.cmd_tbr import DEFAULT_LEGS, draw_repertoire, plot_transferability_map  # noqa: E402
-from tools.common import to_jsonable  # noqa: E402
+from learning.transferability import RobotEpisodes
+from tools.common import to_jsonable
+from tools.plots import draw_repertoire, plot_transferability_map
+from tools.scenarios import Walk, scenario
 
-ENDPOINT_SECONDS = 3.0
+DEFAULT_LEGS = scenario("hexapod").default_legs
 
 
 def log(msg: str) -> None:
@@ -269,7 +267,7 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
 
     duty_map = Path(args.duty_map)
     loaded = mapfile.load(duty_map) if duty_map.is_file() else None
-    ite_rep = MapRepertoire.of(loaded) if loaded is not None else None
+    ite_rep = Elites.of(loaded) if loaded is not None else None
     out: dict[str, Any] = {"budget": args.budget, "generations": args.tres_generations, "pop_size": args.tres_pop,
                            "seed": args.seed,
                            "duty_map": str(duty_map) if ite_rep else None,
@@ -277,7 +275,7 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
                            "duty_map_evaluations": loaded.evaluations if loaded is not None else None,
                            "conditions": {}}
     for cond in args.conditions:
-        legs = DEFAULT_LEGS.get(cond, [])
+        legs = list(DEFAULT_LEGS.get(cond, ()))
         damage = parse(cond, legs=legs)
         log(f"C: {cond} (legs {legs}): T-Resilience, budget {args.budget}")
         robot = RobotEpisodes(lambda damage=damage: sim.make_robot("hexapod", damage=damage), Hexapod24)

@@ -163,11 +163,11 @@ def _check_joint(joint: int) -> None:
 
 
 @dataclass(frozen=True)
-class Stuck(Damage):
-    """Arm joint ``joint`` seized at ``angle`` (rad, default 45 degrees): an equality constraint holds
-    it there and its servo has no effect; its reading is the stuck angle."""
+class ArmFault(Damage):
+    """A fault of arm joint ``joint`` by ``angle`` (rad, default 45 degrees), named ``<kind><joint>``."""
 
     robot = "arm"
+    kind = ""
     joint: int = 0
     angle: float = ARM_FAULT_ANGLE
 
@@ -176,7 +176,15 @@ class Stuck(Damage):
 
     @property
     def name(self) -> str:
-        return f"stuck{self.joint}"
+        return f"{self.kind}{self.joint}"
+
+
+@dataclass(frozen=True)
+class Stuck(ArmFault):
+    """Arm joint ``joint`` seized at ``angle``: an equality constraint holds it there and its servo has no
+    effect; its reading is the stuck angle."""
+
+    kind = "stuck"
 
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
         name = ARM_JOINTS[self.joint]
@@ -193,21 +201,12 @@ class Stuck(Damage):
 
 
 @dataclass(frozen=True)
-class Offset(Damage):
-    """Arm joint ``joint`` with a permanent offset of ``angle`` (rad, default 45 degrees), as a horn
-    remounted one spline off: the link sits at the commanded angle plus the offset, while the servo
-    still reads the commanded angle (its range moves with it)."""
+class Offset(ArmFault):
+    """Arm joint ``joint`` with a permanent offset of ``angle``, as a horn remounted one spline off: the
+    link sits at the commanded angle plus the offset, while the servo still reads the commanded angle
+    (its range moves with it)."""
 
-    robot = "arm"
-    joint: int = 0
-    angle: float = ARM_FAULT_ANGLE
-
-    def __post_init__(self) -> None:
-        _check_joint(self.joint)
-
-    @property
-    def name(self) -> str:
-        return f"offset{self.joint}"
+    kind = "offset"
 
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
         name = ARM_JOINTS[self.joint]
