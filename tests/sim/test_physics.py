@@ -1,4 +1,4 @@
-"""Physics sanity (issue "Physics sanity"): the tripod walks, damage degrades it, nothing explodes, and
+"""Physics sanity: the tripod walks, damage degrades it, nothing explodes, and
 the fast settings agree with a fine time step."""
 
 import numpy as np
