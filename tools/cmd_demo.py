@@ -23,7 +23,7 @@ import numpy as np
 
 from learning import mapfile
 from learning.experiments import recover_on_robot
-from learning.ite import Oracle, RobotTrials
+from learning.ite import RobotTrials
 from tools import scenarios
 from tools.common import LEG, SEED, SETTLE, TRIALS, Result, add_command, integer, trial_printer
 from tools.plots import plot_recoveries
@@ -92,12 +92,7 @@ def run(args: argparse.Namespace) -> Result:
                                   on_trial=None if printer is None else (lambda rec: printer(0, rec)))
     show(f"stopped: {result.stopped}")
 
-    # 2. the oracle: every elite on the damaged robot
-    batch = hexapod.batch(damage, gap, task.duration)
-    try:
-        oracle = Oracle(np.asarray(batch.evaluate(repertoire.params).forward, dtype=float))
-    finally:
-        batch.close()
+    oracle = scenarios.batched_oracle("hexapod", repertoire, damage, gap, task.duration)
     ratio = result.best / oracle.best if oracle.best > 0 else math.nan
     plot = plot_recoveries([result], args.plot, title=f"hexapod, leg {args.leg} removed: IT&E recovery",
                            oracle=oracle.best, ylabel="forward displacement in 5 s (m)",

@@ -20,6 +20,7 @@ import numpy as np
 from hal.errors import AdaptError, ConfigurationError
 from hal.robot import Robot
 from learning.archive import Elites
+from learning.ite import Oracle
 from learning.mboa import ARM, HEXAPOD, DistanceToTarget
 from learning.tasks import (
     ENDPOINT_SECONDS,
@@ -247,6 +248,15 @@ def transfer_robot(kind: str, make: RobotFactory, backend: str, seed: int, durat
     if backend == "hardware":
         return RobotEpisodes(make(seed), controller, duration=duration)
     return RobotEpisodes(lambda: make(seed), controller, duration=duration)
+
+
+def batched_oracle(kind: str, elites: Elites, damage: Any, reality_gap: int | None, duration: float) -> Oracle:
+    """Every elite measured on the damaged robot at once with the batched simulator (thesis: the oracle)."""
+    simulator = scenario(kind).needs("batch")(damage, reality_gap, duration)
+    try:
+        return Oracle(np.asarray(simulator.evaluate(elites.params).forward, dtype=float))
+    finally:
+        simulator.close()
 
 
 def select(elites: Elites, count: int, seed: int) -> tuple[Elites, np.ndarray]:
