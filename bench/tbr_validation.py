@@ -43,18 +43,12 @@ from learning.archive import Elites
 from learning.experiments import recover_on_robot
 from learning.map_elites import MapElites
 from learning.metrics import mean_orientation_error, sparseness
+from learning.per_target import kmeans_targets, per_target_controls
+from learning.reality_check import reality_check
+from learning.repertoire import Repertoire
 from learning.t_resilience import TResilience, TResilienceConfig
 from learning.tasks import ENDPOINT_SECONDS, HexapodEndpointTask
-from learning.tbr import (
-    Repertoire,
-    Snapshot,
-    TBRConfig,
-    TBREvolution,
-    kmeans_targets,
-    per_target_controls,
-    reality_check,
-    run_variant,
-)
+from learning.tbr import Snapshot, TBRConfig, TBREvolution, run_variant
 from learning.transferability import RobotEpisodes
 from tools.common import to_jsonable
 from tools.plots import draw_repertoire, plot_transferability_map

@@ -1,4 +1,4 @@
-"""TBR-Evolution (thesis 3.2, Algorithm 1) and the baselines it is compared with.
+"""TBR-Evolution (thesis 3.2, Algorithm 1) and the novelty-search baselines that share its machinery.
 
 A behavioural repertoire is a novelty archive of controllers, each reaching a different endpoint (the
 body's (dx, dy) after 3 s), with the best orientation found there and, when a robot other than the
@@ -12,9 +12,9 @@ simulator is at hand, a good predicted transferability. One generation:
 4. one NSGA-II selection over parents + offspring maximising (novelty, -Qrank, -Trank) plus the
    genotypic-diversity objective that replaces the crowding distance (the NSLC variant).
 
-Baselines (same objectives machinery): novelty search (novelty only, archive add-only), NS with local
-competition (novelty and -Qrank, archive add-only), and the per-target NSGA-II controls "nearest" and
-"orientation" (``per_target_controls``). TBR without transferability is ``TBRConfig(transferability=False)``.
+Baselines (same objectives machinery): novelty search (novelty only, archive add-only) and NS with local
+competition (novelty and -Qrank, archive add-only). TBR without transferability is
+``TBRConfig(transferability=False)``. A run's product is a ``learning.repertoire.Repertoire``.
 
 The simulator is anything with ``evaluate(params (N, 24))`` returning a batch with ``endpoint`` (N, 2),
 ``endpoint_yaw`` (N,), ``contacts`` (N, 6, T) and ``valid`` (N,): the tools layer hands in
@@ -27,25 +27,16 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from hal.errors import ConfigurationError
-from learning import mapfile, nsga2
-from learning.archive import CVTArchive, Elites
-from learning.metrics import (
-    ROI_HALF_ANGLE,
-    ROI_MAX_ARC,
-    arc_length,
-    in_roi,
-    mean_orientation_error,
-    roi_grid,
-    sparseness,
-)
+from learning import nsga2
+from learning.metrics import mean_orientation_error, sparseness
 from learning.novelty import local_rank, neighbourhoods
-from learning.tasks import endpoint_quality, orientation_error
+from learning.repertoire import Repertoire
+from learning.tasks import endpoint_quality
 from learning.transferability import (
     NuSVRModel,
     RealRobot,
@@ -56,20 +47,6 @@ from learning.transferability import (
     contact_descriptor,
     transferability_score,
 )
-
-REPERTOIRE_KIND = "repertoire"
-REPERTOIRE_VERSION = 1
-"""Version of the repertoire conventions inside the map-file format (metadata ``repertoire_version``)."""
-
-# --- test areas and targets in the region of interest (thesis Figs. 3.3C and 3.10) -----------------------
-
-
-def kmeans_targets(n: int = 100, seed: int = 0, spacing: float = 0.01) -> np.ndarray:
-    """``n`` target endpoints spread over the ROI by k-means on its grid (the per-target controls)."""
-    from learning.kmeans import kmeans
-
-    return kmeans(roi_grid(spacing), n, np.random.default_rng(seed), iterations=50, restarts=3)
-
 
 # --- individuals ------------------------------------------------------------------------------------
 
@@ -195,80 +172,6 @@ VARIANTS: dict[str, Callable[..., TBRConfig]] = {
     "ns": novelty_search,
     "nslc": novelty_local_competition,
 }
-
-
-# --- repertoire file --------------------------------------------------------------------------------------
-
-
-@dataclass
-class Repertoire:
-    """The product of a run: controllers with their simulated endpoint, yaw, quality and predicted T^."""
-
-    params: np.ndarray  # (N, P)
-    endpoints: np.ndarray  # (N, 2) simulated, m
-    yaw: np.ndarray  # (N,) simulated final heading, rad
-    transferability: np.ndarray  # (N,) predicted T^ = -distance (m); 0 everywhere without a robot
-    transfers: dict[str, np.ndarray] = field(default_factory=dict)  # params, simulated, measured, score, generation
-    metadata: dict[str, Any] = field(default_factory=dict)
-
-    def __len__(self) -> int:
-        return len(self.params)
-
-    @property
-    def quality(self) -> np.ndarray:
-        return endpoint_quality(self.endpoints, self.yaw)
-
-    @property
-    def orientation_error(self) -> np.ndarray:
-        return orientation_error(self.endpoints, self.yaw)
-
-    def save(self, path: str | Path) -> Path:
-        """Write a map file (``learning.mapfile``, atomic): one Voronoi cell per controller, centred on
-        its endpoint; extras ``yaw`` and ``transferability``; the transfers in the metadata."""
-        n = len(self)
-        centroids = self.endpoints if n else np.zeros((1, 2))
-        archive = CVTArchive(centroids, self.params.shape[1] if self.params.ndim == 2 else 24,
-                             extra_fields={"yaw": ((), np.float64), "transferability": ((), np.float64)})
-        archive.restore(Elites(self.endpoints, self.quality, self.params,
-                               extras={"yaw": self.yaw, "transferability": self.transferability}))
-        meta = {**self.metadata, "kind": REPERTOIRE_KIND, "repertoire_version": REPERTOIRE_VERSION,
-                "task": "hexapod-endpoint", "descriptors": ["x", "y"], "seed": self.metadata.get("seed"),
-                "performance": "minus orientation error (rad)", "qd_offset": -math.pi,
-                "transfers": {k: np.asarray(v).tolist() for k, v in self.transfers.items()}}
-        return mapfile.save(path, archive, meta)
-
-    @classmethod
-    def load(cls, path: str | Path) -> Repertoire:
-        """Read a repertoire, or any endpoint map with a ``yaw`` extra (a MAP-Elites endpoint map)."""
-        m = mapfile.load(path)
-        return cls.from_map(m, str(path))
-
-    @classmethod
-    def from_map(cls, m: mapfile.Map, source: str = "map") -> Repertoire:
-        if m.descriptors.shape[1:] != (2,) or "yaw" not in m.extras:
-            raise ConfigurationError(source, "descriptors", m.grid.get("kind"),
-                                     "a repertoire or an endpoint map (2-D descriptors with a yaw extra)",
-                                     "build one with `adapt tbr` or the hexapod-endpoint map task")
-        meta = dict(m.metadata)
-        if int(meta.get("repertoire_version", 0)) > REPERTOIRE_VERSION:
-            raise ConfigurationError(source, "repertoire_version", meta.get("repertoire_version"),
-                                     f"version <= {REPERTOIRE_VERSION}", "upgrade adapt-robotics")
-        transfers = {k: np.asarray(v) for k, v in (meta.pop("transfers", None) or {}).items()}
-        t = m.extras.get("transferability", np.zeros(len(m)))
-        return cls(m.params, m.descriptors, m.extras["yaw"], t, transfers, meta)
-
-    def summary(self) -> dict[str, Any]:
-        """Counts and the thesis measures of a repertoire."""
-        n_transfers = len(self.transfers.get("score", []))
-        good = int(np.sum(self.transferability > -0.15)) if n_transfers else None
-        return {
-            "controllers": len(self),
-            "sparseness_cm": 100 * sparseness(self.endpoints),
-            "orientation_error_deg": mean_orientation_error(self.endpoints, self.yaw),
-            "transfers": n_transfers,
-            "predicted_within_15cm": good,
-            "transfers_per_controller": (n_transfers / good) if good else None,
-        }
 
 
 # --- the algorithm -----------------------------------------------------------------------------------------
@@ -464,155 +367,3 @@ def run_variant(name: str, simulator: EndpointSimulator, robot: RealRobot | None
     except KeyError:
         raise ValueError(f"unknown variant {name!r}; choose one of {sorted(VARIANTS)}") from None
     return TBREvolution(simulator, make(**config), robot).run(progress, record_every)
-
-
-# --- per-target controls ("nearest" and "orientation", thesis 3.2.2.5) -------------------------------------
-
-
-@dataclass
-class ControlResult:
-    """The two archives of the per-target controls, and their curves."""
-
-    targets: np.ndarray
-    nearest: Repertoire
-    orientation: Repertoire
-    history: dict[str, list[Snapshot]]
-    evaluations: int
-
-
-def per_target_controls(simulator: EndpointSimulator, targets: np.ndarray, evaluations: int,
-                        pop_size: int = 20, seed: int = 0, radius: float = 0.10,
-                        breeding: nsga2.Breeding | None = None, record_every: int = 0,
-                        progress: ProgressFn | None = None, dim: int = 24) -> ControlResult:
-    """One NSGA-II per target minimising (distance to the target, orientation error), all in lockstep.
-
-    ``evaluations`` is the total budget, split evenly over the targets. From each final population the
-    "nearest" archive keeps the Pareto-front controller closest to its target; the "orientation"
-    archive keeps the best-oriented controller within ``radius`` (10 cm, thesis) of it, when one exists.
-    ``pop_size`` per target is [choose]: small, so each target gets generations.
-    """
-    targets = np.atleast_2d(np.asarray(targets, dtype=float))
-    k = len(targets)
-    generations = max(0, evaluations // (k * pop_size) - 1)
-    rng = np.random.default_rng(seed)
-    started = time.perf_counter()
-    history: dict[str, list[Snapshot]] = {"nearest": [], "orientation": []}
-    spent = [0]
-    # simulated outcome of every living genotype (survivors are a mix of parents and children)
-    seen: dict[bytes, tuple[np.ndarray, float, bool]] = {}
-
-    def evaluate(genotypes: np.ndarray) -> np.ndarray:
-        flat = genotypes.reshape(-1, genotypes.shape[-1])
-        ind = Individuals.simulate(simulator, flat)
-        spent[0] += len(flat)
-        for row in range(len(flat)):
-            seen[flat[row].tobytes()] = (ind.endpoint[row], float(ind.yaw[row]), bool(ind.valid[row]))
-        d = np.linalg.norm(ind.endpoint.reshape(k, -1, 2) - targets[:, None, :], axis=2)
-        err = orientation_error(ind.endpoint, ind.yaw).reshape(k, -1)
-        big = 1e6  # invalid runs: dominated by every valid one
-        bad = ~ind.valid.reshape(k, -1)
-        d[bad], err[bad] = big, big
-        return np.stack([-d, -err], axis=2)
-
-    def extract(pops: np.ndarray, objs: np.ndarray) -> tuple[Individuals, Individuals]:
-        flat = pops.reshape(-1, pops.shape[-1])
-        rec = [seen[row.tobytes()] for row in flat]
-        ind = Individuals(flat, np.array([r[0] for r in rec]).reshape(-1, 2), np.array([r[1] for r in rec]),
-                          np.zeros((len(flat), 0), dtype=bool), np.array([r[2] for r in rec], dtype=bool))
-        n = pops.shape[1]
-        near, orient = [], []
-        for i in range(k):
-            rows = np.arange(i * n, (i + 1) * n)
-            front = rows[nsga2.fast_non_dominated_sort(objs[i])[0]]
-            front = front[ind.valid[front]]
-            if front.size:
-                near.append(front[np.argmin(np.linalg.norm(ind.endpoint[front] - targets[i], axis=1))])
-            close = rows[ind.valid[rows] & (np.linalg.norm(ind.endpoint[rows] - targets[i], axis=1) <= radius)]
-            if close.size:
-                orient.append(close[np.argmin(orientation_error(ind.endpoint[close], ind.yaw[close]))])
-        return ind.take(np.array(near, dtype=int)), ind.take(np.array(orient, dtype=int))
-
-    def on_generation(g: int, pops: np.ndarray, objs: np.ndarray) -> None:
-        alive = {row.tobytes() for row in pops.reshape(-1, pops.shape[-1])}
-        for key in [key for key in seen if key not in alive]:
-            del seen[key]
-        if progress is not None:
-            progress(g + 1, {"evaluations": spent[0]})
-        if record_every and ((g + 1) % record_every == 0 or g + 1 == generations):
-            near, orient = extract(pops, objs)
-            for key, arc in (("nearest", near), ("orientation", orient)):
-                history[key].append(Snapshot(g + 1, spent[0], len(arc), 100 * sparseness(arc.endpoint),
-                                             mean_orientation_error(arc.endpoint, arc.yaw), 0,
-                                             math.nan, math.nan, time.perf_counter() - started))
-
-    results = nsga2.optimize_many(evaluate, k, dim, pop_size, generations, rng, breeding or nsga2.Breeding(),
-                                  "crowding", on_generation)
-    pops = np.stack([r.genotypes for r in results])
-    objs = np.stack([r.objectives for r in results])
-    near, orient = extract(pops, objs)
-
-    def as_repertoire(arc: Individuals, kind: str) -> Repertoire:
-        meta = {"algorithm": f"per-target-{kind}", "targets": k, "pop_size": pop_size, "generations": generations,
-                "evaluations": spent[0], "seed": seed}
-        return Repertoire(arc.params, arc.endpoint, arc.yaw, np.zeros(len(arc)), {}, meta)
-
-    return ControlResult(targets, as_repertoire(near, "nearest"), as_repertoire(orient, "orientation"), history,
-                         spent[0])
-
-
-# --- testing a repertoire "for real" (thesis Fig. 3.10 right, 3.11) ------------------------------------------
-
-
-def evaluation_regions(endpoints: np.ndarray, angular: int = 5, radial: int = 3, min_arc: float = 0.2,
-                       max_arc: float = ROI_MAX_ARC, half_angle: float = ROI_HALF_ANGLE) -> np.ndarray:
-    """Region number of each endpoint among the 30 test areas of the thesis, or -1 outside them.
-
-    The area between the +-60 degree lines and arc lengths 0.2-0.6 m is split, in front and behind,
-    into ``angular`` x ``radial`` parts (5 x 3 = 15 each side is [choose]: the thesis gives only the count).
-    """
-    e = np.atleast_2d(np.asarray(endpoints, dtype=float))
-    arc = arc_length(e)
-    inside = in_roi(e, half_angle, max_arc) & (arc >= min_arc)
-    signed = np.arctan2(e[:, 1], np.abs(e[:, 0]))  # -60..60 degrees, front or back alike
-    a = np.clip(((signed + half_angle) / (2 * half_angle) * angular).astype(int), 0, angular - 1)
-    r = np.clip(((arc - min_arc) / (max_arc - min_arc) * radial).astype(int), 0, radial - 1)
-    back = (e[:, 0] < 0).astype(int)
-    return np.where(inside, back * angular * radial + a * radial + r, -1)
-
-
-def select_for_test(repertoire: Repertoire, by: str = "transferability") -> np.ndarray:
-    """One controller per test region: the best predicted transferability (or best ``quality``) there."""
-    region = evaluation_regions(repertoire.endpoints)
-    key = repertoire.transferability if by == "transferability" else repertoire.quality
-    chosen = []
-    for r in np.unique(region[region >= 0]):
-        rows = np.flatnonzero(region == r)
-        chosen.append(rows[np.argmax(key[rows])])
-    return np.array(chosen, dtype=int)
-
-
-@dataclass
-class RealityCheck:
-    """Controllers of a repertoire run on the robot: simulated vs measured endpoints."""
-
-    indices: np.ndarray
-    simulated: np.ndarray
-    measured: np.ndarray
-    errors: np.ndarray  # m
-
-    @property
-    def median_error(self) -> float:
-        ok = self.errors[np.isfinite(self.errors)]
-        return float(np.median(ok)) if ok.size else math.nan
-
-
-def reality_check(repertoire: Repertoire, robot: RealRobot, by: str = "transferability") -> RealityCheck:
-    """Run the selected controllers on the robot and measure |E_sim - E_real| for each."""
-    idx = select_for_test(repertoire, by)
-    measured = []
-    for i in idx:
-        out = robot(repertoire.params[i])
-        measured.append(out.endpoint if out.valid else np.full(2, np.nan))
-    measured_a = np.array(measured).reshape(-1, 2)
-    sim = repertoire.endpoints[idx]
-    return RealityCheck(idx, sim, measured_a, np.linalg.norm(sim - measured_a, axis=1))

@@ -20,9 +20,10 @@ from pathlib import Path
 from typing import Any
 
 from hal.errors import AdaptError
+from learning.repertoire import Repertoire
 from learning.t_resilience import SELECTIONS, TResilience, TResilienceConfig, TResilienceResult
 from learning.tasks import ENDPOINT_SECONDS
-from learning.tbr import VARIANTS, Repertoire, TBREvolution, TBRResult
+from learning.tbr import VARIANTS, TBREvolution, TBRResult
 from learning.transferability import MODELS, RobotEpisodes, make_model
 from tools import scenarios
 from tools.common import LEG, SEED, Result, add_command, integer, real, robot_factory_of, table, to_jsonable

@@ -14,9 +14,9 @@ import numpy as np
 
 from learning.ite import Recovery
 from learning.metrics import ROI_HALF_ANGLE, ROI_MAX_ARC
+from learning.repertoire import Repertoire
 from learning.t_resilience import TResilienceResult
 from learning.tasks import desired_yaw
-from learning.tbr import Repertoire
 
 
 def _axes(figsize: tuple[float, float] = (7.0, 6.0)) -> tuple[Any, Any]:

@@ -10,19 +10,11 @@ import pytest
 from hal.errors import ConfigurationError
 from learning import mapfile
 from learning.metrics import in_roi
+from learning.per_target import kmeans_targets, per_target_controls
+from learning.reality_check import evaluation_regions, reality_check, select_for_test
+from learning.repertoire import Repertoire
 from learning.tasks import orientation_error
-from learning.tbr import (
-    Individuals,
-    Repertoire,
-    TBRConfig,
-    TBREvolution,
-    evaluation_regions,
-    kmeans_targets,
-    per_target_controls,
-    reality_check,
-    run_variant,
-    select_for_test,
-)
+from learning.tbr import Individuals, TBRConfig, TBREvolution, run_variant
 from tests.learning.test_tbr_fakes import FakeEndpointSim, FakeGapRobot, arc
 
 # --- geometry --------------------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from learning.tbr import Repertoire
+from learning.repertoire import Repertoire
 from tests.learning.test_tbr_fakes import FakeDamagedRobot, FakeEndpointSim, FakeGapRobot
 from tools import cmd_tbr
 from tools.cli import main
