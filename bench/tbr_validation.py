@@ -603,7 +603,7 @@ def setup(results: dict[str, Any]) -> list[str]:
             f"{THESIS_PER_TARGET['targets']}), one NSGA-II each minimising (distance to target, orientation error)"
             + (f", population {a['target_pop']}" if "target_pop" in a else "")
             + f", the {a['evaluations']:,} evaluations split evenly; \"nearest\" keeps the Pareto-front controller "
-            "closest to each target, \"orientation\" the best-oriented one near it (`tbr.per_target_controls`)."]
+            "closest to each target, \"orientation\" the best-oriented one near it (`per_target.per_target_controls`)."]
     if "B" in results:
         lines.append(f"- The \"real\" robot of part B: `sim.make_robot(\"hexapod\", reality_gap={results['B']['reality_gap']})` "
                      "(friction, masses, servo gains, backlash, latency and odometry noise perturbed, "
@@ -658,7 +658,7 @@ def report(results: dict[str, Any]) -> str:
                  "*Left: transferability map (as Fig. 3.10, centre): for each point, the predicted |E_sim - E_real| "
                  "of the nearest controller; squares are the transferred controllers. Right: errors of the "
                  f"{b['with_transferability']['tested']} and {b['without_transferability']['tested']} controllers "
-                 "selected in the test regions (`tbr.evaluation_regions`; best T^ per region with transferability, "
+                 "selected in the test regions (`reality_check.evaluation_regions`; best T^ per region with transferability, "
                  "best quality per region without), each run once on the reality-gap robot through the HAL.*", "",
                  *findings_b(b), ""]
     if "C" in results:
