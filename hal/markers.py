@@ -10,6 +10,7 @@ rotation about the marker's normal.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import cv2
@@ -42,39 +43,56 @@ def marker_image(marker_id: int, pixels: int = 200, border_bits: float = 1) -> n
 
 @dataclass(frozen=True)
 class MarkerPose:
-    """Pose of a marker in the camera frame: rotation matrix and translation (m)."""
+    """Pose of a marker in the camera frame: rotation matrix and translation (m), and the image corners it
+    was estimated from (4 x 2 px, ArUco's order)."""
 
     rotation: np.ndarray
     translation: np.ndarray
+    corners: np.ndarray | None = None
 
 
 class MarkerDetector:
-    """Finds one ArUco marker and estimates its 6-D pose from its four corners."""
+    """Finds ArUco markers and estimates each one's 6-D pose from its four corners (IPPE for squares).
 
-    def __init__(self, marker_id: int, marker_size: float, intrinsics: CameraIntrinsics):
+    ``marker_id`` / ``marker_size`` (m) name the marker ``detect`` looks for; ``others`` maps more ids to
+    their sizes for ``detect_all`` (e.g. a base marker beside the end effector's).
+    """
+
+    def __init__(self, marker_id: int, marker_size: float, intrinsics: CameraIntrinsics,
+                 others: Mapping[int, float] | None = None):
         self.marker_id = marker_id
         self.marker_size = marker_size
         self.intrinsics = intrinsics
-        self._detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY),
-                                                 cv2.aruco.DetectorParameters())
-        h = marker_size / 2
-        # corner order of ArUco: top-left, top-right, bottom-right, bottom-left; marker x right, y up
-        self._object_points = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
+        self.sizes = {**(others or {}), marker_id: marker_size}
+        parameters = cv2.aruco.DetectorParameters()
+        parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX  # pose accuracy lives in the corners
+        self._detector = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY), parameters)
 
     def detect(self, image: np.ndarray) -> MarkerPose | None:
+        return self.detect_all(image).get(self.marker_id)
+
+    def detect_all(self, image: np.ndarray) -> dict[int, MarkerPose]:
+        """The pose of every known marker in the image (absent ones are left out)."""
         gray = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
         corners, ids, _ = self._detector.detectMarkers(gray)
-        if ids is None:
-            return None
-        hits = np.flatnonzero(ids.ravel() == self.marker_id)
-        if hits.size == 0:
-            return None
-        ok, rvec, tvec = cv2.solvePnP(self._object_points, corners[hits[0]].reshape(4, 2).astype(np.float64),
-                                      self.intrinsics.matrix, np.array(self.intrinsics.distortion),
-                                      flags=cv2.SOLVEPNP_IPPE_SQUARE)
-        if not ok:
-            return None
-        return MarkerPose(cv2.Rodrigues(rvec)[0], tvec.ravel())
+        found: dict[int, MarkerPose] = {}
+        for marker_corners, marker_id in zip(corners, [] if ids is None else ids.ravel(), strict=False):
+            size = self.sizes.get(int(marker_id))
+            if size is None or int(marker_id) in found:
+                continue
+            pixels = marker_corners.reshape(4, 2).astype(np.float64)
+            ok, rvec, tvec = cv2.solvePnP(_square(size), pixels, self.intrinsics.matrix,
+                                          np.array(self.intrinsics.distortion), flags=cv2.SOLVEPNP_IPPE_SQUARE)
+            if ok:
+                found[int(marker_id)] = MarkerPose(cv2.Rodrigues(rvec)[0], tvec.ravel(), pixels)
+        return found
+
+
+def _square(size: float) -> np.ndarray:
+    """A marker's corners in its own frame, in ArUco's order: top-left, top-right, bottom-right, bottom-left
+    (marker x right, y up)."""
+    h = size / 2
+    return np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
 
 
 def relative_planar_pose(origin: MarkerPose, current: MarkerPose) -> tuple[float, float, float]:
@@ -125,6 +143,70 @@ class MarkerOdometry(Odometry):
         self.camera.close()
 
 
+class EndEffectorTracker(Odometry):
+    """Where an end-effector marker is in the frame of a base marker, both seen by one fixed camera.
+
+    Absolute, unlike ``MarkerOdometry``: the base marker, fixed to the robot's base (x and y along the
+    base's axes), gives the frame, so the camera may sit anywhere and move between sessions without an
+    extrinsic calibration. ``pose()`` is the planar position (x, y) and yaw of the end-effector marker in
+    that frame; it raises ``MarkerNotVisible`` when either marker is not seen (``measure()`` returns None;
+    ``KalmanOdometry`` over it smooths and bridges). ``reset()`` changes nothing: the frame is the base's.
+
+    The end effector of a planar arm moves in a plane ``height`` m above the base marker's, so its marker's
+    corners are where the camera's rays through them meet that plane: their mean is the position, the
+    direction of the marker's top edge the yaw. Subtracting the two markers' PnP poses instead would carry
+    the base marker's orientation error over the whole camera distance and the small marker's tilt
+    ambiguity into the yaw; through the plane only the base-to-effector distance matters.
+    """
+
+    def __init__(self, camera: Camera, effector_id: int = 1, effector_size: float = 0.04, base_id: int = 0,
+                 base_size: float = 0.15, height: float = 0.0, position_std: float = 0.003, yaw_std: float = 0.02):
+        self.camera = camera
+        self.base_id = base_id
+        self.height = height
+        self.detector = MarkerDetector(effector_id, effector_size, camera.intrinsics, {base_id: base_size})
+        self.covariance = np.diag([position_std**2, position_std**2, yaw_std**2])
+
+    def reset(self) -> None:
+        """Nothing to store: positions are measured in the base marker's frame."""
+
+    def measure(self) -> Pose2D | None:
+        frame = self.camera.read()
+        seen = self.detector.detect_all(frame.image)
+        if self.base_id not in seen or self.detector.marker_id not in seen:
+            return None
+        base, effector = seen[self.base_id], seen[self.detector.marker_id]
+        points = self._on_plane(base, effector.corners)
+        if points is None:
+            return None
+        x, y = points.mean(axis=0)
+        edge = points[1] - points[0]  # top-left -> top-right: the marker's x axis
+        return Pose2D(float(x), float(y), float(np.arctan2(edge[1], edge[0])), frame.timestamp, self.covariance)
+
+    def _on_plane(self, base: MarkerPose, pixels: np.ndarray) -> np.ndarray | None:
+        """Pixels back-projected onto the plane ``height`` above the base marker, as (x, y) in its frame."""
+        k = self.detector.intrinsics
+        normalised = cv2.undistortPoints(pixels.reshape(-1, 1, 2), k.matrix, np.array(k.distortion)).reshape(-1, 2)
+        rays = np.column_stack([normalised, np.ones(len(normalised))])
+        normal = base.rotation[:, 2]
+        facing = rays @ normal
+        if np.any(np.abs(facing) < 1e-6):  # the camera looks along the plane: nothing to trust
+            return None
+        on_plane = base.translation + self.height * normal
+        points = rays * ((normal @ on_plane) / facing)[:, None]
+        return (base.rotation.T @ (points - base.translation).T).T[:, :2]
+
+    def pose(self) -> Pose2D:
+        pose = self.measure()
+        if pose is None:
+            raise MarkerNotVisible(f"markers {self.base_id} (base) and {self.detector.marker_id} (end effector) "
+                                   "are not both visible")
+        return pose
+
+    def close(self) -> None:
+        self.camera.close()
+
+
 class KalmanOdometry(Odometry):
     """Constant-velocity Kalman filter over (x, y, yaw) fed by a measuring odometry.
 
@@ -133,7 +215,7 @@ class KalmanOdometry(Odometry):
     on and its covariance grows, so callers can tell a bridged estimate from a measured one.
     """
 
-    def __init__(self, source: MarkerOdometry, clock: Clock, acceleration_std: float = 0.5,
+    def __init__(self, source: MarkerOdometry | EndEffectorTracker, clock: Clock, acceleration_std: float = 0.5,
                  yaw_acceleration_std: float = 2.0):
         self.source = source
         self.clock = clock
@@ -144,8 +226,12 @@ class KalmanOdometry(Odometry):
         self._ready = False
 
     def reset(self) -> None:
+        """Reset the source and start from its first measurement (the origin for a relative source)."""
         self.source.reset()
+        first = self.source.measure()
         self._kf.x = np.zeros((6, 1))
+        if first is not None:
+            self._kf.x[:3, 0] = (first.x, first.y, first.yaw)
         self._kf.P = np.diag([1e-6, 1e-6, 1e-6, 1e-2, 1e-2, 1e-2])
         self._t = self.clock.now()
         self._ready = True
