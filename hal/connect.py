@@ -43,7 +43,7 @@ def open_robot(description: RobotDescription | str | Path, port: str | None = No
     odometry: Odometry | None = None
     if description.camera is not None:
         c = description.camera
-        camera = OpenCVCamera(c.device, c.width, c.height, c.fps, clock=clock)
+        camera = OpenCVCamera(c.device, c.width, c.height, c.fps, intrinsics=c.intrinsics, clock=clock)
     if description.odometry is not None and description.odometry.type == "marker":
         if camera is None:
             raise ConfigurationError(description.source, "[camera]", None, "a camera section for marker odometry")

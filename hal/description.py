@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from hal.errors import MISSING, ConfigurationError
+from hal.types import CameraIntrinsics
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -87,6 +88,19 @@ class CameraConfig:
     width: int = 640
     height: int = 480
     fps: float = 30.0
+    fx: float | None = None
+    """Calibrated intrinsics in pixels (``adapt camera calibrate`` writes them); absent: a pinhole guess."""
+    fy: float | None = None
+    cx: float | None = None
+    cy: float | None = None
+    distortion: tuple[float, ...] | None = None
+
+    @property
+    def intrinsics(self) -> CameraIntrinsics | None:
+        if None in (self.fx, self.fy, self.cx, self.cy):
+            return None
+        return CameraIntrinsics(self.width, self.height, self.fx, self.fy, self.cx, self.cy,  # type: ignore[arg-type]
+                                tuple(self.distortion or (0.0,) * 5))
 
 
 @dataclass(frozen=True)
@@ -204,6 +218,7 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
             width=r.get(cam_t, "camera.width", int, default=640, within=(1, MAX_PIXELS)),
             height=r.get(cam_t, "camera.height", int, default=480, within=(1, MAX_PIXELS)),
             fps=r.get(cam_t, "camera.fps", float, default=30.0, within=(0.0, MAX_FPS), open_low=True),
+            **_intrinsics(r, cam_t),
         )
     odo_t = r.table(data, "odometry", optional=True)
     odometry = None
@@ -251,6 +266,25 @@ def _joint(r: _Reader, t: Any, key: str) -> JointConfig:
         offset=r.get(t, f"{key}.offset", float, default=0.0, within=(-ONE_TURN, ONE_TURN)),
         limits=(float(limits[0]), float(limits[1])),
     )
+
+
+def _intrinsics(r: _Reader, cam_t: dict[str, Any]) -> dict[str, Any]:
+    """fx, fy, cx, cy (all four or none, positive pixels) and up to five finite distortion terms."""
+    keys = ("fx", "fy", "cx", "cy")
+    given = [k for k in keys if k in cam_t]
+    if given and len(given) < 4:
+        missing = next(k for k in keys if k not in cam_t)
+        raise ConfigurationError(r.source, f"camera.{missing}", MISSING, "fx, fy, cx and cy together")
+    out: dict[str, Any] = {k: r.get(cam_t, f"camera.{k}", float, optional=True, within=(0.0, 1e5), open_low=True)
+                           for k in keys}
+    distortion = cam_t.get("distortion")
+    if distortion is not None:
+        if (not isinstance(distortion, list) or not 4 <= len(distortion) <= 5
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                           for v in distortion)):
+            raise ConfigurationError(r.source, "camera.distortion", distortion, "4 or 5 finite numbers (k1 k2 p1 p2 k3)")
+        out["distortion"] = tuple(float(v) for v in distortion)
+    return out
 
 
 def _check_models(source: str, bus: BusConfig, joints: tuple[JointConfig, ...]) -> None:

@@ -221,3 +221,18 @@ def test_robot_show_refuses_a_file_with_an_unsupported_model(tmp_path, capsys):
     assert main(["robot", "show", str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "joints[0].model" in err and "unknown servo model 'XM999'" in err
+
+
+def test_camera_intrinsics_round_trip_and_come_all_four_or_none():
+    data = tomllib.loads(GOOD)
+    data["camera"] = {"device": 0, "fx": 600.0, "fy": 601, "cx": 320, "cy": 240, "distortion": [0.1, -0.01, 0, 0, 0]}
+    d = parse_description(data)
+    assert d.camera.intrinsics.matrix[0, 0] == 600.0 and d.camera.intrinsics.distortion[0] == 0.1
+    assert parse_description(tomllib.loads(d.to_toml())).camera == d.camera
+    assert parse_description(tomllib.loads(GOOD)).camera is None
+    data["camera"] = {"device": 0, "fx": 600.0}
+    with pytest.raises(ConfigurationError, match="fx, fy, cx and cy together"):
+        parse_description(data)
+    data["camera"] = {"device": 0, "fx": 600.0, "fy": 601, "cx": 320, "cy": 240, "distortion": [1, 2]}
+    with pytest.raises(ConfigurationError, match="camera.distortion"):
+        parse_description(data)
