@@ -18,12 +18,13 @@ import cv2
 import numpy as np
 
 from hal.errors import AdaptError, ConfigurationError
-from hal.markers import ARUCO_DICTIONARY
+from hal.markers import ARUCO_DICTIONARY, marker_image
 from hal.types import CameraIntrinsics
 
 MIN_CORNERS = 6
 """Corners a view needs to constrain the camera (fewer are skipped)."""
 MIN_VIEWS = 4
+MARKER_PIXELS = 200
 CALIBRATION_FLAGS = cv2.CALIB_FIX_K3
 """Radial k1, k2 and tangential p1, p2: k3 only helps wide-angle lenses, and on few views it trades
 against the focal length."""
@@ -124,3 +125,16 @@ def render_plane(picture: np.ndarray, metres_per_pixel: float, intrinsics: Camer
     out = np.full((size[1], size[0], 3), 255, np.uint8) if background is None else background.copy()
     out[mask > 0] = view[mask > 0]
     return out
+
+
+def render_marker(marker_id: int, side: float, intrinsics: CameraIntrinsics, rotation: np.ndarray,
+                  translation: np.ndarray, background: np.ndarray | None = None) -> np.ndarray:
+    """The camera's view of ArUco marker ``marker_id`` whose black square is ``side`` m wide, centred at
+    ``translation`` with axes ``rotation`` (marker x right, y up, z out of its face) in the camera frame."""
+    picture = marker_image(marker_id, MARKER_PIXELS)
+    cells = cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY).markerSize + 2
+    picture_side = side * (cells + 2) / cells  # marker_image adds a one-cell white border
+    rotation = np.asarray(rotation, dtype=float)
+    to_picture = rotation @ np.diag([1.0, -1.0, -1.0])  # picture rows run along the marker's -y
+    corner = np.ravel(translation) + rotation @ np.array([-picture_side / 2, picture_side / 2, 0.0])
+    return render_plane(picture, picture_side / MARKER_PIXELS, intrinsics, to_picture, corner, background)

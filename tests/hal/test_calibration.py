@@ -7,10 +7,10 @@ import cv2
 import numpy as np
 import pytest
 
-from hal.calibration import Board, board_corners, calibrate, render_plane
+from hal.calibration import Board, board_corners, calibrate, render_marker, render_plane
 from hal.errors import AdaptError, ConfigurationError
 from hal.interfaces import Camera
-from hal.markers import ARUCO_DICTIONARY, EndEffectorTracker, KalmanOdometry, MarkerNotVisible, marker_image
+from hal.markers import EndEffectorTracker, KalmanOdometry, MarkerNotVisible
 from hal.types import CameraIntrinsics, Frame
 from tests.hal.fakes import FakeClock
 
@@ -73,7 +73,7 @@ def _rot_z(angle: float) -> np.ndarray:
 
 class RenderedScene(Camera):
     """A camera above a table: the base marker at the table's origin and the end-effector marker wherever
-    ``place`` puts it, ``height`` above the table; ``hide`` takes the end effector out of view."""
+    ``effector`` puts it, ``height`` above the table; ``hidden`` takes the end effector out of view."""
 
     def __init__(self, camera_rotation: np.ndarray, camera_translation: np.ndarray, base_side: float,
                  effector_side: float, height: float, clock: FakeClock):
@@ -82,27 +82,17 @@ class RenderedScene(Camera):
         self.clock = clock
         self.effector = (np.zeros(2), 0.0)
         self.hidden = False
-        cells = cv2.aruco.getPredefinedDictionary(ARUCO_DICTIONARY).markerSize + 2
-        self.black_fraction = cells / (cells + 2)  # marker_image has a one-cell white border
-        self.pictures = {0: marker_image(0, 200), 1: marker_image(1, 200)}
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
         return TRUE
 
-    def _draw(self, image: np.ndarray | None, marker: int, centre: np.ndarray, rotation: np.ndarray,
-              side: float) -> np.ndarray:
-        picture_side = side / self.black_fraction
-        to_picture = rotation @ np.diag([1.0, -1.0, -1.0])  # picture: u along marker x, v along -y
-        corner = centre + rotation @ np.array([-picture_side / 2, picture_side / 2, 0.0])
-        return render_plane(self.pictures[marker], picture_side / 200, TRUE, self.r_wc @ to_picture,
-                            self.r_wc @ corner + self.t_wc, background=image)
-
     def read(self) -> Frame:
-        image = self._draw(None, 0, np.zeros(3), np.eye(3), self.base_side)
+        image = render_marker(0, self.base_side, TRUE, self.r_wc, self.t_wc)
         if not self.hidden:
             (x, y), yaw = self.effector
-            image = self._draw(image, 1, np.array([x, y, self.height]), _rot_z(yaw), self.effector_side)
+            image = render_marker(1, self.effector_side, TRUE, self.r_wc @ _rot_z(yaw),
+                                  self.r_wc @ np.array([x, y, self.height]) + self.t_wc, image)
         return Frame(image, self.clock.now(), TRUE)
 
     def close(self) -> None:
