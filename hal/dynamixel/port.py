@@ -10,7 +10,6 @@ number of times; what finally fails is named: ``MissingServo`` (nothing came bac
 
 from __future__ import annotations
 
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -158,7 +157,7 @@ class DynamixelPort:
                 strays.update(p.id for p in decoder.feed(stale))
             decoder.reset()
             transport.write(packet)
-            deadline = time.monotonic() + timeout
+            deadline = transport.now() + timeout
             want = set(ids)
             got: dict[int, StatusPacket] = {}
             while want:
@@ -171,7 +170,7 @@ class DynamixelPort:
                             want.discard(p.id)
                         elif strays is not None and p.id not in got:
                             strays.add(p.id)
-                elif time.monotonic() >= deadline:
+                elif transport.now() >= deadline:
                     break
             self.corrupt_replies += decoder.rejected + bool(decoder.pending)
             return got, bool(decoder.rejected or decoder.discarded or decoder.pending)
@@ -249,8 +248,8 @@ class DynamixelPort:
         """Broadcast PINGs until one sees no corrupt reply (bounded); the replies of all of them."""
         packet, ids = self.codec.ping(BROADCAST_ID), range(self.codec.max_id + 1)
         got, bad = self.exchange(packet, ids, 0, timeout=window)
-        retry_until, rounds = time.monotonic() + retry_time, 0
-        while bad and rounds < self.retries and (not rounds or time.monotonic() < retry_until):
+        retry_until, rounds = self.transport.now() + retry_time, 0
+        while bad and rounds < self.retries and (not rounds or self.transport.now() < retry_until):
             replies, bad = self.exchange(packet, ids, 0, timeout=window)
             got.update(replies)
             rounds += 1
@@ -273,8 +272,8 @@ class DynamixelPort:
                     evidence.add(servo_id)
 
         ping_each(scanned, self.timeout(len(codec.ping(BROADCAST_ID)), rx, 1) - self.margin + SCAN_MARGIN)
-        retry_until, rounds = time.monotonic() + retry_time, 0
-        while rounds < self.retries and (not rounds or time.monotonic() < retry_until):
+        retry_until, rounds = self.transport.now() + retry_time, 0
+        while rounds < self.retries and (not rounds or self.transport.now() < retry_until):
             todo = [i for i in scanned if i not in got and (i in evidence or (ids is not None and not rounds))]
             if not todo:
                 break
@@ -329,12 +328,12 @@ class DynamixelPort:
     def reboot(self, servo_id: int, wait: float = 2.0) -> None:
         """REBOOT, then wait until the servo answers again (it is deaf while it boots)."""
         self._one(servo_id, self.codec.reboot(servo_id), 0, "REBOOT")
-        deadline = time.monotonic() + wait
+        deadline = self.transport.now() + wait
         while True:
             got, _ = self.exchange(self.codec.ping(servo_id), (servo_id,), self.codec.ping_status_length, timeout=0.02)
             if servo_id in got:
                 return
-            if time.monotonic() >= deadline:
+            if self.transport.now() >= deadline:
                 raise MissingServo(servo_id, self.name, "it did not come back after a reboot: check its power")
 
     def factory_reset(self, servo_id: int, option: int = 0x02) -> None:

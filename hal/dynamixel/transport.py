@@ -1,8 +1,9 @@
 """Byte transports under the Dynamixel bus: a serial port (pyserial), and an in-memory link to an emulator.
 
 A transport only moves bytes; framing, retries and timeouts belong to ``hal.dynamixel.port``. Reads
-take an absolute deadline (``time.monotonic()`` seconds) so one transaction has one time budget however
-many chunks its reply arrives in.
+take an absolute deadline on the transport's clock (``now()``: ``time.monotonic()`` seconds, or the
+``hal.Clock`` an in-memory link is given) so one transaction has one time budget however many chunks
+its reply arrives in, and an emulated line can run on a virtual clock.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Protocol
 
 from hal.errors import CommunicationError, PortError, PortNotFound, PortPermissionDenied
+from hal.interfaces import Clock
 
 SYSFS_USB_SERIAL = Path("/sys/bus/usb-serial/devices")
 
@@ -77,6 +79,11 @@ class Transport(ABC):
     name: str = "transport"
     baud: int = 1_000_000
     latency_s: float = 0.0  # extra turnaround the adapter adds (USB latency timer)
+    clock: Clock | None = None  # what deadlines are measured on; None: time.monotonic()
+
+    def now(self) -> float:
+        """Seconds on the clock that read deadlines are given in."""
+        return time.monotonic() if self.clock is None else self.clock.now()
 
     @abstractmethod
     def write(self, data: bytes) -> None:
@@ -84,7 +91,7 @@ class Transport(ABC):
 
     @abstractmethod
     def read(self, deadline: float) -> bytes:
-        """Bytes that arrive before ``deadline`` (monotonic s): returns as soon as some arrive, b"" if none."""
+        """Bytes that arrive before ``deadline`` (``now()`` s): returns as soon as some arrive, b"" if none."""
 
     @abstractmethod
     def discard_input(self) -> bytes | None:
@@ -229,18 +236,32 @@ class Responder(Protocol):
 
 
 class MemoryTransport(Transport):
-    """An in-process link to a ``Responder``: no serial port, no thread; replies keep their delays."""
+    """An in-process link to a ``Responder``: no serial port, no thread; replies keep their delays.
 
-    def __init__(self, responder: Responder, baud: int = 1_000_000, name: str | None = None):
+    With a ``clock`` (give the emulator the same one), replies are due and waits end on that clock: a
+    virtual clock (``hal.testing.VirtualClock``) makes timeouts and return delays cost no wall time.
+    """
+
+    def __init__(self, responder: Responder, baud: int = 1_000_000, name: str | None = None,
+                 clock: Clock | None = None):
         self.responder = responder
         self.baud = baud
         self.name = name or f"memory:{id(self):x}"
+        self.clock = clock
         self._pending: list[tuple[float, bytes]] = []
         self.written = 0  # bytes sent, for tests and benchmarks
 
+    def _wait_until(self, t: float) -> None:
+        if self.clock is not None:
+            self.clock.sleep_until(t)
+            return
+        remaining = t - time.monotonic()
+        if remaining > 0:
+            time.sleep(remaining)
+
     def write(self, data: bytes) -> None:
         self.written += len(data)
-        t = time.monotonic()
+        t = self.now()
         for delay, chunk in self.responder.receive(bytes(data), self.baud):
             t += delay
             bisect.insort(self._pending, (t, chunk))  # a held-back reply lets later ones pass
@@ -248,23 +269,18 @@ class MemoryTransport(Transport):
     def read(self, deadline: float) -> bytes:
         pending = self._pending
         if not pending:
-            remaining = deadline - time.monotonic()
-            if remaining > 0:
-                time.sleep(remaining)
+            self._wait_until(deadline)
             return b""
-        now = time.monotonic()
-        if pending[0][0] > now:
-            wait = min(pending[0][0], deadline) - now
-            if wait > 0:
-                time.sleep(wait)
-            now = time.monotonic()
+        if pending[0][0] > self.now():
+            self._wait_until(min(pending[0][0], deadline))
+        now = self.now()
         out = bytearray()
         while pending and pending[0][0] <= now:
             out += pending.pop(0)[1]
         return bytes(out)
 
     def discard_input(self) -> bytes:
-        now = time.monotonic()
+        now = self.now()
         stale = bytearray()
         while self._pending and self._pending[0][0] <= now:
             stale += self._pending.pop(0)[1]
