@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from hal.camera import OpenCVCamera
-from hal.description import RobotDescription, load_description
+from hal.description import RobotDescription, resolve_description
 from hal.errors import ConfigurationError
 from hal.interfaces import Camera, Clock, Odometry, ServoBus, WallClock
 from hal.markers import KalmanOdometry, MarkerOdometry
@@ -33,11 +33,13 @@ def open_bus(description: RobotDescription, port: str | None = None, clock: Cloc
 def open_robot(description: RobotDescription | str | Path, port: str | None = None) -> Robot:
     """A ``Robot`` on real hardware: bus, wall clock, and the camera/odometry the file describes, all on that clock.
 
+    ``description`` may be a description file or a shipped robot's name (``"hexapod"``).
+
     With an ``[odometry] type = "marker"`` section the pose comes from the marker seen by the
     ``[camera]``, fused by a Kalman filter that bridges frames where the marker is not seen.
     """
     if not isinstance(description, RobotDescription):
-        description = load_description(description)
+        description = resolve_description(description)
     clock = WallClock()
     camera: Camera | None = None
     odometry: Odometry | None = None

@@ -10,6 +10,9 @@ ports, ids and offsets for your robot. Layout::
     [[joints]]  name, id, model, sign (+1 | -1), offset (rad), limits = [lower, upper] (rad)
     [camera]    type ("opencv"), device, width, height, fps                      (optional)
     [odometry]  type ("marker" | "ground-truth"), marker_id, marker_size (m)     (optional)
+    [[models]]  Dynamixel models of this robot's own: name, number, base, overrides (optional;
+                ``hal.dynamixel.user_models``), or ``models = "my-servos.toml"``: a file of such tables,
+                relative to the description
 
 Calibration: joint angle = sign * (servo angle - offset), where the servo angle is 0 at the servo's
 centre tick. Every error names the file, the key, what was found and what was expected.
@@ -19,8 +22,12 @@ from __future__ import annotations
 
 import difflib
 import math
+import os
+import re
+import shutil
 import sys
-from dataclasses import dataclass, field, fields
+import tempfile
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +42,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 SHIPPED_DIR = Path(__file__).parent / "descriptions"
-TABLES = ("robot", "bus", "safety", "joints", "camera", "odometry")
+TABLES = ("models", "robot", "bus", "safety", "joints", "camera", "odometry")
 BUS_TYPES = ("dynamixel", "can", "mujoco")
 PROTOCOLS = (1.0, 2.0)
 LIMIT_POLICIES = ("clip", "refuse")
@@ -120,6 +127,8 @@ class RobotDescription:
     camera: CameraConfig | None = None
     odometry: OdometryConfig | None = None
     source: str = "<memory>"
+    models: tuple[Any, ...] = ()  # the bus's models this description registers (Dynamixel ``Model``)
+    models_toml: str | tuple[dict[str, Any], ...] | None = None  # as written: a file name, or the tables
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -141,7 +150,8 @@ class RobotDescription:
 
     def to_toml(self) -> str:
         """Serialise back to TOML (``load_description`` of the result gives an equal description)."""
-        out = [f"[robot]\nname = {_toml(self.name)}\nkind = {_toml(self.kind)}\n"]
+        head = f"models = {_toml(self.models_toml)}\n\n" if isinstance(self.models_toml, str) else ""
+        out = [f"{head}[robot]\nname = {_toml(self.name)}\nkind = {_toml(self.kind)}\n"]
         out.append(_table("bus", self.bus))
         out.append(_table("safety", self.safety))
         if self.camera is not None:
@@ -150,6 +160,8 @@ class RobotDescription:
             out.append(_table("odometry", self.odometry))
         for j in self.joints:
             out.append(_table("joints", j, array=True))
+        if isinstance(self.models_toml, tuple):
+            out += ["[[models]]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in t.items()) for t in self.models_toml]
         return "\n".join(out)
 
 
@@ -162,27 +174,42 @@ def shipped(name: str) -> RobotDescription:
     return load_description(path)
 
 
-def load_description(path: str | Path) -> RobotDescription:
-    """Read and validate a robot description file."""
+def resolve_description(name: str | Path) -> RobotDescription:
+    """A description file (``*.toml`` or any existing file), else a shipped description by name (``hexapod``).
+
+    Wherever a robot description is asked for, either is accepted: this is the one place that decides.
+    """
+    path = Path(name)
+    if path.suffix == ".toml" or (path.is_file() and not (SHIPPED_DIR / f"{name}.toml").exists()):
+        return load_description(path)
+    return shipped(str(name))
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file's tables, or a ``ConfigurationError`` naming the file (missing, unreadable, bad syntax)."""
     path = Path(path)
     source = str(path)
-    if not path.exists():
+    if not path.is_file():
         raise ConfigurationError(source, "file", MISSING, "an existing TOML file")
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigurationError(source, "syntax", str(exc), "valid TOML") from None
-    return parse_description(data, source)
 
 
-def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDescription:
-    """Validate a description already parsed from TOML.
+def load_description(path: str | Path) -> RobotDescription:
+    """Read and validate a robot description file."""
+    return parse_description(read_toml(path), str(path), Path(path).parent)
+
+
+def parse_description(data: dict[str, Any], source: str = "<memory>", folder: Path | None = None) -> RobotDescription:
+    """Validate a description already parsed from TOML (``folder``: where a models file is looked for).
 
     Every key must be known (a misspelt ``on_limits`` would otherwise silently mean the default), every
     number finite and within its range, and every joint's model one the bus type knows, with its limits
     inside the servo's travel once calibrated: the safety layer trusts these values.
     """
-    r = _Reader(source)
+    r = Reader(source)
     robot = r.table(data, "robot")
     bus_t = r.table(data, "bus")
     r.known(data, TABLES, "the top level")
@@ -207,7 +234,8 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
     joints = tuple(_joint(r, j, f"joints[{i}]") for i, j in enumerate(joints_raw))
     _unique(source, "joints.name", [j.name for j in joints])
     _unique(source, "joints.id", [j.id for j in joints])
-    _check_models(source, bus, joints)
+    models_toml, models = _models(r, data, bus, folder)
+    _check_models(source, bus, joints, models)
     cam_t = r.table(data, "camera", optional=True)
     camera = None
     if cam_t is not None:
@@ -239,10 +267,98 @@ def parse_description(data: dict[str, Any], source: str = "<memory>") -> RobotDe
         camera=camera,
         odometry=odometry,
         source=source,
+        models=models,
+        models_toml=models_toml,
     )
 
 
-def _joint(r: _Reader, t: Any, key: str) -> JointConfig:
+def _models(r: Reader, data: dict[str, Any], bus: BusConfig, folder: Path | None
+            ) -> tuple[str | tuple[dict[str, Any], ...] | None, tuple[Any, ...]]:
+    """The models the description registers: ``[[models]]`` tables, or ``models = "FILE"`` (relative to the
+    description's folder). Returns them as written (for ``to_toml``) and as the bus's models."""
+    value = data.get("models")
+    if value is None:
+        return None, ()
+    if bus.type != "dynamixel":
+        raise ConfigurationError(r.source, "models", value, f"no models on a {bus.type} bus",
+                                 "[[models]] registers Dynamixel models: remove it")
+    from hal.dynamixel.user_models import load_models, parse_models
+
+    if isinstance(value, str):
+        path = Path(value) if Path(value).is_absolute() or folder is None else folder / value
+        return value, load_models(path)
+    if not isinstance(value, list) or not all(isinstance(t, dict) for t in value):
+        raise ConfigurationError(r.source, "models", value, '[[models]] tables, or the name of a models file')
+    return tuple(value), parse_models(value, r)
+
+
+_HEADER = re.compile(r"^\s*\[\[?\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")
+_CALIBRATION = ("sign", "offset", "limits")
+
+
+def rewrite_joints(text: str, joints: tuple[JointConfig, ...], source: str = "<memory>",
+                   folder: Path | None = None) -> str:
+    """``text`` with each ``[[joints]]`` table's sign, offset and limits set to those of ``joints``.
+
+    Everything else (comments, order, other keys) stays as written. Where the file is not laid out one
+    key a line (a value split over lines, dotted keys), the description is written whole instead.
+    """
+    lines = text.splitlines(keepends=True)
+    heads = [i for i, line in enumerate(lines) if _HEADER.match(line)]
+    tables = [i for i in heads if _HEADER.match(lines[i]).group(1).strip() == "joints"]  # type: ignore[union-attr]
+    if len(tables) != len(joints):
+        return _whole(text, joints, source, folder)
+    for start, joint in sorted(zip(tables, joints, strict=True), reverse=True):
+        end = next((h for h in heads if h > start), len(lines))
+        values = {k: f"{k} = {_toml(getattr(joint, k))}\n" for k in _CALIBRATION}
+        last = start
+        for i in range(start + 1, end):
+            key = lines[i].split("=", 1)[0].strip()
+            if "=" in lines[i] and key in values:
+                lines[i] = values.pop(key)
+            if lines[i].strip() and not lines[i].lstrip().startswith("#"):
+                last = i
+        lines[last + 1:last + 1] = list(values.values())
+    out = "".join(lines)
+    try:
+        again = parse_description(tomllib.loads(out), source, folder)
+    except (tomllib.TOMLDecodeError, ConfigurationError):
+        return _whole(text, joints, source, folder)
+    return out if again.joints == joints else _whole(text, joints, source, folder)
+
+
+def _whole(text: str, joints: tuple[JointConfig, ...], source: str, folder: Path | None) -> str:
+    return replace(parse_description(tomllib.loads(text), source, folder), joints=joints).to_toml()
+
+
+def save_description(path: str | Path, text: str) -> Path | None:
+    """Write a description atomically, after validating it; the file it replaces is kept as ``PATH.bak``.
+
+    Returns the backup's path (None when there was no file). A reader never sees half a file: the text
+    goes to a temporary file beside it, which then takes the old one's place.
+    """
+    path = Path(path)
+    parse_description(tomllib.loads(text), str(path), path.parent)
+    backup = None
+    if path.exists():
+        backup = path.with_name(path.name + ".bak")
+        shutil.copy2(path, backup)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        if backup is not None:
+            shutil.copymode(backup, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return backup
+
+
+def _joint(r: Reader, t: Any, key: str) -> JointConfig:
     if not isinstance(t, dict):
         raise ConfigurationError(r.source, key, t, "a table with name, id, model, limits")
     r.known(t, _keys(JointConfig), f"[[joints]] ({key})")
@@ -268,7 +384,7 @@ def _joint(r: _Reader, t: Any, key: str) -> JointConfig:
     )
 
 
-def _intrinsics(r: _Reader, cam_t: dict[str, Any]) -> dict[str, Any]:
+def _intrinsics(r: Reader, cam_t: dict[str, Any]) -> dict[str, Any]:
     """fx, fy, cx, cy (all four or none, positive pixels) and up to five finite distortion terms."""
     keys = ("fx", "fy", "cx", "cy")
     given = [k for k in keys if k in cam_t]
@@ -287,9 +403,9 @@ def _intrinsics(r: _Reader, cam_t: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _check_models(source: str, bus: BusConfig, joints: tuple[JointConfig, ...]) -> None:
+def _check_models(source: str, bus: BusConfig, joints: tuple[JointConfig, ...], models: tuple[Any, ...]) -> None:
     """Each joint's model must exist on the bus type, and its calibrated limits fit the servo's travel."""
-    travel = _travel_of(bus)
+    travel = _travel_of(bus, models)
     if travel is None:
         return
     for i, j in enumerate(joints):
@@ -304,14 +420,16 @@ def _check_models(source: str, bus: BusConfig, joints: tuple[JointConfig, ...]) 
                 f"[{span[0]:.4f}, {span[1]:.4f}] rad (they reach [{ends[0]:.4f}, {ends[1]:.4f}])")
 
 
-def _travel_of(bus: BusConfig) -> Any:
+def _travel_of(bus: BusConfig, models: tuple[Any, ...]) -> Any:
     """``model name -> (lowest, highest) servo angle (rad)``, or the expectation when unknown; None: no catalogue."""
     if bus.type == "dynamixel":
-        from hal.dynamixel.tables import RegisterError, find_model
+        from hal.dynamixel.tables import SHIPPED, RegisterError
+
+        catalogue = SHIPPED.with_models(models)
 
         def dynamixel(name: str) -> tuple[float, float] | str:
             try:
-                travel = find_model(name, bus.protocol).register("max_position_limit")  # position mode's range
+                travel = catalogue.find(name, bus.protocol).register("max_position_limit")  # position mode's range
             except RegisterError as exc:
                 return f"a Dynamixel model on protocol {bus.protocol:.1f} ({exc.one_line()})"
             tick = travel.scale
@@ -338,8 +456,9 @@ def _unique(source: str, key: str, values: list[Any]) -> None:
         seen.add(v)
 
 
-class _Reader:
-    """Typed access to TOML tables that raises ``ConfigurationError`` naming the key."""
+class Reader:
+    """Typed access to TOML tables that raises ``ConfigurationError`` naming the key (shared by every file
+    format that lives in a description, e.g. ``hal.dynamixel.user_models``)."""
 
     def __init__(self, source: str):
         self.source = source
@@ -413,6 +532,8 @@ def _kind_name(kind: Any) -> str:
 
 
 def _toml(value: Any) -> str:
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml(v)}" for k, v in value.items()) + " }"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, bool):
@@ -420,6 +541,10 @@ def _toml(value: Any) -> str:
     if isinstance(value, (tuple, list)):
         return "[" + ", ".join(_toml(v) for v in value) + "]"
     return repr(value)
+
+
+def _toml_key(key: str) -> str:
+    return key if key and all(c.isalnum() or c in "-_" for c in key) and key.isascii() else _toml(key)
 
 
 def _table(name: str, obj: Any, array: bool = False) -> str:

@@ -3,22 +3,35 @@
 ``check`` pings every servo the description expects and reads its settings: model, position limits
 against the joint limits, operating mode, latched hardware errors, status return level, return delay,
 and the USB latency timer of the port. Servos that do not answer are looked for on the other protocol.
-Each problem comes with its fix. Exit code 0 when nothing is wrong (warnings allowed), 1 when something is.
+Each problem comes with its fix, one for every group of servos that share it (``ids 1-18``). Exit code 0
+when nothing is wrong (warnings allowed), 1 when something is.
+
+``calibrate`` records the robot's calibration by hand (torque off): the neutral pose gives the offsets, a
+small positive motion of each joint its sign, a sweep through each joint's range its limits (a margin
+inside what was reached). It shows the change to the description and writes it (the old file kept as
+``ROBOT.toml.bak``). ``--yes`` asks nothing: each motion gets ``move_time`` seconds (a ``--plan`` file
+sets that, ``range_time``, ``margin``, the joints and their order; see ``hal.homing.CalibrationPlan``).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import difflib
 import math
+import sys
+from pathlib import Path
 from typing import Any
 
-from hal.description import RobotDescription
+from hal.description import SHIPPED_DIR, RobotDescription, rewrite_joints, save_description
+from hal.dynamixel.bus import DynamixelBus
 from hal.dynamixel.port import DynamixelPort
-from hal.dynamixel.tables import Model, RegisterError, find_model
+from hal.dynamixel.tables import SHIPPED, Model, RegisterError
 from hal.dynamixel.transport import SerialTransport, latency_fix
-from hal.errors import CommunicationError, ConfigurationError, HardwareError
-from tools.common import Result, add_command, add_group, robot_description, table
+from hal.errors import AdaptError, CommunicationError, ConfigurationError, HardwareError
+from hal.homing import CalibrationPlan, Step, calibrate, uncalibrated
+from hal.interfaces import WallClock
+from tools.common import Result, add_command, add_group, id_ranges, real, robot_description, table
 
 POSITION_MODES = {3: "position", 4: "extended position", 5: "current-based position"}
 EPS = 1e-3  # rad: one tick is 1.5e-3
@@ -34,19 +47,48 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override the description's bus.protocol")
     p = add_command(group, "show", "print a validated robot description", cmd_show)
     p.add_argument("description", metavar="ROBOT.toml|hexapod|arm")
+    p = add_command(group, "calibrate", "record offsets, signs and joint limits by moving the joints by hand",
+                    cmd_calibrate, description=__doc__)
+    p.add_argument("description", metavar="ROBOT.toml", help="the robot description to calibrate (written back)")
+    p.add_argument("--port", default=None, metavar="PORT", help="override the description's bus.port")
+    p.add_argument("--yes", action="store_true", help="ask nothing: wait move_time s for each motion, then write")
+    p.add_argument("--plan", default=None, metavar="FILE",
+                   help="TOML: joints (order), margin, move_time, range_time, rate, samples, min_motion")
+    p.add_argument("--margin", type=real(0.0, 1.0), default=None, metavar="RAD",
+                   help="limits this far inside the recorded range (default: the plan's, 0.05)")
+    p.add_argument("--dry-run", action="store_true", help="show the change, write nothing")
 
 
 def cmd_show(args: argparse.Namespace) -> Result:
     d = robot_description(args.description)
-    return Result({"source": d.source, "description": dataclasses.asdict(d)}, d.to_toml().rstrip())
+    doc = dataclasses.asdict(dataclasses.replace(d, models=(), models_toml=None))
+    doc["models"] = d.models_toml if isinstance(d.models_toml, str) else list(d.models_toml or ())
+    return Result({"source": d.source, "description": doc}, d.to_toml().rstrip())
 
 
 class _Report:
+    """Problems with their fixes; a fix may name ``{ids}``, so servos with the same problem share one line."""
+
     def __init__(self) -> None:
-        self.problems: list[dict[str, Any]] = []
+        self._found: list[tuple[str, str | None, int | None, str, str]] = []
 
     def add(self, severity: str, joint: str | None, servo_id: int | None, problem: str, fix: str) -> None:
-        self.problems.append({"severity": severity, "joint": joint, "id": servo_id, "problem": problem, "fix": fix})
+        self._found.append((severity, joint, servo_id, problem, fix))
+
+    @property
+    def problems(self) -> list[dict[str, Any]]:
+        """One entry per (severity, problem, fix), listing the joints and ids that have it."""
+        groups: dict[tuple[str, str, str], dict[str, Any]] = {}
+        for severity, joint, servo_id, problem, fix in self._found:
+            g = groups.setdefault((severity, problem, fix), {"severity": severity, "joints": [], "ids": [],
+                                                             "problem": problem, "fix": fix})
+            if joint is not None:
+                g["joints"].append(joint)
+            if servo_id is not None:
+                g["ids"].append(servo_id)
+        for g in groups.values():
+            g["fix"] = g["fix"].replace("{ids}", id_ranges(g["ids"]))
+        return list(groups.values())
 
     @property
     def errors(self) -> int:
@@ -65,7 +107,8 @@ def cmd_check(args: argparse.Namespace) -> Result:
     transport = SerialTransport(path, d.bus.baud, warn_latency=False)
     report = _Report()
     missing: list[tuple[int, str]] = []
-    with DynamixelPort(transport, d.bus.protocol, retries=d.bus.retries) as port:
+    catalogue = SHIPPED.with_models(d.models)
+    with DynamixelPort(transport, d.bus.protocol, retries=d.bus.retries, catalogue=catalogue) as port:
         rows = [_check_joint(port, d, i, report, path, missing) for i in range(len(d.joints))]
         if missing:
             again = f"adapt robot check {args.description}" + (f" --port {args.port}" if args.port else "")
@@ -84,7 +127,8 @@ def cmd_check(args: argparse.Namespace) -> Result:
                      "-" if r["return_delay_us"] is None else r["return_delay_us"], r["mode"] or "-",
                      ",".join(r["hardware_errors"]) or "-"] for r in rows])]
     for p in report.problems:
-        who = f"{p['joint']} (id {p['id']})" if p["joint"] else "port"
+        who = (f"{p['joints'][0]} (id {p['ids'][0]})" if len(p["ids"]) == 1 else f"ids {id_ranges(p['ids'])}"
+               if p["ids"] else "port")
         lines.append(f"{p['severity']}: {who}: {p['problem']}\n    fix: {p['fix']}")
     lines.append(f"{present}/{len(rows)} servos present, {report.errors} error(s), "
                  f"{len(report.problems) - report.errors} warning(s)")
@@ -97,9 +141,9 @@ def _check_joint(port: DynamixelPort, d: RobotDescription, i: int, report: _Repo
     row: dict[str, Any] = {"joint": j.name, "id": j.id, "expected": j.model, "found": None, "firmware": None,
                            "return_delay_us": None, "status_return_level": None, "mode": None,
                            "hardware_errors": []}
-    servo = f"--port {path} --id {j.id}"
+    servo = f"--port {path} --id {{ids}}"  # the report fills in every servo that shares the fix
     try:
-        expected: Model | None = find_model(j.model, d.bus.protocol)
+        expected: Model | None = port.catalogue.find(j.model, d.bus.protocol)
     except RegisterError as exc:
         report.add("error", j.name, j.id, str(exc), f"fix joints[{i}].model in {d.source}")
         expected = None
@@ -112,7 +156,8 @@ def _check_joint(port: DynamixelPort, d: RobotDescription, i: int, report: _Repo
     model = reply.model
     if model is None:
         report.add("error", j.name, j.id, f"answers as {reply.model_name}, which has no control table here",
-                   f"fit a {j.model}, or add its table to hal/dynamixel/tables.py")
+                   f"fit a {j.model}, or register its model in {d.source} ([[models]] with number "
+                   f"{reply.model_number})")
         return row
     if expected is not None and model != expected:
         report.add("error", j.name, j.id, f"is a {model.label}, the description expects a {expected.label}",
@@ -132,7 +177,7 @@ def _report_missing(port: DynamixelPort, d: RobotDescription, missing: list[tupl
     """The servos that did not answer, each with its fix: the protocol where they answer on the other one
     (or where nothing answers at all), else power, cabling, id and baud. ``again`` is this check's command."""
     other = 1.0 if d.bus.protocol >= 2.0 else 2.0
-    probe = DynamixelPort(port.transport, other, retries=d.bus.retries)
+    probe = DynamixelPort(port.transport, other, retries=d.bus.retries, catalogue=port.catalogue)
     elsewhere = {p.id for p in probe.scan(ids=[d.joints[i].id for i, _ in missing])}
     for i, problem in missing:
         j = d.joints[i]
@@ -197,3 +242,91 @@ def _check_settings(port: DynamixelPort, d: RobotDescription, i: int, model: Mod
 def _deg(pair: Any) -> str:
     a, b = pair
     return f"[{a:+.3f}, {b:+.3f}] rad ({math.degrees(a):+.0f}..{math.degrees(b):+.0f} deg)"
+
+
+# --- calibrate -------------------------------------------------------------------------------------
+
+
+class _Person:
+    """The user at the keyboard: each motion is done when they press Enter."""
+
+    def __init__(self, stream: Any):
+        self.stream = stream
+
+    def confirm(self, step: Step) -> None:
+        _ask(f"{step.message}, then press Enter " if step.kind != "range" else
+             f"{step.message}: press Enter to start ", self.stream)
+        if step.kind == "range":
+            self.say(f"recording {step.joint} for {step.seconds:g} s ...")
+
+    def say(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
+
+
+class _Script(_Person):
+    """``--yes``: each motion is announced and given the plan's ``move_time``; nothing is asked."""
+
+    def __init__(self, stream: Any, clock: WallClock, move_time: float):
+        super().__init__(stream)
+        self.clock, self.move_time = clock, move_time
+
+    def confirm(self, step: Step) -> None:
+        if step.kind == "range":
+            self.say(f"{step.message}: recording now")
+            return
+        self.say(f"{step.message} ({self.move_time:g} s)")
+        self.clock.sleep(self.move_time)
+
+
+def _ask(prompt: str, stream: Any) -> str:
+    print(prompt, end="", file=stream, flush=True)
+    try:
+        return input()
+    except EOFError:
+        raise AdaptError("no answer on standard input",
+                         "run it at a terminal, or pass --yes (each motion then gets the plan's move_time)") from None
+
+
+def cmd_calibrate(args: argparse.Namespace) -> Result:
+    d = robot_description(args.description)
+    path = Path(d.source)
+    if SHIPPED_DIR.resolve() in path.resolve().parents:
+        raise AdaptError(f"{d.source} ships with the package: calibrating writes the description",
+                         f"calibrate a copy: `cp {d.source} my-{d.name}.toml`, then "
+                         f"`adapt robot calibrate my-{d.name}.toml`")
+    if d.bus.type != "dynamixel":
+        raise ConfigurationError(d.source, "bus.type", d.bus.type, '"dynamixel" (calibrate reads Dynamixel servos)')
+    port = args.port or d.bus.port
+    if not port:
+        raise ConfigurationError(d.source, "bus.port", None, "a serial port", "set bus.port or pass --port")
+    plan = CalibrationPlan.from_toml(args.plan) if args.plan else CalibrationPlan()
+    if args.margin is not None:
+        plan = dataclasses.replace(plan, margin=args.margin)
+    stream = sys.stderr if args.json else sys.stdout
+    clock = WallClock()
+    prompter = _Script(stream, clock, plan.move_time) if args.yes else _Person(stream)
+    bus = DynamixelBus.from_description(uncalibrated(d), port=port, clock=clock)
+    try:
+        result = calibrate(bus, d, prompter, clock, plan)
+    finally:
+        bus.close()
+    old = path.read_text()
+    new = rewrite_joints(old, result.description.joints, d.source, path.parent)
+    diff = "".join(difflib.unified_diff(old.splitlines(True), new.splitlines(True), str(path),
+                                        f"{path} (calibrated)"))
+    if args.dry_run or not diff:
+        write = False
+    elif args.yes:
+        write = True
+    else:
+        prompter.say(diff.rstrip())
+        write = _ask(f"write this into {path}? [y/N] ", stream).strip().lower() in ("y", "yes")
+    backup = save_description(path, new) if write else None
+    rows = [[r.name, r.id, r.sign, f"{r.offset:+.4f}", f"[{r.recorded[0]:+.3f}, {r.recorded[1]:+.3f}]",
+             f"[{r.limits[0]:+.4f}, {r.limits[1]:+.4f}]"] for r in result.joints]
+    doc = {"robot": d.name, "source": d.source, "port": port, "joints": [r.doc() for r in result.joints],
+           "diff": diff, "written": write, "backup": None if backup is None else str(backup)}
+    outcome = (f"wrote {path} (the old file is {backup})" if write else
+               "nothing changed" if not diff else f"not written ({'--dry-run' if args.dry_run else 'declined'})")
+    text = table(["joint", "id", "sign", "offset rad", "recorded rad", "limits rad"], rows)
+    return Result(doc, text + ("\n" + diff.rstrip() if diff and (args.yes or args.dry_run) else "") + "\n" + outcome)

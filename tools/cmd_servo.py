@@ -1,10 +1,13 @@
 """``adapt servo``: bring Dynamixel servos up one register at a time.
 
-Every command talks to one port (``--port``, ``--baud``, ``--protocol``). Registers are named as in
-the control tables (``present_position``, ``return_delay_time``; ROBOTIS names and addresses work too,
-``adapt servo read --list`` prints a model's table). Values are raw register units unless ``--si``
-(rad, rad/s, s, V, degC, A or a fraction, as the table says). ``--id`` takes one id, a list
-(``1,3,5``), a range (``1-18``) or ``all`` (whatever a scan finds).
+Every command talks to one port (``--port``, ``--baud``, ``--protocol``); ``find-port`` says which
+port the adapter is. Registers are named as in the control tables (``present_position``,
+``return_delay_time``; ROBOTIS names and addresses work too, ``adapt servo read --list --model MODEL``
+prints a model's table, no port needed). Values are raw register units unless ``--si`` (rad, rad/s, s,
+V, degC, A or a fraction, as the table says). ``--id`` takes one id, a list (``1,3,5``), a range
+(``1-18``) or ``all`` (whatever a scan finds). ``--models FILE`` adds the models a robot description (or
+a models file) registers. With ``--json``, per-servo results are a list ``servos`` of objects with an
+integer ``id``.
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ from contextlib import contextmanager
 from typing import Any
 
 from hal.description import MAX_BAUD, JointConfig
+from hal.dynamixel import ports as serial_ports
 from hal.dynamixel.bus import DynamixelBus
 from hal.dynamixel.port import DynamixelPort, PingReply, ScanResult
-from hal.dynamixel.tables import BAUD_CODES_2, Model, Register, RegisterError
-from hal.errors import ConfigurationError, CorruptPacket, MissingServo
+from hal.dynamixel.tables import BAUD_CODES_2, SHIPPED, Catalogue, Model, Register, RegisterError
+from hal.dynamixel.user_models import load_models
+from hal.errors import AdaptError, ConfigurationError, CorruptPacket, MissingServo
 from tools.common import Result, add_command, add_group, integer, real, table
 
 SCAN_BAUDS_2 = tuple(sorted(set(BAUD_CODES_2.values()) - {4_500_000}))
@@ -39,9 +44,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     _cmd(group, "ping", "ping servos: model and firmware", cmd_ping)
 
-    p = _cmd(group, "read", "read registers (by name or address) in raw and SI units", cmd_read)
+    p = _cmd(group, "read", "read registers (by name or address) in raw and SI units", cmd_read, offline=True)
     p.add_argument("registers", nargs="*", metavar="REGISTER")
-    p.add_argument("--list", action="store_true", help="print the control table of the servo's model")
+    p.add_argument("--list", action="store_true",
+                   help="print the control table of the servo's model (of --model without a port)")
 
     p = _cmd(group, "write", "write a register (raw value, or SI with --si)", cmd_write)
     p.add_argument("register", metavar="REGISTER")
@@ -71,13 +77,30 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--count", type=integer(1), default=None, metavar="N",
                    help="stop after N samples (default: Ctrl-C; 1 with --json)")
 
+    p = add_command(group, "find-port", "list serial ports with their USB descriptions; --wait: the one you unplug",
+                    cmd_find_port, description=FIND_PORT_HELP)
+    p.add_argument("--include", action="append", default=[], metavar="PATH",
+                   help="also list this path or glob (pseudo-terminals such as an emulator's --link are not "
+                        "listed otherwise); repeatable")
+    p.add_argument("--wait", action="store_true", help="ask you to unplug the adapter and name the port that goes")
+    p.add_argument("--yes", action="store_true", help="with --wait: no prompt, just watch for the unplug")
+    p.add_argument("--timeout", type=real(above=0.0, high=600.0), default=30.0, metavar="S",
+                   help="how long --wait watches for the unplug (default 30 s)")
 
-def _cmd(group: argparse._SubParsersAction, name: str, help: str, func: Any, ids: bool = True
-         ) -> argparse.ArgumentParser:
+
+FIND_PORT_HELP = """\
+List the serial ports: device, description, USB vendor:product id, serial number, hardware id. With --wait,
+list them, ask you to unplug the servo adapter (--yes: no question, just unplug it), and name the port that
+disappeared: its stable /dev/serial/by-id link where there is one. Ctrl-C stops the wait."""
+
+
+def _cmd(group: argparse._SubParsersAction, name: str, help: str, func: Any, ids: bool = True,
+         offline: bool = False) -> argparse.ArgumentParser:
+    """A servo command: port arguments, and ``--id``/``--model`` (``offline``: neither port nor id required)."""
     p = add_command(group, name, help, func, description=help + "\n\n" + (__doc__ or "").split("\n\n", 1)[1])
-    add_port_arguments(p)
+    add_port_arguments(p, required=not offline)
     if ids:
-        p.add_argument("--id", dest="ids", type=_id_list, required=True, metavar="IDS",
+        p.add_argument("--id", dest="ids", type=_id_list, required=not offline, default=None, metavar="IDS",
                        help="servo id, list (1,3), range (1-18) or all")
         p.add_argument("--model", default=None, metavar="MODEL",
                        help="the servo's model (default: what it reports), e.g. MX-28")
@@ -88,6 +111,18 @@ def add_port_arguments(p: argparse.ArgumentParser, required: bool = True) -> Non
     p.add_argument("--port", required=required, metavar="PORT", help="serial port, e.g. /dev/ttyUSB0")
     p.add_argument("--baud", type=integer(1, MAX_BAUD), default=1_000_000, metavar="B", help="baud rate (default 1000000)")
     p.add_argument("--protocol", type=float, choices=(1.0, 2.0), default=2.0, help="protocol (default 2)")
+    p.add_argument("--models", default=None, metavar="FILE",
+                   help="also know the models this robot description or models file registers")
+
+
+def _catalogue(args: argparse.Namespace) -> Catalogue:
+    """The shipped models, and those ``--models`` names."""
+    if not getattr(args, "models", None):
+        return SHIPPED
+    try:
+        return SHIPPED.with_models(load_models(args.models))
+    except RegisterError as exc:
+        raise AdaptError(f"--models {args.models}: {exc}", exc.hint) from None
 
 
 def _id_list(text: str) -> list[int] | None:
@@ -112,9 +147,10 @@ def _id_list(text: str) -> list[int] | None:
 @contextmanager
 def open_port(args: argparse.Namespace, baud: int | None = None) -> Iterator[tuple[DynamixelPort, list[str]]]:
     """The port of the arguments, with warnings (USB latency timer) collected as one-line messages."""
+    catalogue = _catalogue(args)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        port = DynamixelPort.open(args.port, baud or args.baud, args.protocol)
+        port = DynamixelPort.open(args.port, baud or args.baud, args.protocol, catalogue=catalogue)
     notes = [str(w.message) for w in caught]
     for note in notes:
         if not getattr(args, "json", False):
@@ -199,43 +235,57 @@ def cmd_ping(args: argparse.Namespace) -> Result:
         for servo_id in _ids(port, args.ids):
             replies.append(_ping_doc(port.ping(servo_id)))
     rows = [[r["id"], r["model"], r["model_number"], r["firmware"]] for r in replies]
-    return Result({"port": args.port, "servos": replies, "warnings": notes},
+    return Result({"port": args.port, "ids": [r["id"] for r in replies], "servos": replies, "warnings": notes},
                   table(["id", "model", "number", "firmware"], rows))
 
 
 def cmd_read(args: argparse.Namespace) -> Result:
+    if args.list and args.model:  # browsing a table needs no servo
+        return _table_of(_catalogue(args).find(args.model, args.protocol))
+    if args.port is None or args.ids is None:
+        missing = " and ".join(o for o, v in (("--port", args.port), ("--id", args.ids)) if v is None)
+        raise AdaptError(f"adapt servo read needs {missing}",
+                         "name the port and the servo ids, or browse a table offline with --list --model MODEL")
     with open_port(args) as (port, notes):
         ids = _ids(port, args.ids)
         if args.list:
-            model = port.model_of(ids[0], args.model)
-            return _table_of(model)
+            return _table_of(port.model_of(ids[0], args.model))
         if not args.registers:
             raise ConfigurationError("adapt servo read", "REGISTER", None, "one or more register names or addresses",
                                      "e.g. `present_position present_temperature`, or --list for the table")
-        values = []
+        servos = []
         for servo_id in ids:
             model = port.model_of(servo_id, args.model)
+            values = []
             for key in args.registers:
                 reg = model.register(key)
                 raw = port.read_register(servo_id, reg.name, model)
                 si, unit = _fmt_si(reg, raw, model)
-                values.append({"id": servo_id, "register": reg.name, "address": reg.address, "raw": raw,
-                               "si": si, "unit": unit})
-    rows = [[v["id"], v["register"], v["address"], v["raw"], "" if v["si"] is None else v["si"], v["unit"]]
-            for v in values]
-    return Result({"port": args.port, "values": values, "warnings": notes},
+                values.append({"register": reg.name, "address": reg.address, "raw": raw, "si": si, "unit": unit})
+            servos.append({"id": servo_id, "model": model.label, "values": values})
+    rows = [[s["id"], v["register"], v["address"], v["raw"], "" if v["si"] is None else v["si"], v["unit"]]
+            for s in servos for v in s["values"]]
+    return Result({"port": args.port, "ids": ids, "servos": servos, "warnings": notes},
                   table(["id", "register", "address", "raw", "si", "unit"], rows))
 
 
 def _table_of(model: Model) -> Result:
     regs = [{"name": r.name, "address": r.address, "size": r.size, "access": r.access,
              "area": "EEPROM" if r.eeprom else "RAM", "range": list(r.bounds), "unit": r.unit,
-             "aliases": list(r.aliases)} for r in model.registers]
+             "default": model.defaults.get(r.name), "aliases": list(r.aliases)} for r in model.registers]
     rows = [[r["address"], r["size"], r["name"], r["access"], r["area"], f"{r['range'][0]}..{r['range'][1]}",
-             r["unit"]] for r in regs]
-    return Result({"model": model.label, "number": model.number, "protocol": model.protocol, "registers": regs},
-                  f"{model.label} (model number {model.number})\n"
-                  + table(["address", "size", "name", "access", "area", "raw range", "unit"], rows))
+             "" if r["default"] is None else r["default"], r["unit"]] for r in regs]
+    facts = {"model": model.label, "number": model.number, "protocol": model.protocol, "base": model.base,
+             "axes": model.axes, "voltage": model.voltage, "stall_torque": model.stall_torque,
+             "stall_current": model.stall_current, "no_load_speed": round(model.no_load_speed, 4),
+             "bauds": sorted(model.baud_codes.values()), "default_baud": model.baud_of(model.defaults.get("baud_rate", -1))}
+    head = (f"{model.label} (model number {model.number}{f', table derived from {model.base}' if model.base else ''}"
+            f"{f', {model.axes} axes' if model.axes > 1 else ''}): {model.stall_torque:g} N m stall, "
+            f"{model.no_load_speed * 60 / (2 * math.pi):.0f} rpm no load at {model.voltage:g} V; factory baud "
+            f"{facts['default_baud']}")
+    return Result(facts | {"registers": regs},
+                  head + "\n" + table(["address", "size", "name", "access", "area", "raw range", "default", "unit"],
+                                      rows))
 
 
 def _parse_value(reg: Register, text: str, si: bool, model: Model) -> int:
@@ -275,7 +325,7 @@ def cmd_write(args: argparse.Namespace) -> Result:
             written.append({"id": servo_id, "register": reg.name, "raw": raw, "si": si, "unit": unit})
     text = "\n".join(f"servo {w['id']}: {w['register']} <- {w['raw']}" + (f" ({w['si']} {w['unit']})" if w["unit"]
                      else "") for w in written)
-    return Result({"port": args.port, "written": written, "warnings": notes}, text)
+    return Result({"port": args.port, "ids": ids, "servos": written, "warnings": notes}, text)
 
 
 def cmd_torque(args: argparse.Namespace) -> Result:
@@ -284,13 +334,11 @@ def cmd_torque(args: argparse.Namespace) -> Result:
         ids = _ids(port, args.ids)
         for servo_id in ids:
             port.write_register(servo_id, "torque_enable", int(on), port.model_of(servo_id, args.model))
-    return Result({"port": args.port, "ids": ids, "torque": on, "warnings": notes},
-                  f"torque {args.state} on servo(s) {', '.join(map(str, ids))}")
+    return Result({"port": args.port, "ids": ids, "servos": [{"id": i, "torque": on} for i in ids], "torque": on,
+                   "warnings": notes}, f"torque {args.state} on servo(s) {', '.join(map(str, ids))}")
 
 
 def cmd_move(args: argparse.Namespace) -> Result:
-    import math
-
     target = math.radians(args.position) if args.deg else args.position
     with open_port(args) as (port, notes):
         ids = _ids(port, args.ids)
@@ -314,7 +362,9 @@ def cmd_move(args: argparse.Namespace) -> Result:
             if done or time.monotonic() >= deadline:
                 break
             time.sleep(0.02)
-    doc = {"port": args.port, "target": target, "positions": reached, "reached": done, "warnings": notes}
+    servos = [{"id": i, "position": p, "reached": abs(p - target) <= args.tolerance} for i, p in reached.items()]
+    doc = {"port": args.port, "target": target, "ids": list(reached), "servos": servos, "reached": done,
+           "warnings": notes}
     text = "\n".join(f"servo {i}: at {p:+.4f} rad ({math.degrees(p):+.1f} deg)" for i, p in reached.items())
     if not done:
         return Result(doc | {"error": "target not reached"},
@@ -328,7 +378,8 @@ def cmd_reboot(args: argparse.Namespace) -> Result:
         ids = _ids(port, args.ids)
         for servo_id in ids:
             port.reboot(servo_id)
-    return Result({"port": args.port, "rebooted": ids, "warnings": notes},
+    return Result({"port": args.port, "ids": ids, "servos": [{"id": i, "rebooted": True} for i in ids],
+                   "warnings": notes},
                   f"rebooted servo(s) {', '.join(map(str, ids))} (torque is off)")
 
 
@@ -344,7 +395,8 @@ def cmd_set_id(args: argparse.Namespace) -> Result:
     with open_port(args) as (port, notes):
         servo_id = _single(args, port)
         port.change_id(servo_id, args.new_id, port.model_of(servo_id, args.model))
-    return Result({"port": args.port, "old_id": servo_id, "new_id": args.new_id, "warnings": notes},
+    return Result({"port": args.port, "ids": [args.new_id], "servos": [{"id": args.new_id, "old_id": servo_id}],
+                   "warnings": notes},
                   f"servo {servo_id} is now id {args.new_id}")
 
 
@@ -358,7 +410,8 @@ def cmd_set_baud(args: argparse.Namespace) -> Result:
         port.set_baud(args.new_baud)
         time.sleep(0.01)
         port.ping(servo_id)
-    return Result({"port": args.port, "id": servo_id, "baud": args.new_baud, "code": code, "warnings": notes},
+    return Result({"port": args.port, "ids": [servo_id],
+                   "servos": [{"id": servo_id, "baud": args.new_baud, "code": code}], "warnings": notes},
                   f"servo {servo_id} now talks at {args.new_baud} baud (code {code}): use --baud {args.new_baud}")
 
 
@@ -399,3 +452,52 @@ def _print_frame(sample: dict[str, Any], tty: bool) -> None:
     text = table(["id", "position rad", "velocity rad/s", "effort N m", "temp C", "errors"], rows)
     print(("\x1b[H\x1b[2J" if tty else "") + f"t = {sample['t']:.2f} s\n" + text + ("" if tty else "\n"),
           flush=True)
+
+
+def cmd_find_port(args: argparse.Namespace) -> Result:
+    before = serial_ports.list_ports(args.include)
+    missing = [p for p in args.include if not any(q.device == p for q in before) and "*" not in p and "?" not in p]
+    notes = [f"{p} is not a serial device" for p in missing]
+    for note in notes:
+        if not args.json:
+            print(f"warning: {note}", file=sys.stderr)
+    doc: dict[str, Any] = {"ports": [p.doc() for p in before], "warnings": notes}
+    if not args.wait:
+        return Result(doc, _ports_table(before) if before else "no serial port found (plug the adapter in; "
+                      "pseudo-terminals are listed with --include PATH)")
+    if not before:
+        return Result(doc | {"error": "no serial port to unplug"},
+                      "no serial port found: plug the adapter in, then run this again", exit_code=1)
+    if not args.json:
+        print(_ports_table(before), flush=True)
+    if args.yes:
+        _say(args, f"unplug the servo adapter now (watching for {args.timeout:g} s; Ctrl-C stops)")
+    else:
+        try:
+            input("unplug the servo adapter, then press Enter ")
+        except EOFError:
+            raise AdaptError("no answer on standard input",
+                             "unplug the adapter and pass --yes, which watches for the unplug without asking") from None
+    gone = serial_ports.wait_for_removal(before, lambda: serial_ports.list_ports(args.include), args.timeout)
+    doc["gone"] = [p.doc() for p in gone]
+    if not gone:
+        return Result(doc | {"error": "no port disappeared"},
+                      f"no port disappeared within {args.timeout:g} s (is the adapter listed above? try a longer "
+                      "--timeout)", exit_code=1)
+    port = serial_ports.adapter_name(gone)
+    doc["port"] = port.device
+    usb = ", ".join(v for v in (port.description, port.vid_pid, port.serial_number and f"serial {port.serial_number}")
+                    if v and v != "n/a")
+    also = [p.device for p in gone if p.device != port.device]
+    return Result(doc, f"the adapter is {port.device}" + (f" ({usb})" if usb else "")
+                  + (f", also {', '.join(also)}" if also else "") + f": use --port {port.device}")
+
+
+def _say(args: argparse.Namespace, text: str) -> None:
+    print(text, file=sys.stderr if args.json else sys.stdout, flush=True)
+
+
+def _ports_table(found: list[serial_ports.PortInfo]) -> str:
+    return table(["device", "description", "vid:pid", "serial", "hwid"],
+                 [[p.device + (f" -> {p.target}" if p.target else ""), p.description, p.vid_pid or "-",
+                   p.serial_number or "-", p.hwid] for p in found])

@@ -8,12 +8,11 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hal.description import SHIPPED_DIR, RobotDescription, load_description, shipped
+from hal.description import RobotDescription, resolve_description
 from hal.errors import AdaptError
 from hal.layouts import HEXAPOD_LEGS
 from learning.evaluation import CONNECT_TIMEOUT_S, DaskOptions
@@ -117,10 +116,7 @@ def robot_factory_of(args: argparse.Namespace) -> Callable[[int], Any]:
 
 def robot_description(name: str) -> RobotDescription:
     """A description file (``*.toml`` or any existing file), else a shipped description by name."""
-    path = Path(name)
-    if path.suffix == ".toml" or (path.is_file() and not (SHIPPED_DIR / f"{name}.toml").exists()):
-        return load_description(path)
-    return shipped(name)
+    return resolve_description(name)
 
 
 TRIAL_COLUMNS = ["run", "trial", "cell", "predicted", "measured", "elapsed_s"]
@@ -237,3 +233,14 @@ def _fmt(v: Any) -> str:
     if isinstance(v, (float, np.floating)):
         return f"{v:.4g}"
     return str(v)
+
+
+def id_ranges(ids: list[int]) -> str:
+    """``[1, 2, 3, 5]`` -> ``"1-3,5"``: what ``--id`` takes back."""
+    runs: list[list[int]] = []
+    for i in sorted(set(ids)):
+        if runs and runs[-1][-1] == i - 1:
+            runs[-1].append(i)
+        else:
+            runs.append([i])
+    return ",".join(str(r[0]) if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in runs)

@@ -17,7 +17,7 @@ import numpy as np
 
 from hal.description import JointConfig, RobotDescription
 from hal.dynamixel.port import DynamixelPort, SlotReply
-from hal.dynamixel.tables import Model, Register, RegisterError, find_model
+from hal.dynamixel.tables import SHIPPED, Model, Register, RegisterError
 from hal.dynamixel.transport import SerialTransport, Transport
 from hal.errors import CommunicationError, ConfigurationError, CorruptPacket, HardwareError, MissingServo
 from hal.interfaces import Clock, ServoBus, WallClock
@@ -79,7 +79,7 @@ class DynamixelBus(ServoBus):
 
     def _model(self, joint: JointConfig, i: int, source: str) -> Model:
         try:
-            return find_model(joint.model, self.port.protocol)
+            return self.port.catalogue.find(joint.model, self.port.protocol)
         except RegisterError as exc:
             raise ConfigurationError(source, f"joints[{i}].model", joint.model,
                                      f"a model this bus can drive on protocol {self.port.protocol:.1f}",
@@ -103,7 +103,8 @@ class DynamixelBus(ServoBus):
                                          "set bus.port in the description, or name the port when opening it")
             transport = SerialTransport(path, bus_cfg.baud)
         try:
-            link = DynamixelPort(transport, bus_cfg.protocol, retries=bus_cfg.retries, **port_options)
+            link = DynamixelPort(transport, bus_cfg.protocol, retries=bus_cfg.retries,
+                                 catalogue=SHIPPED.with_models(description.models), **port_options)
             return cls(link, description.joints, read_mode=read_mode, source=description.source, clock=clock)
         except BaseException:
             transport.close()
@@ -116,9 +117,10 @@ class DynamixelBus(ServoBus):
         bus_cfg = description.bus
         if bus_cfg.type != "dynamixel":
             raise ConfigurationError(description.source, "bus.type", bus_cfg.type, '"dynamixel"')
+        catalogue = SHIPPED.with_models(description.models)
         for i, j in enumerate(description.joints):
             try:
-                find_model(j.model, bus_cfg.protocol)
+                catalogue.find(j.model, bus_cfg.protocol)
             except RegisterError as exc:
                 raise ConfigurationError(description.source, f"joints[{i}].model", j.model,
                                          f"a model for protocol {bus_cfg.protocol:.1f}", exc.one_line()) from None

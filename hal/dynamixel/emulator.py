@@ -16,7 +16,8 @@ Firmware rules it keeps:
   torque once the cause is gone clears them);
 * the bus watchdog (protocol 2.0, address 98) stops a servo that hears nothing for its window; the
   register then reads -1 and goal writes are refused until 0 is written;
-* a servo answers only at its own baud rate (the pseudo-terminal reports the rate the client set).
+* a servo answers only at its own baud rate (the pseudo-terminal reports the rate the client set);
+  the axes of one housing (2XL430-W250) share it: a baud write to one moves both.
 
 Mechanics are a ``Plant`` (``hal.dynamixel.plant``); faults come from ``Faults``.
 """
@@ -51,7 +52,7 @@ from hal.dynamixel.codec import (
     codec_for,
 )
 from hal.dynamixel.plant import KinematicPlant, Plant, PlantState
-from hal.dynamixel.tables import Model, Register, find_model, same_baud
+from hal.dynamixel.tables import SHIPPED, Model, Register, same_baud
 from hal.dynamixel.transport import wire_seconds
 from hal.errors import AdaptError, ConfigurationError
 
@@ -63,7 +64,6 @@ _GROUP_INSTRUCTIONS = frozenset({Instruction.SYNC_WRITE, Instruction.BULK_WRITE,
                                  Instruction.FAST_SYNC_READ, Instruction.BULK_READ, Instruction.FAST_BULK_READ})
 HARDWARE_ERRORS = tuple(HARDWARE_ERROR_BITS.values())
 AMBIENT_C = 25.0
-SUPPLY_V = 12.0
 
 
 class EmulatedServo:
@@ -93,6 +93,19 @@ class EmulatedServo:
         self.last_heard = 0.0
         self.booting_until = 0.0
         self._eeprom_torque_rule = model.protocol >= 2.0
+        self.partners: list[EmulatedServo] = []  # the other axes of its housing
+
+    @classmethod
+    def housing(cls, model: Model, first_index: int, ids: Sequence[int] | None = None, baud: int | None = None,
+                return_delay: int | None = None) -> list[EmulatedServo]:
+        """The ``model.axes`` servos of one housing (factory ids 1, 2, ... unless ``ids``), sharing their baud."""
+        ids = list(ids) if ids is not None else list(range(1, model.axes + 1))
+        if len(ids) != model.axes:
+            raise ConfigurationError("emulator", f"{model.name} ids", ids, f"{model.axes} ids, one per axis")
+        axes = [cls(model, i, first_index + k, baud=baud, return_delay=return_delay) for k, i in enumerate(ids)]
+        for s in axes:
+            s.partners = [o for o in axes if o is not s]
+        return axes
 
     # -- raw access (no rules) -----------------------------------------------------------------
     def _reg(self, name: str) -> Register:
@@ -180,7 +193,7 @@ class EmulatedServo:
             target = AMBIENT_C + 45.0 * min(abs(state.load), 2.0)
             self.temperature += (target - self.temperature) * (1 - math.exp(-dt / 60.0))
         self.set("present_temperature", int(round(self.temperature)))
-        self.set("present_input_voltage", int(round(SUPPLY_V * 10)))
+        self.set("present_input_voltage", int(round(self.model.voltage * 10)))  # its recommended supply
         return self.temperature >= self.get("temperature_limit") and self.latch("overheating")
 
     def latch(self, error: str) -> bool:
@@ -274,6 +287,9 @@ class EmulatedServo:
             self.watchdog_tripped = False
         if changed.get("torque_enable") and self.model.protocol < 2.0:
             self.hardware_errors = 0  # protocol 1.0: re-enabling torque clears the shutdown
+        if "baud_rate" in changed:
+            for other in self.partners:
+                other.set("baud_rate", changed["baud_rate"])
         return None, changed
 
 
@@ -397,17 +413,27 @@ class ServoChain:
                          plant: Plant | None = None, return_delay: int | None = None,
                          clock: Callable[[], float] = time.monotonic, faults: Faults | None = None,
                          boot_time: float = 0.05) -> ServoChain:
-        """The chain of a robot description: its models (with the protocol's firmware), ids and baud.
+        """The chain of a robot description: its models (with the protocol's firmware, its own models
+        included), ids and baud.
 
         Joints start at their calibrated zero; ``return_delay`` (register units of 2 us) overrides
-        the factory default of 250 (500 us).
+        the factory default of 250 (500 us). Consecutive joints of a model with several axes are the
+        axes of one housing (two 2XL430-W250 joints: one servo with two ids).
         """
         protocol = float(protocol if protocol is not None else description.bus.protocol)
-        servos = [
-            EmulatedServo(find_model(j.model, protocol), j.id, i, baud=description.bus.baud,
-                          return_delay=return_delay)
-            for i, j in enumerate(description.joints)
-        ]
+        catalogue = SHIPPED.with_models(description.models)
+        models = [catalogue.find(j.model, protocol) for j in description.joints]
+        servos: list[EmulatedServo] = []
+        while len(servos) < len(models):
+            i, model = len(servos), models[len(servos)]
+            count = 1
+            while count < model.axes and i + count < len(models) and models[i + count] is model:
+                count += 1
+            ids = [j.id for j in description.joints[i:i + count]]
+            if count == model.axes:
+                servos += EmulatedServo.housing(model, i, ids, baud=description.bus.baud, return_delay=return_delay)
+            else:
+                servos += [EmulatedServo(model, ids[0], i, baud=description.bus.baud, return_delay=return_delay)]
         if plant is None:
             plant = KinematicPlant(len(servos), initial=[float(j.to_servo(0.0)) for j in description.joints])
         return cls(servos, plant=plant, clock=clock, faults=faults, boot_time=boot_time)

@@ -23,7 +23,7 @@ from hal.dynamixel.codec import (
     bit_names,
     codec_for,
 )
-from hal.dynamixel.tables import Model, Register, RegisterError, find_model, model_by_number
+from hal.dynamixel.tables import SHIPPED, Catalogue, Model, Register, RegisterError
 from hal.dynamixel.transport import PortGone, SerialTransport, Transport, wire_seconds
 from hal.errors import CommunicationError, CorruptPacket, HardwareError, MissingServo, SafetyError, ServoError
 
@@ -89,11 +89,16 @@ class SlotReply(NamedTuple):
 
 
 class DynamixelPort:
-    """One serial line (or in-memory link) speaking one protocol."""
+    """One serial line (or in-memory link) speaking one protocol.
+
+    ``catalogue`` holds the models it can name and identify (default: the shipped ones; give a robot
+    description's, ``SHIPPED.with_models(description.models)``, to meet its own models too).
+    """
 
     def __init__(self, transport: Transport, protocol: float = 2.0, retries: int = 3, margin: float = 0.015,
-                 return_delay: float = 0.0005):
+                 return_delay: float = 0.0005, catalogue: Catalogue | None = None):
         self.transport = transport
+        self.catalogue = catalogue or SHIPPED
         self.codec: Codec = codec_for(protocol)
         self.protocol = self.codec.protocol
         self.retries = retries
@@ -107,9 +112,9 @@ class DynamixelPort:
 
     @classmethod
     def open(cls, port: str, baud: int = 1_000_000, protocol: float = 2.0, retries: int = 3,
-             margin: float = 0.015) -> DynamixelPort:
+             margin: float = 0.015, catalogue: Catalogue | None = None) -> DynamixelPort:
         """Open a serial port (``PortNotFound`` / ``PortPermissionDenied`` name what is wrong)."""
-        return cls(SerialTransport(port, baud), protocol, retries=retries, margin=margin)
+        return cls(SerialTransport(port, baud), protocol, retries=retries, margin=margin, catalogue=catalogue)
 
     @property
     def name(self) -> str:
@@ -220,7 +225,7 @@ class DynamixelPort:
         if parsed is None:
             return PingReply(reply.id, None, None, None)
         number, firmware = parsed
-        return PingReply(reply.id, number, firmware, model_by_number(number))
+        return PingReply(reply.id, number, firmware, self.catalogue.by_number(number))
 
     def scan(self, ids: Sequence[int] | None = None, window: float = 0.25,
              retry_time: float = SCAN_RETRY_TIME) -> ScanResult:
@@ -296,7 +301,7 @@ class DynamixelPort:
         except HardwareError:
             return p
         number = data[0] | data[1] << 8
-        return PingReply(p.id, number, data[2], model_by_number(number))
+        return PingReply(p.id, number, data[2], self.catalogue.by_number(number))
 
     def read(self, servo_id: int, address: int, length: int, what: str | None = None) -> bytes:
         reply = self._one(servo_id, self.codec.read(servo_id, address, length), length,
@@ -383,14 +388,14 @@ class DynamixelPort:
     def model_of(self, servo_id: int, name: str | None = None) -> Model:
         """The model of a servo: ``name`` if given, else what it reports (cached)."""
         if name is not None:
-            model = find_model(name, self.protocol)
+            model = self.catalogue.find(name, self.protocol)
             self._models[servo_id] = model
             return model
         if servo_id not in self._models:
             reply = self.ping(servo_id)
             if reply.model is None:
                 raise RegisterError(f"servo {servo_id} reports {reply.model_name}, which has no control table here",
-                                    "name its model (or add its table to hal/dynamixel/tables.py)")
+                                    "name its model, or register its table in the robot description ([[models]])")
             self._models[servo_id] = reply.model
         return self._models[servo_id]
 

@@ -1,9 +1,14 @@
 """Control tables of the supported Dynamixel models, as data, with their unit conversions and baud codes.
 
 A model is a ``Model``: its number, protocol, registers, physical constants and factory defaults.
-Adding a model means adding a ``Model(...)`` built from rows below (most models share a table with
-one or two differences); no code changes. ``MODELS["MX-28"][2.0]`` is the MX-28 with its protocol 2.0
-firmware, ``find_model("MX-28", 1.0)`` the 1.0 one, ``model_by_number(1020)`` the XM430-W350.
+Adding a model means adding a ``Model(...)`` built from rows below, or ``derive``-ing it from a model
+whose table it shares, naming only the registers, defaults and constants that differ; no code changes.
+Robot descriptions register their own models the same way (``hal.dynamixel.user_models``).
+``MODELS["MX-28"][2.0]`` is the MX-28 with its protocol 2.0 firmware, ``find_model("MX-28", 1.0)`` the
+1.0 one, ``model_by_number(1020)`` the XM430-W350; a ``Catalogue`` adds a description's models to these.
+
+Numbers are the ROBOTIS e-Manual's: control tables (address, size, access, range, initial value, unit)
+and the specification tables (stall torque and current, no-load speed, at the recommended supply).
 
 Every register converts between its raw value (the integer the servo stores) and SI units:
 ``si = (decoded - offset) * scale``, where ``decoded`` undoes the wire encoding (little-endian
@@ -15,6 +20,8 @@ Code uses a small shared vocabulary of register names (``goal_position``, ``pres
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -36,6 +43,12 @@ def same_baud(a: float, b: float) -> bool:
 
 class RegisterError(AdaptError):
     """An unknown register, or a value it cannot hold."""
+
+
+#: What every model's table has: the registers the bus, the bring-up tools and the emulator use.
+REQUIRED = ("model_number", "firmware_version", "id", "baud_rate", "return_delay_time", "min_position_limit",
+            "max_position_limit", "shutdown", "torque_enable", "status_return_level", "goal_position", "moving",
+            "present_position", "present_velocity", "present_input_voltage", "present_temperature")
 
 
 @dataclass(frozen=True)
@@ -126,13 +139,17 @@ class Model:
     registers: tuple[Register, ...]
     defaults: Mapping[str, int]
     baud_codes: Mapping[int, int]  # register value -> bits per second
-    stall_torque: float  # N m at 12 V (datasheet), to turn load and current into torque
-    stall_current: float  # A at 12 V
+    stall_torque: float  # N m at ``voltage`` (datasheet), to turn load and current into torque
+    stall_current: float  # A at ``voltage``
     fast_read: bool = False  # FAST SYNC READ supported
     bulk_read: bool = False
     firmware: int = 0  # the firmware version the emulator reports
-    _by_name: Mapping[str, Register] = field(default_factory=dict, repr=False, compare=False)
-    _by_address: Mapping[int, Register] = field(default_factory=dict, repr=False, compare=False)
+    no_load_speed: float = 0.0  # rad/s at ``voltage``
+    voltage: float = 12.0  # V: the recommended supply, at which the datasheet gives the constants above
+    axes: int = 1  # servos in one housing, each with its own id and table (factory ids 1..axes), sharing a baud
+    base: str | None = None  # the model whose table this one was derived from
+    _by_name: Mapping[str, Register] = field(default_factory=dict, init=False, repr=False, compare=False)
+    _by_address: Mapping[int, Register] = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "registers", tuple(sorted(self.registers, key=lambda r: r.address)))
@@ -140,10 +157,30 @@ class Model:
         for reg in self.registers:
             for key in (reg.name, *reg.aliases):
                 if key in by_name:
-                    raise ValueError(f"{self.name}: register name {key!r} used twice")
+                    raise RegisterError(f"{self.name}: register name {key!r} used twice", "give each register one name")
                 by_name[key] = reg
         object.__setattr__(self, "_by_name", MappingProxyType(by_name))
         object.__setattr__(self, "_by_address", MappingProxyType({r.address: r for r in self.registers}))
+        self._check()
+
+    def _check(self) -> None:
+        """Refuse a table the bus and the emulator could not use: overlaps, missing registers, bad defaults."""
+        for a, b in zip(self.registers, self.registers[1:], strict=False):
+            if a.end > b.address:
+                raise RegisterError(f"{self.name}: {a.name} (address {a.address}, {a.size} bytes) overlaps {b.name} "
+                                    f"(address {b.address})", "move or resize one of them")
+        missing = [n for n in REQUIRED if not self.has(n)]
+        if not (self.has("present_current") or self.has("present_load")):
+            missing.append("present_current or present_load")
+        if self.protocol >= 2.0 and not self.has("operating_mode"):
+            missing.append("operating_mode")
+        if missing:
+            raise RegisterError(f"{self.name} has no {', '.join(missing)}",
+                                "every model needs the registers the bus and the emulator read and write")
+        for key, value in self.defaults.items():
+            self.register(key).check(value)
+        if not self.axes >= 1:
+            raise RegisterError(f"{self.name}: {self.axes} axes", "a model has one axis or more")
 
     def __repr__(self) -> str:
         return f"Model({self.name!r}, number={self.number}, protocol={self.protocol:.1f})"
@@ -175,7 +212,8 @@ class Model:
         try:
             return self._by_name[name]
         except KeyError:
-            close = [r.name for r in self.registers if name in r.name or r.name in name]
+            close = [r.name for r in self.registers if name in r.name or r.name in name] or difflib.get_close_matches(
+                name, list(self._by_name), n=3, cutoff=0.6)
             hint = f"did you mean {', '.join(close[:3])}?" if close else f"the {self.label} control table names them"
             raise RegisterError(f"{self.label} has no register named {key!r}", hint) from None
 
@@ -296,18 +334,19 @@ AX_12A = Model(
     defaults=_DEFAULTS_1 | dict(baud_rate=1, ccw_angle_limit=1023, cw_compliance_margin=1,
                                 ccw_compliance_margin=1, cw_compliance_slope=32, ccw_compliance_slope=32,
                                 punch=32),
-    baud_codes=BAUD_CODES_AX, stall_torque=1.5, stall_current=1.5, firmware=24,
+    baud_codes=BAUD_CODES_AX, stall_torque=1.5, stall_current=1.5, firmware=24, no_load_speed=59 * RPM,
 )
 _MX1_DEFAULTS = _DEFAULTS_1 | dict(baud_rate=34, ccw_angle_limit=4095, temperature_limit=80,
                                    max_voltage_limit=160, resolution_divider=1, p_gain=32, punch=0)
 MX_28_1 = Model(
     "MX-28", 29, 1.0, tuple(_ax_rows(4096, 360.0, 0.114) + _MX1_EXTRA), defaults=_MX1_DEFAULTS,
     baud_codes=BAUD_CODES_1, stall_torque=2.5, stall_current=1.4, bulk_read=True, firmware=40,
+    no_load_speed=55 * RPM,
 )
 MX_64_1 = Model(
     "MX-64", 310, 1.0, tuple(_ax_rows(4096, 360.0, 0.114) + _MX1_EXTRA + _MX64_1_EXTRA),
     defaults=_MX1_DEFAULTS | dict(current=2048), baud_codes=BAUD_CODES_1, stall_torque=6.0,
-    stall_current=4.1, bulk_read=True, firmware=40,
+    stall_current=4.1, bulk_read=True, firmware=40, no_load_speed=63 * RPM,
 )
 
 # --- protocol 2.0 ---------------------------------------------------------------------------------
@@ -316,9 +355,31 @@ POS2 = _pos(4096, 360.0)
 VEL2 = dict(unit="rad/s", scale=0.229 * RPM)
 
 
-def _x_rows(effort: Register, current_limit: int | None, velocity_limit: int) -> list[Register]:
-    """The protocol 2.0 table shared by X series and MX (2.0) servos (current control when limited)."""
-    rows = [
+def _speed(top: int) -> list[Register]:
+    """Velocity limit and goal velocity of a table whose velocity limit goes up to ``top`` (0.229 rpm units)."""
+    return [Register("velocity_limit", 44, 4, RW, True, hi=top, **VEL2),
+            Register("goal_velocity", 104, 4, RW, encoding="signed", lo=-top, hi=top, **VEL2)]
+
+
+def _current(unit_a: float) -> Register:
+    return Register("present_current", 126, 2, R, encoding="signed", unit="A", scale=unit_a)
+
+
+def _amps(unit_a: float, top: int) -> list[Register]:
+    """Current sensing and control in ``unit_a`` amperes per unit, limited to ``top`` units."""
+    amps = dict(unit="A", scale=unit_a)
+    return [_current(unit_a), Register("current_limit", 38, 2, RW, True, hi=top, **amps),
+            Register("goal_current", 102, 2, RW, encoding="signed", lo=-top, hi=top, **amps)]
+
+
+def _volts(lo: int, hi: int) -> list[Register]:
+    return [Register("max_voltage_limit", 32, 2, RW, True, lo=lo, hi=hi, **VOLT),
+            Register("min_voltage_limit", 34, 2, RW, True, lo=lo, hi=hi, **VOLT)]
+
+
+def _x_rows(effort: list[Register], velocity_top: int) -> list[Register]:
+    """The protocol 2.0 table shared by X series and MX (2.0) servos (``effort``: load, or current control)."""
+    return [
         Register("model_number", 0, 2, R, True),
         Register("model_information", 2, 4, R, True),
         Register("firmware_version", 6, 1, R, True),
@@ -333,10 +394,8 @@ def _x_rows(effort: Register, current_limit: int | None, velocity_limit: int) ->
                  unit="rad", scale=POS2["scale"]),
         Register("moving_threshold", 24, 4, RW, True, hi=1023, **VEL2),
         Register("temperature_limit", 31, 1, RW, True, hi=100, **TEMP),
-        Register("max_voltage_limit", 32, 2, RW, True, lo=60, hi=160, **VOLT),
-        Register("min_voltage_limit", 34, 2, RW, True, lo=60, hi=160, **VOLT),
+        *_volts(60, 160),
         Register("pwm_limit", 36, 2, RW, True, hi=885, unit="fraction", scale=1 / 885),
-        Register("velocity_limit", 44, 4, RW, True, hi=velocity_limit * 4, **VEL2),
         Register("max_position_limit", 48, 4, RW, True, hi=4095, **POS2),
         Register("min_position_limit", 52, 4, RW, True, hi=4095, **POS2),
         Register("shutdown", 63, 1, RW, True),
@@ -354,8 +413,6 @@ def _x_rows(effort: Register, current_limit: int | None, velocity_limit: int) ->
         Register("feedforward_1st_gain", 90, 2, RW, hi=16383),
         Register("bus_watchdog", 98, 1, RW, encoding="signed", lo=0, hi=127, unit="s", scale=0.02),
         Register("goal_pwm", 100, 2, RW, encoding="signed", lo=-885, hi=885, unit="fraction", scale=1 / 885),
-        Register("goal_velocity", 104, 4, RW, encoding="signed", lo=-velocity_limit * 4,
-                 hi=velocity_limit * 4, **VEL2),
         Register("profile_acceleration", 108, 4, RW, hi=32767, unit="rad/s^2", scale=214.577 * RPM / 60),
         Register("profile_velocity", 112, 4, RW, hi=32767, **VEL2),
         Register("goal_position", 116, 4, RW, encoding="signed", lo=-1_048_575, hi=1_048_575, **POS2),
@@ -369,79 +426,191 @@ def _x_rows(effort: Register, current_limit: int | None, velocity_limit: int) ->
         Register("position_trajectory", 140, 4, R, encoding="signed", **POS2),
         Register("present_input_voltage", 144, 2, R, aliases=("present_voltage",), **VOLT),
         Register("present_temperature", 146, 1, R, **TEMP),
+        *_speed(velocity_top),
+        *effort,
     ]
-    rows.append(effort)
-    if current_limit is not None:
-        amps = dict(unit="A", scale=effort.scale)
-        rows.append(Register("current_limit", 38, 2, RW, True, hi=current_limit, **amps))
-        rows.append(Register("goal_current", 102, 2, RW, encoding="signed", lo=-current_limit,
-                             hi=current_limit, **amps))
-    return rows
 
 
-def _current(unit_a: float) -> Register:
-    return Register("present_current", 126, 2, R, encoding="signed", unit="A", scale=unit_a)
-
-
-_LOAD2 = Register("present_load", 126, 2, R, encoding="signed", unit="fraction", scale=0.001)
+_LOAD2 = [Register("present_load", 126, 2, R, encoding="signed", unit="fraction", scale=0.001)]
 
 BAUD_CODES_2 = MappingProxyType({0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
                                  6: 4_000_000, 7: 4_500_000})
+BAUD_CODES_4M = MappingProxyType({c: b for c, b in BAUD_CODES_2.items() if b <= 4_000_000})
 _DEFAULTS_2 = dict(id=1, baud_rate=1, return_delay_time=250, operating_mode=3, secondary_id=255, protocol_type=2,
                    moving_threshold=10, temperature_limit=80, max_voltage_limit=160, min_voltage_limit=95,
                    pwm_limit=885, max_position_limit=4095, min_position_limit=0, shutdown=52,
                    status_return_level=2, velocity_i_gain=1920, velocity_p_gain=100, position_p_gain=800)
 
 XM430_W350 = Model(
-    "XM430-W350", 1020, 2.0, tuple(_x_rows(_current(0.00269), 1193, 200)),
+    "XM430-W350", 1020, 2.0, tuple(_x_rows(_amps(0.00269, 1193), 800)),
     defaults=_DEFAULTS_2 | dict(current_limit=1193, velocity_limit=200),
     baud_codes=BAUD_CODES_2, stall_torque=4.1, stall_current=2.3, fast_read=True, bulk_read=True, firmware=48,
+    no_load_speed=46 * RPM,
 )
 XL430_W250 = Model(
-    "XL430-W250", 1060, 2.0, tuple(_x_rows(_LOAD2, None, 265)),
+    "XL430-W250", 1060, 2.0, tuple(_x_rows(_LOAD2, 1060)),
     defaults=_DEFAULTS_2 | dict(temperature_limit=72, max_voltage_limit=140, min_voltage_limit=60,
                                 velocity_limit=265),
     baud_codes=BAUD_CODES_2, stall_torque=1.5, stall_current=1.4, fast_read=True, bulk_read=True, firmware=48,
+    no_load_speed=61 * RPM,
 )
 MX_28_2 = Model(
-    "MX-28", 30, 2.0, tuple(_x_rows(_LOAD2, None, 230)),
+    "MX-28", 30, 2.0, tuple(_x_rows(_LOAD2, 920)),
     defaults=_DEFAULTS_2 | dict(velocity_limit=230, position_p_gain=850),
     baud_codes=BAUD_CODES_2, stall_torque=2.5, stall_current=1.4, fast_read=True, bulk_read=True, firmware=46,
+    no_load_speed=55 * RPM,
 )
 MX_64_2 = Model(
-    "MX-64", 311, 2.0, tuple(_x_rows(_current(0.00336), 1941, 285)),
+    "MX-64", 311, 2.0, tuple(_x_rows(_amps(0.00336, 1941), 1140)),
     defaults=_DEFAULTS_2 | dict(velocity_limit=285, current_limit=1941, position_p_gain=850),
     baud_codes=BAUD_CODES_2, stall_torque=6.0, stall_current=4.1, fast_read=True, bulk_read=True, firmware=46,
+    no_load_speed=63 * RPM,
 )
 
-ALL_MODELS: tuple[Model, ...] = (AX_12A, MX_28_1, MX_64_1, MX_28_2, MX_64_2, XM430_W350, XL430_W250)
+
+def derive(base: Model, name: str, number: int, registers: Iterable[Register] = (), remove: Iterable[str] = (),
+           defaults: Mapping[str, int] | None = None, **changes: object) -> Model:
+    """A model sharing ``base``'s table: ``registers`` replace the base's of the same name or are added,
+    ``remove`` drops registers (and their defaults), ``defaults`` and the other fields (``changes``) override.
+
+    Most servos of a series differ from a sibling in a few rows only: this keeps each model to its differences.
+    """
+    replaced = {r.name: r for r in registers}
+    gone = {base.register(n).name for n in remove}
+    rows = [replaced.pop(r.name, r) for r in base.registers if r.name not in gone] + list(replaced.values())
+    kept = {k: v for k, v in base.defaults.items() if k not in gone}
+    return dataclasses.replace(base, name=name, number=number, registers=tuple(rows),
+                               defaults=kept | dict(defaults or {}), base=base.name, **changes)  # type: ignore[arg-type]
 
 
-def _registry(models: Iterable[Model]) -> Mapping[str, Mapping[float, Model]]:
-    out: dict[str, dict[float, Model]] = {}
-    for m in models:
-        out.setdefault(m.name, {})[m.protocol] = m
-    return MappingProxyType({k: MappingProxyType(v) for k, v in out.items()})
+_STARTUP = Register("startup_configuration", 60, 1, RW, True, hi=3)
+_BACKUP = Register("backup_ready", 147, 1, R)
+_EXTERNAL_PORTS = [Register(f"external_port_mode_{i}", 55 + i, 1, RW, True, hi=3) for i in (1, 2, 3)] + [
+    Register(f"external_port_data_{i}", 150 + 2 * i, 2, RW) for i in (1, 2, 3)]
+_EXTERNAL_DEFAULTS = {f"external_port_mode_{i}": 3 for i in (1, 2, 3)}
 
 
+def _xl330(name: str, number: int, velocity_limit: int, gains: Mapping[str, int], stall_torque: float,
+           no_load_rpm: float) -> Model:
+    """XL330: 5 V servos, current in 1 mA units, 4 Mbps at most, a PWM slope register."""
+    return derive(
+        XM430_W350, name, number,
+        [*_amps(0.001, 1750), *_speed(2047), *_volts(31, 70), _STARTUP, _BACKUP,
+         Register("baud_rate", 8, 1, RW, True, hi=6), Register("drive_mode", 10, 1, RW, True, hi=5),
+         Register("protocol_type", 13, 1, RW, True, lo=2, hi=22),
+         Register("pwm_slope", 62, 1, RW, True, lo=1, hi=255, unit="V/s", scale=1.977)],
+        defaults=dict(temperature_limit=70, max_voltage_limit=70, min_voltage_limit=35, current_limit=1750,
+                      velocity_limit=velocity_limit, pwm_slope=140, shutdown=53) | dict(gains),
+        baud_codes=BAUD_CODES_4M, stall_torque=stall_torque, stall_current=1.47, voltage=5.0,
+        no_load_speed=no_load_rpm * RPM)
+
+
+XL330_M077 = _xl330("XL330-M077", 1190, 1620, dict(velocity_i_gain=400, velocity_p_gain=40, position_i_gain=400,
+                                                   position_p_gain=400), 0.215, 383)
+XL330_M288 = _xl330("XL330-M288", 1200, 445, dict(velocity_i_gain=1600, velocity_p_gain=180, position_p_gain=400),
+                    0.52, 103)
+
+
+def _xc430(name: str, number: int, velocity_limit: int, drive_top: int, moving_threshold: int, p_gain: int,
+           stall_torque: float, no_load_rpm: float) -> Model:
+    """XC430-W: an XL430-W250 table (load, no current control) with a 12 V motor and a startup register."""
+    return derive(
+        XL430_W250, name, number,
+        [*_speed(1023), _STARTUP, _BACKUP, Register("drive_mode", 10, 1, RW, True, hi=drive_top)],
+        defaults=dict(moving_threshold=moving_threshold, temperature_limit=80, max_voltage_limit=160,
+                      min_voltage_limit=60, velocity_limit=velocity_limit, position_p_gain=p_gain),
+        stall_torque=stall_torque, stall_current=1.4, no_load_speed=no_load_rpm * RPM)
+
+
+XC430_W150 = _xc430("XC430-W150", 1070, 460, 5, 20, 460, 1.6, 106)
+XC430_W240 = _xc430("XC430-W240", 1080, 306, 13, 10, 700, 1.9, 70)
+
+XM540_W150 = derive(
+    XM430_W350, "XM540-W150", 1130, [*_amps(0.00269, 2047), *_speed(1023), *_EXTERNAL_PORTS,
+                                     Register("drive_mode", 10, 1, RW, True, hi=2)],
+    defaults=dict(current_limit=2047, velocity_limit=230) | _EXTERNAL_DEFAULTS,
+    stall_torque=7.3, stall_current=4.4, no_load_speed=53 * RPM)
+XM540_W270 = derive(
+    XM430_W350, "XM540-W270", 1120, [*_amps(0.00269, 2047), *_speed(1023), *_EXTERNAL_PORTS, _STARTUP, _BACKUP,
+                                     Register("drive_mode", 10, 1, RW, True, hi=5)],
+    defaults=dict(current_limit=2047, velocity_limit=128) | _EXTERNAL_DEFAULTS,
+    stall_torque=10.6, stall_current=4.4, no_load_speed=30 * RPM)
+XH430_W350 = derive(
+    XM430_W350, "XH430-W350", 1000, [*_amps(0.00269, 648), *_speed(1023), _STARTUP, _BACKUP,
+                                     Register("drive_mode", 10, 1, RW, True, hi=5)],
+    defaults=dict(current_limit=648, velocity_limit=130, position_p_gain=900),
+    stall_torque=3.4, stall_current=1.3, no_load_speed=30 * RPM)
+X2XL430_W250 = derive(
+    XL430_W250, "2XL430-W250", 1090, [*_speed(1023), *_volts(60, 140), _STARTUP, _BACKUP,
+                                      Register("drive_mode", 10, 1, RW, True, hi=5)],
+    defaults=dict(velocity_limit=250, velocity_i_gain=1800, position_d_gain=2000, position_p_gain=640),
+    axes=2, no_load_speed=61 * RPM)
+
+ALL_MODELS: tuple[Model, ...] = (AX_12A, MX_28_1, MX_64_1, MX_28_2, MX_64_2, XM430_W350, XL430_W250, XL330_M077,
+                                 XL330_M288, XC430_W150, XC430_W240, XM540_W150, XM540_W270, XH430_W350,
+                                 X2XL430_W250)
+
+
+class Catalogue:
+    """The models a bus can meet: by name and protocol (the firmware), and by the number a PING reports.
+
+    ``SHIPPED`` holds this module's models; ``SHIPPED.with_models(description.models)`` adds a robot's own.
+    Two models may not share a name on one protocol, nor a model number: a PING could not tell them apart.
+    """
+
+    def __init__(self, models: Iterable[Model]):
+        self.models = tuple(models)
+        names: dict[str, dict[float, Model]] = {}
+        numbers: dict[int, Model] = {}
+        for m in self.models:
+            variants = names.setdefault(m.name, {})
+            if m.protocol in variants:
+                raise RegisterError(f"two models are called {m.name} on protocol {m.protocol:.1f}",
+                                    f"give the new one another name than {m.name}")
+            variants[m.protocol] = m
+            other = numbers.setdefault(m.number, m)
+            if other is not m:
+                raise RegisterError(f"{m.name} and {other.name} both report model number {m.number}",
+                                    f"a PING could not tell them apart: give {m.name} the number its servos report")
+        self.names: Mapping[str, Mapping[float, Model]] = MappingProxyType(
+            {k: MappingProxyType(v) for k, v in names.items()})
+        self._numbers = numbers
+
+    def with_models(self, models: Iterable[Model]) -> Catalogue:
+        """This catalogue and ``models`` (itself when there are none)."""
+        models = tuple(models)
+        return Catalogue(self.models + models) if models else self
+
+    def find(self, name: str, protocol: float = 2.0) -> Model:
+        """The model called ``name`` (``"MX-28"``, ``"XM430-W350"``) with its firmware for ``protocol``."""
+        key = name.strip().upper()
+        for known, variants in self.names.items():
+            if known.upper() == key:
+                if float(protocol) in variants:
+                    return variants[float(protocol)]
+                speaks = " or ".join(f"{p:.1f}" for p in variants)
+                raise RegisterError(f"{known} speaks protocol {speaks} only, not {float(protocol):.1f}",
+                                    f"use protocol {speaks} for it")
+        close = difflib.get_close_matches(key, [k.upper() for k in self.names], n=1, cutoff=0.6)
+        hint = f"did you mean {next(k for k in self.names if k.upper() == close[0])}?" if close else \
+            f"known models: {', '.join(self.names)}; a robot description can register others ([[models]])"
+        raise RegisterError(f"unknown servo model {name!r}", hint)
+
+    def by_number(self, number: int) -> Model | None:
+        """The model a PING reply's model number names (None when unknown)."""
+        return self._numbers.get(number)
+
+
+SHIPPED = Catalogue(ALL_MODELS)
 #: Model name -> protocol -> model (the protocol chooses the firmware variant).
-MODELS: Mapping[str, Mapping[float, Model]] = _registry(ALL_MODELS)
-_BY_NUMBER = {m.number: m for m in ALL_MODELS}
+MODELS: Mapping[str, Mapping[float, Model]] = SHIPPED.names
 
 
 def find_model(name: str, protocol: float = 2.0) -> Model:
-    """The model called ``name`` (``"MX-28"``, ``"XM430-W350"``) with its firmware for ``protocol``."""
-    key = name.strip().upper()
-    for known, variants in MODELS.items():
-        if known.upper() == key:
-            if float(protocol) in variants:
-                return variants[float(protocol)]
-            speaks = " or ".join(f"{p:.1f}" for p in variants)
-            raise RegisterError(f"{known} speaks protocol {speaks} only, not {float(protocol):.1f}",
-                                f"use protocol {speaks} for it")
-    raise RegisterError(f"unknown servo model {name!r}", f"known models: {', '.join(MODELS)}")
+    """A shipped model by name, with its firmware for ``protocol`` (``Catalogue.find``)."""
+    return SHIPPED.find(name, protocol)
 
 
 def model_by_number(number: int) -> Model | None:
-    """The model a PING reply's model number names (None when unknown)."""
-    return _BY_NUMBER.get(number)
+    """The shipped model a PING reply's model number names (None when unknown)."""
+    return SHIPPED.by_number(number)

@@ -19,7 +19,9 @@ def test_registers_do_not_overlap(model):
 
 @pytest.mark.parametrize(("name", "protocol", "number"), [
     ("AX-12A", 1.0, 12), ("MX-28", 1.0, 29), ("MX-64", 1.0, 310), ("MX-28", 2.0, 30), ("MX-64", 2.0, 311),
-    ("XM430-W350", 2.0, 1020), ("XL430-W250", 2.0, 1060)])
+    ("XM430-W350", 2.0, 1020), ("XL430-W250", 2.0, 1060), ("XL330-M077", 2.0, 1190), ("XL330-M288", 2.0, 1200),
+    ("XC430-W150", 2.0, 1070), ("XC430-W240", 2.0, 1080), ("XM540-W150", 2.0, 1130), ("XM540-W270", 2.0, 1120),
+    ("XH430-W350", 2.0, 1000), ("2XL430-W250", 2.0, 1090)])
 def test_registry_by_name_protocol_and_number(name, protocol, number):
     model = find_model(name, protocol)
     assert MODELS[name][protocol] is model
@@ -108,3 +110,91 @@ def test_baud_codes():
     assert mx1.baud_of(34) == 57143
     with pytest.raises(RegisterError, match="cannot run at 12345 baud"):
         x.baud_code(12345)
+
+
+def test_every_model_is_in_the_registry_test():
+    """The registry test above names every shipped model: a new one must be added there too."""
+    import inspect
+
+    source = inspect.getsource(test_registry_by_name_protocol_and_number)
+    assert all(f'"{m.name}", {m.protocol:.1f}, {m.number})' in source for m in ALL_MODELS)
+
+
+@pytest.mark.parametrize("model", ALL_MODELS, ids=lambda m: m.label)
+def test_every_model_converts_positions_and_has_sane_factory_values(model):
+    goal, present = model.register("goal_position"), model.register("present_position")
+    lo, hi = model.register("max_position_limit").bounds
+    centre = (lo + hi + 1) // 2
+    assert goal.to_si(centre) == 0.0 and present.from_si(present.to_si(hi)) == hi
+    assert model.baud_of(model.defaults["baud_rate"]) in (57_600, 1_000_000, 57_143)
+    for name, value in model.defaults.items():
+        lo, hi = model.register(name).bounds
+        assert lo <= value <= hi, name
+    assert model.stall_torque > 0 and model.stall_current > 0 and model.no_load_speed > 0
+    assert model.effort_per_unit > 0
+
+
+# e-Manual facts of the models added as differences from a sibling's table
+E_MANUAL = {  # number, stall N m, A, no-load rpm, V, effort register and unit, current/velocity limit ranges
+    "XL330-M077": (1190, 0.215, 1.47, 383, 5.0, ("present_current", 0.001), 1750, 2047, 1620),
+    "XL330-M288": (1200, 0.52, 1.47, 103, 5.0, ("present_current", 0.001), 1750, 2047, 445),
+    "XC430-W150": (1070, 1.6, 1.4, 106, 12.0, ("present_load", 0.001), None, 1023, 460),
+    "XC430-W240": (1080, 1.9, 1.4, 70, 12.0, ("present_load", 0.001), None, 1023, 306),
+    "XM540-W150": (1130, 7.3, 4.4, 53, 12.0, ("present_current", 0.00269), 2047, 1023, 230),
+    "XM540-W270": (1120, 10.6, 4.4, 30, 12.0, ("present_current", 0.00269), 2047, 1023, 128),
+    "XH430-W350": (1000, 3.4, 1.3, 30, 12.0, ("present_current", 0.00269), 648, 1023, 130),
+    "2XL430-W250": (1090, 1.5, 1.4, 61, 12.0, ("present_load", 0.001), None, 1023, 250),
+}
+
+
+@pytest.mark.parametrize("name", sorted(E_MANUAL))
+def test_new_models_carry_the_e_manual_numbers(name):
+    number, torque, amps, rpm, volts, (effort, unit), current_top, velocity_top, velocity = E_MANUAL[name]
+    m = find_model(name)
+    assert (m.number, m.stall_torque, m.stall_current, m.voltage) == (number, torque, amps, volts)
+    assert math.isclose(m.no_load_speed, rpm * 2 * math.pi / 60)
+    assert m.effort_register.name == effort and m.effort_register.scale == unit
+    assert m.has("current_limit") == (current_top is not None)
+    if current_top is not None:
+        assert m.register("current_limit").bounds == (0, current_top) == (0, m.defaults["current_limit"])
+        assert m.register("goal_current").bounds == (-current_top, current_top)
+    assert m.register("velocity_limit").bounds == (0, velocity_top) and m.defaults["velocity_limit"] == velocity
+    assert m.register("goal_velocity").bounds == (-velocity_top, velocity_top)
+    assert m.register("max_position_limit").bounds == (0, 4095) and m.baud_of(m.defaults["baud_rate"]) == 57_600
+    assert m.base in ("XM430-W350", "XL430-W250")
+
+
+def test_model_differences_from_the_e_manual():
+    xl330 = find_model("XL330-M288")
+    assert xl330.register("baud_rate").bounds == (0, 6) and 4_500_000 not in xl330.baud_codes.values()
+    assert xl330.register("max_voltage_limit").bounds == (31, 70) and xl330.defaults["shutdown"] == 53
+    assert xl330.register("pwm_slope").address == 62 and xl330.register("startup_configuration").address == 60
+    assert math.isclose(xl330.register("present_current").to_si(-100), -0.1)
+    xm540 = find_model("XM540-W270")
+    assert [xm540.register(f"external_port_mode_{i}").address for i in (1, 2, 3)] == [56, 57, 58]
+    assert [xm540.register(f"external_port_data_{i}").address for i in (1, 2, 3)] == [152, 154, 156]
+    assert find_model("2XL430-W250").axes == 2 and find_model("XL430-W250").axes == 1
+    assert not find_model("XC430-W150").has("goal_current")
+    assert find_model("XH430-W350").defaults["position_p_gain"] == 900
+
+
+def test_a_near_miss_name_is_suggested():
+    with pytest.raises(RegisterError) as info:
+        find_model("XL330-M228")
+    assert "did you mean XL330-M288?" in info.value.hint
+
+
+@pytest.mark.parametrize("model", [m for m in ALL_MODELS if m.protocol >= 2.0 or m.name == "AX-12A"],
+                         ids=lambda m: m.label)
+def test_the_emulator_serves_every_model(model):
+    from hal.dynamixel import DynamixelPort, EmulatedServo, MemoryTransport, ServoChain
+
+    chain = ServoChain([EmulatedServo(model, 7, 0, baud=1_000_000, return_delay=0)])
+    port = DynamixelPort(MemoryTransport(chain), model.protocol, margin=0.003)
+    reply = port.ping(7)
+    assert reply.model is model and reply.model_number == model.number
+    assert port.read_register(7, "present_position") == model.register("present_position").from_si(0.0)
+    assert port.read_register(7, "present_input_voltage") == round(model.voltage * 10)
+    port.write_register(7, "torque_enable", 1)
+    port.write_register(7, "goal_position", model.register("goal_position").from_si(0.3))
+    assert port.read_register(7, "torque_enable") == 1

@@ -79,7 +79,7 @@ def test_protocol1_scan_and_read(capsys):
         assert code == 0 and [(s["id"], s["model"]) for s in doc["servos"]] == [(i, "MX-28(1.0)") for i in (1, 2, 3)]
         code, doc, _ = run_json(capsys, "servo", "read", "--port", server.path, "--protocol", "1", "--id", "2",
                                 "present_speed", "present_load", "present_temperature")
-        assert code == 0 and [v["raw"] for v in doc["values"]] == [0, 0, 25]
+        assert code == 0 and [v["raw"] for v in doc["servos"][0]["values"]] == [0, 0, 25]
         code, _, err = run(capsys, "servo", "reboot", "--port", server.path, "--protocol", "1", "--id", "2")
         assert code == 2 and "no REBOOT" in err
 
@@ -90,18 +90,20 @@ def test_ping_read_write_move_torque_reboot(capsys, hexapod_port):
     assert code == 0 and doc["servos"][0]["model_number"] == 30
     code, doc, _ = run_json(capsys, "servo", "read", *p, "--id", "2", "present_position", "132", "baud_rate")
     assert code == 0
-    assert [(v["register"], v["raw"]) for v in doc["values"]] == [
+    values = doc["servos"][0]["values"]
+    assert doc["ids"] == [2] and doc["servos"][0]["id"] == 2
+    assert [(v["register"], v["raw"]) for v in values] == [
         ("present_position", 2048), ("present_position", 2048), ("baud_rate", 3)]
-    assert doc["values"][0]["si"] == 0.0 and doc["values"][2]["si"] == 1_000_000
+    assert values[0]["si"] == 0.0 and values[2]["si"] == 1_000_000
     code, doc, _ = run_json(capsys, "servo", "move", *p, "--id", "2", "20", "--deg")
-    assert code == 0 and doc["reached"] and abs(doc["positions"]["2"] - 0.349) < 0.02
+    assert code == 0 and doc["reached"] and doc["servos"][0]["id"] == 2 and abs(doc["servos"][0]["position"] - 0.349) < 0.02
     code, doc, _ = run_json(capsys, "servo", "write", *p, "--id", "2", "goal_position", "0", "--si")
-    assert code == 0 and doc["written"][0]["raw"] == 2048
+    assert code == 0 and doc["servos"] == [{"id": 2, "register": "goal_position", "raw": 2048, "si": 0.0, "unit": "rad"}]
     code, out, _ = run(capsys, "servo", "torque", *p, "--id", "1-3", "off")
     assert code == 0 and not any(s.torque for s in hexapod_port.chain.servos[:3])
     hexapod_port.chain.latch(5, "overload")
     code, doc, _ = run_json(capsys, "servo", "read", *p, "--id", "5", "hardware_error_status")
-    assert doc["values"][0]["raw"] == 32
+    assert doc["servos"][0]["values"][0]["raw"] == 32
     code, out, _ = run(capsys, "servo", "reboot", *p, "--id", "5")
     assert code == 0 and hexapod_port.chain.servo(5).hardware_errors == 0
 
@@ -120,7 +122,7 @@ def test_set_id_and_set_baud(capsys, hexapod_port):
     code, doc, _ = run_json(capsys, "servo", "set-id", *p, "--id", "18", "40")
     assert code == 0 and hexapod_port.chain.servos[17].id == 40
     code, doc, _ = run_json(capsys, "servo", "set-baud", *p, "--id", "40", "57600")
-    assert code == 0 and doc["code"] == 1
+    assert code == 0 and doc["servos"] == [{"id": 40, "baud": 57600, "code": 1}]
     code, doc, _ = run_json(capsys, "servo", "ping", *p, "--baud", "57600", "--id", "40")
     assert code == 0
 
@@ -185,10 +187,13 @@ def test_robot_check_reports_problems_with_fixes(capsys):
     with PtyServer(chain) as server:
         code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path)
         assert code == 1 and not doc["ok"]
-        problems = {(p["id"], p["severity"]): p for p in doc["problems"]}
-        assert "does not answer" in problems[(9, "error")]["problem"]
-        assert "operating_mode 3" in problems[(4, "error")]["fix"]
-        assert "return_delay_time 0" in problems[(1, "warning")]["fix"]
+        problems = {(tuple(p["ids"]), p["severity"]): p for p in doc["problems"]}
+        assert "does not answer" in problems[((9,), "error")]["problem"]
+        assert "--id 4 operating_mode 3" in problems[((4,), "error")]["fix"]
+        delay = problems[(tuple(i for i in range(1, 19) if i != 9), "warning")]  # one fix for all that answer
+        assert "--id 1-8,10-18 return_delay_time 0" in delay["fix"] and delay["problem"].startswith("return delay")
+        code, out, _ = run(capsys, "robot", "check", "hexapod", "--port", server.path)
+        assert out.count("return delay is 500 us") == 1 and "warning: ids 1-8,10-18: return delay" in out
         chain.restore(9)
         chain.servo(4).set("operating_mode", 3)
         for s in chain.servos:
@@ -203,11 +208,11 @@ def test_robot_check_names_the_protocol_the_servos_answer_on(capsys):
     with PtyServer(chain) as server:
         code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path)
         assert code == 1 and doc["protocol"] == 2.0
-        fixes = {p["id"]: p["fix"] for p in doc["problems"]}
+        fixes = {i: p["fix"] for p in doc["problems"] for i in p["ids"]}
         assert "answers on protocol 1.0" in fixes[1] and "--protocol 1" in fixes[1] and "--all-bauds" not in fixes[1]
         assert "--protocol" not in fixes[4] and "--all-bauds" in fixes[4]  # id 4 answers on neither
         code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path, "--protocol", "1")
-        assert code == 1 and doc["protocol"] == 1.0 and [p["id"] for p in doc["problems"]] == [4]
+        assert code == 1 and doc["protocol"] == 1.0 and [p["ids"] for p in doc["problems"]] == [[4]]
         for i in range(1, 19):
             chain.remove(i)
         code, doc, _ = run_json(capsys, "robot", "check", "hexapod", "--port", server.path)
@@ -226,7 +231,7 @@ def test_robot_check_flags_limits_beyond_the_servo(capsys, tmp_path):
         code, doc, _ = run_json(capsys, "robot", "check", path)
     assert code == 1
     (p,) = doc["problems"]
-    assert p["id"] == 1 and "max_position_limit" in p["fix"]
+    assert p["ids"] == [1] and "max_position_limit" in p["fix"]
 
 
 def test_robot_show(capsys):
