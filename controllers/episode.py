@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -91,14 +92,33 @@ def hold_pose(robot: Robot, pose: np.ndarray, seconds: float, period: float = DE
 
 @dataclass(frozen=True)
 class Trial:
-    """One measured trial: what the robot recorded, the robot time it took (settle + episode) and the wall time."""
+    """One measured trial: what the robot recorded, the robot time it took (settle + episode) and the wall time;
+    then how it was run (robot clock at its start, the settle at ``neutral``, the episode's length and period)."""
 
     trajectory: Trajectory
     robot_seconds: float
     wall_seconds: float
+    started: float = 0.0
+    settle: float = 0.0
+    neutral: np.ndarray | None = None
+    duration: float = math.nan
+    period: float = DEFAULT_PERIOD
 
 
 Episode = Callable[[Robot, Callable[[float], np.ndarray], float, float], Any]
+TrialObserver = Callable[[Robot, Callable[[float], np.ndarray], Trial], None]
+_observers: list[TrialObserver] = []
+
+
+@contextmanager
+def observing(observer: TrialObserver) -> Iterator[None]:
+    """Call ``observer(robot, controller, trial)`` after every ``run_trial`` in the block, whoever runs it:
+    a log records every trial of a command without each layer in between passing it down."""
+    _observers.append(observer)
+    try:
+        yield
+    finally:
+        _observers.remove(observer)
 
 
 def run_trial(robot: Robot, controller: Callable[[float], np.ndarray], duration: float,
@@ -109,8 +129,12 @@ def run_trial(robot: Robot, controller: Callable[[float], np.ndarray], duration:
     ``episode(robot, controller, duration, period)`` defaults to ``run_episode``."""
     clock = robot.clock
     start, wall = clock.now(), time.perf_counter()
-    hold_pose(robot, np.zeros(len(robot.joint_names)) if neutral is None else neutral, settle, period)
+    pose = np.zeros(len(robot.joint_names)) if neutral is None else np.asarray(neutral, dtype=float)
+    hold_pose(robot, pose, settle, period)
     if robot.odometry is not None:  # whatever the episode function does, the trial is measured from here
         robot.odometry.reset()
     trajectory = (episode or run_episode)(robot, controller, duration, period)
-    return Trial(trajectory, clock.now() - start, time.perf_counter() - wall)
+    trial = Trial(trajectory, clock.now() - start, time.perf_counter() - wall, start, settle, pose, duration, period)
+    for observer in tuple(_observers):
+        observer(robot, controller, trial)
+    return trial

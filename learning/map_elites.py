@@ -13,7 +13,6 @@ run identical to an uninterrupted one.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -23,6 +22,7 @@ import numpy as np
 
 from hal.errors import MISSING, ConfigurationError
 from learning.archive import AddResult, Archive
+from learning.progress import progress_bar
 from learning.tasks import Evaluation, Task
 from learning.variation import Variation, from_config
 
@@ -114,14 +114,11 @@ class MapElites:
             callbacks: Iterable[Callback] = (), progress: bool | None = None, desc: str = "map") -> Archive:
         """Ask, evaluate, tell until ``evaluations`` have been done in total (the last batch is cut to fit).
 
-        ``progress``: a tqdm bar on stderr; None shows it only when stderr is a terminal.
+        ``progress``: a progress bar (``learning.progress``); None shows it in a terminal or a notebook.
         """
-        from tqdm import tqdm
-
         callbacks = list(callbacks)
-        show = sys.stderr.isatty() if progress is None else progress
-        bar = tqdm(total=evaluations, initial=min(self.evaluations, evaluations), desc=desc, unit="eval",
-                   file=sys.stderr, disable=not show, dynamic_ncols=True)
+        bar = progress_bar(evaluations, desc, "eval", min(self.evaluations, evaluations), progress)
+        show = not bar.disable
         try:
             while self.evaluations < evaluations:
                 start = time.perf_counter()

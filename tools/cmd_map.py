@@ -13,6 +13,7 @@ a scheduler, --dask local:N starts a local cluster of N workers).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 from pathlib import Path
@@ -37,6 +38,7 @@ from tools.common import (
     dask_options,
     integer,
     table,
+    to_jsonable,
 )
 
 build_task = scenarios.map_task
@@ -77,6 +79,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(group, "compare", "compare two maps of the same grid", cmd_compare)
     p.add_argument("a")
     p.add_argument("b")
+
+    p = add_command(group, "export", "write one elite's parameters for `adapt sim run --gait FILE`", cmd_export)
+    p.add_argument("file", metavar="MAP")
+    p.add_argument("--cell", required=True, metavar="C",
+                   help="the grid cell of the elite (the cell column of adapt recover), or best")
+    p.add_argument("--out", required=True, metavar="FILE", help=".json (parameters and where they come from) or .npy")
 
 
 # --- new ------------------------------------------------------------------------------------------
@@ -216,6 +224,41 @@ def cmd_info(args: argparse.Namespace) -> Result:
     m = mapfile.load(args.file)
     doc = {"file": args.file, "task": m.metadata.get("task"), **_summary(m)}
     return Result(doc, _summary_text(doc))
+
+
+# --- export ---------------------------------------------------------------------------------------
+
+
+def cmd_export(args: argparse.Namespace) -> Result:
+    m = mapfile.load(args.file)
+    if len(m) == 0:
+        raise AdaptError(f"{args.file} holds no elites", "export from a map that MAP-Elites has filled")
+    if args.cell == "best":
+        row = int(np.argmax(m.performance))
+    else:
+        try:
+            cell = int(args.cell)
+        except ValueError:
+            raise AdaptError(f"--cell {args.cell!r} is not a cell", "give a cell index, or best") from None
+        rows = np.flatnonzero(m.cells == cell)
+        if rows.size == 0:
+            raise AdaptError(f"cell {cell} of {args.file} holds no elite",
+                             f"choose one of its {len(m)} filled cells (--cell best takes the best)")
+        row = int(rows[0])
+    out = Path(args.out)
+    if out.suffix not in (".json", ".npy"):
+        raise AdaptError(f"--out {out}: cannot tell the format", "name a .json or a .npy file")
+    doc = {"params": m.params[row], "cell": int(m.cells[row]), "performance": float(m.performance[row]),
+           "descriptor": m.descriptors[row], "map": args.file, "task": m.metadata.get("task"),
+           "controller": m.metadata.get("controller")}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix == ".npy":
+        np.save(out, m.params[row])
+    else:
+        out.write_text(json.dumps(to_jsonable(doc), indent=2) + "\n")
+    doc["out"] = str(out)
+    return Result(doc, f"wrote cell {doc['cell']} of {args.file} ({len(m.params[row])} parameters, performance "
+                       f"{doc['performance']:.4g}) to {out}")
 
 
 # --- compare --------------------------------------------------------------------------------------

@@ -1,14 +1,17 @@
 """``adapt recover``: Intelligent Trial and Error on a damaged robot, simulated, emulated or real.
 
 Each run loads the map, builds the robot of the chosen backend and runs M-BOA, one trial per line of a live
-table (cell, predicted, measured, elapsed robot seconds); a summary follows. With ``--json`` the output is one
-document with a list ``runs``, each with ``trials`` (the count), ``best`` (the measured performance of the
-returned behaviour) and ``stopped`` (why the search ended), plus the per-trial ``log``.
+table (the map's grid cell of the elite tried, predicted, measured, elapsed robot seconds); a summary follows.
+With ``--json`` the output is one document with a list ``runs``, each with ``trials`` (the count), ``best``
+(the measured performance of the returned behaviour), ``best_map_cell`` (its grid cell) and ``stopped`` (why
+the search ended), plus the per-trial ``log``, whose ``map_cell`` is the grid cell and ``cell`` the elite's
+row in the map's arrays. ``--log FILE`` records every trial on the robot (``adapt replay`` plays one back).
 """
 
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from typing import Any
 
 from hal.errors import AdaptError
@@ -25,6 +28,7 @@ from tools.common import (
     Result,
     add_command,
     damage_of,
+    damage_text,
     integer,
     real,
     robot_factory_of,
@@ -32,6 +36,7 @@ from tools.common import (
     trial_printer,
 )
 from tools.plots import plot_recoveries
+from tools.trial_logs import add_log_argument, trial_log
 
 DEFAULT_TARGET = scenarios.ARM_TARGET
 
@@ -51,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="what the GP learns: the score (spec 4), or the arm's end-effector position (spec 7.1)")
     p.add_argument("--learn-prior", action="store_true",
                    help="learn an affine correction of the map's prior after each trial (spec 7.3)")
+    add_log_argument(p)
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
@@ -70,8 +76,10 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--settle", type=SETTLE, default=1.0, help="seconds at the neutral pose between trials")
 
 
-def summary_table(results: list[Recovery]) -> str:
-    rows = [[i, r.count, r.best, r.best_cell, r.robot_seconds, r.stopped] for i, r in enumerate(results)]
+def summary_table(results: list[Recovery], cells: Any) -> str:
+    """One row per run; ``cells`` maps an elite's row to its grid cell (``Elites.cells``)."""
+    rows = [[i, r.count, r.best, "-" if r.best_cell is None else int(cells[r.best_cell]), r.robot_seconds, r.stopped]
+            for i, r in enumerate(results)]
     text = table(["run", "trials", "best", "cell", "robot_s", "stopped"], rows)
     if len(results) > 1:
         text += (f"\ntrials {format_spread([r.count for r in results])}, "
@@ -93,12 +101,25 @@ def run(args: argparse.Namespace) -> Result:
     task = scenarios.trial_task(args.robot, elites.metadata, args.target, str(args.map))
     task.check_map(elites, str(args.map))
     config = task.config if args.max_trials is None else task.config.with_(max_trials=args.max_trials)
-    show = None if args.json else trial_printer()
+    printer = None if args.json else trial_printer()
     if args.model == "state" and task.outcome_prior(elites) is None:
         raise AdaptError(f"--model state: the {args.robot}'s trials have no state to model", "use --model score")
     refit = learned_prior(seed=args.seed) if args.learn_prior else None
-    results = repeated_recoveries(robot_factory_of(args), elites, task, args.runs, seed=args.seed,
-                                  config=config, settle=args.settle, on_trial=show, model=args.model, refit=refit)
+    make_robot = robot_factory_of(args)
+    with trial_log(args, "recover") as log:
+
+        def show(run: int, rec: Any) -> None:
+            """A trial as people read it: the elite by its grid cell, not by its row in the map's arrays."""
+            cell = int(elites.cells[rec.cell])
+            if log is not None:
+                log.annotate(run=run, trial=rec.trial, map_cell=cell, row=rec.cell, predicted=rec.predicted,
+                             std=rec.std, score=rec.measured, elapsed=rec.elapsed)
+            if printer is not None:
+                printer(run, replace(rec, cell=cell))
+
+        results = repeated_recoveries(make_robot, elites, task, args.runs, seed=args.seed, config=config,
+                                      settle=args.settle, on_trial=show if printer or log else None,
+                                      model=args.model, refit=refit)
     _require_measurements(results)
     simulated = args.backend != "hardware"  # a real robot's damage and reality are what they are
     gap = None if args.no_reality_gap else (args.reality_gap if args.reality_gap is not None else "seed")
@@ -107,11 +128,23 @@ def run(args: argparse.Namespace) -> Result:
         "legs": list(scenarios.scenario(args.robot).legs_of(damage_of(args))) if simulated else [], "backend": args.backend,
         "seed": args.seed, "elites": len(elites), "reality_gap": gap if simulated else None,
         "model": args.model, "learn_prior": args.learn_prior,
-        "config": vars(config), "runs": [r.summary() for r in results],
+        "config": vars(config), "runs": [_with_map_cells(r.summary(), elites.cells) for r in results],
     }
     if args.robot == "arm":
         doc["target"] = list(args.target)
     if args.plot:
-        doc["plot"] = str(plot_recoveries(results, args.plot, title=f"{args.robot} {args.damage or 'C1'}"))
-    text = summary_table(results) + (f"\nplot: {doc['plot']}" if args.plot else "")
+        doc["plot"] = str(plot_recoveries(results, args.plot, title=f"{args.robot} {damage_text(args.damage)}"))
+    if args.log:
+        doc["trial_log"] = args.log
+    text = summary_table(results, elites.cells) + (f"\nplot: {doc['plot']}" if args.plot else "")
+    text += f"\ntrial log: {args.log}" if args.log else ""
     return Result(doc, text)
+
+
+def _with_map_cells(run: dict[str, Any], cells: Any) -> dict[str, Any]:
+    """A run's summary with the grid cell (``map_cell``) beside each elite row (``cell``) it names."""
+    best = run.get("best_cell")
+    run["best_map_cell"] = None if best is None else int(cells[best])
+    for entry in run.get("log", []):
+        entry["map_cell"] = int(cells[entry["cell"]])
+    return run

@@ -2,21 +2,39 @@
 
 ``run`` drives the simulated robot through the HAL, exactly as a real one (a command every 30 ms), and
 prints the displacement, yaw, duty factors and validity of the episode; ``--video`` records it from a
-tracking camera. ``--gait`` is ``tripod``, ``random`` (``--seed``), or a file of 36 or 24 numbers
-(hexapod) or 8 (arm): ``.npy``, JSON (a list, or an object with ``params``), or plain text.
+tracking camera (H.264 where OpenCV has the encoder, else MPEG-4 part 2, as the output says) and ``--log``
+records the trial. ``--gait`` is ``tripod``, ``random`` (``--seed``), or a file of 36 or 24 numbers
+(hexapod) or 8 (arm): ``.npy``, JSON (a list, or an object with ``params``, as ``adapt map export``
+writes), or plain text.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
+from contextlib import contextmanager
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hal.errors import ConfigurationError
-from tools.common import LEG, SEED, Result, add_command, add_group, damage_of, integer, real, table
+from tools.common import (
+    LEG,
+    SEED,
+    Result,
+    add_command,
+    add_group,
+    damage_of,
+    damage_text,
+    integer,
+    real,
+    table,
+)
+from tools.trial_logs import add_log_argument, trial_log
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,7 +51,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=real(above=0.0, high=3600.0), default=5.0, help="episode length in s (default 5)")
     p.add_argument("--period", type=real(above=0.0, high=1.0), default=0.03, help="control period in s (default 0.03)")
     p.add_argument("--video", metavar="FILE", help="write an MP4 of the episode (MuJoCo renderer, OpenCV writer)")
-    p.add_argument("--fps", type=integer(1, 240), default=30, help="video frame rate (default 30)")
+    p.add_argument("--fps", type=integer(1, 240), default=30,
+                   help="video frame rate (default 30); frames are rendered on control ticks, so above 1/period "
+                        "a frame repeats until the next tick")
+    add_log_argument(p)
 
     p = add_command(group, "bench", "batched 5-s hexapod episodes per second and the physics step rate",
                     cmd_bench)
@@ -84,29 +105,36 @@ def _controller(params: np.ndarray, robot: str, missing_legs: tuple[int, ...]) -
 
 def cmd_run(args: argparse.Namespace) -> Result:
     import sim
-    from controllers import run_episode
+    from controllers.episode import run_episode, run_trial
     damage = damage_of(args)
     params = load_params(args.gait, args.robot, args.seed)
-    robot = sim.make_robot(args.robot, damage=damage, reality_gap=args.reality_gap, seed=args.seed)
-    controller = _controller(params, args.robot, robot.world.sim.missing_legs)
-    recorder = _VideoRecorder(robot.world, args.video, args.fps, args.period) if args.video else None
-    with robot:
-        trajectory = run_episode(robot, controller, args.duration, args.period,
-                                 on_tick=recorder.tick if recorder else None)
-    if recorder:
-        recorder.close()
-    doc: dict[str, Any] = {"robot": args.robot, "gait": args.gait, "damage": robot.world.sim.damage_name,
-                           "reality_gap": args.reality_gap, "duration": args.duration, "params": params}
+    with trial_log(args, "sim run") as log:
+        robot = sim.make_robot(args.robot, damage=damage, reality_gap=args.reality_gap, seed=args.seed)
+        controller = _controller(params, args.robot, robot.world.sim.missing_legs)
+        recorder = _VideoRecorder(robot.world, args.video, args.fps) if args.video else None
+        episode = partial(run_episode, on_tick=recorder.tick if recorder else None)
+        with robot:  # a trial that starts at once: nothing to settle from
+            trajectory = run_trial(robot, controller, args.duration, args.period, settle=0.0, episode=episode).trajectory
+        if recorder:
+            recorder.close()
+        doc: dict[str, Any] = {"robot": args.robot, "gait": args.gait, "damage": robot.world.sim.damage_name,
+                               "reality_gap": args.reality_gap, "duration": args.duration, "params": params}
+        if args.robot == "arm":
+            end = trajectory.sensed["end_effector"][-1]
+            doc.update(end_effector=end[:2], expected=sim.ArmKinematics(damage).evaluate(params[None]).endpoints[0])
+        else:
+            ep = sim.EpisodeBatch.from_trajectory(trajectory, robot.world.sim.missing_legs)
+            doc.update(displacement=ep.displacement[0], yaw=float(ep.yaw[0]), duty_factor=ep.duty_factor[0],
+                       valid=bool(ep.valid[0]), forward=float(ep.forward[0]))
+        if log is not None:
+            log.annotate(**{k: doc[k] for k in ("displacement", "yaw", "forward", "valid", "end_effector") if k in doc},
+                         **({"score": doc["forward"]} if "forward" in doc else {}))
+            doc["log"] = str(log.path)
     if args.robot == "arm":
-        end = trajectory.sensed["end_effector"][-1]
-        doc.update(end_effector=end[:2], expected=sim.ArmKinematics(damage).evaluate(params[None]).endpoints[0])
-        text = f"end effector at x={end[0]:.4f} m, y={end[1]:.4f} m"
+        text = f"end effector at x={doc['end_effector'][0]:.4f} m, y={doc['end_effector'][1]:.4f} m"
     else:
-        ep = sim.EpisodeBatch.from_trajectory(trajectory, robot.world.sim.missing_legs)
-        doc.update(displacement=ep.displacement[0], yaw=float(ep.yaw[0]), duty_factor=ep.duty_factor[0],
-                   valid=bool(ep.valid[0]), forward=float(ep.forward[0]))
         text = "\n".join([
-            f"robot {args.robot}, gait {args.gait}, damage {doc['damage']}, "
+            f"robot {args.robot}, gait {args.gait}, damage {damage_text(doc['damage'])}, "
             f"reality gap {args.reality_gap if args.reality_gap is not None else 'none'}, {args.duration:g} s",
             f"displacement  dx={ep.displacement[0, 0]:.3f} m  dy={ep.displacement[0, 1]:.3f} m",
             f"yaw           {np.degrees(ep.yaw[0]):.1f} deg",
@@ -114,32 +142,71 @@ def cmd_run(args: argparse.Namespace) -> Result:
             f"valid         {'yes' if ep.valid[0] else 'no (body touched the ground, flew away or diverged)'}",
         ])
     if args.video:
-        doc["video"] = args.video
-        text += f"\nvideo         {args.video}"
+        doc.update(video=args.video, video_codec=recorder.codec, video_fps=args.fps)
+        text += f"\nvideo         {args.video} ({recorder.describe()})"
+    if "log" in doc:
+        text += f"\nlog           {doc['log']}"
     return Result(doc, text)
 
 
+CODECS = ("avc1", "mp4v")
+"""H.264 first: browsers and notebooks play it; MPEG-4 part 2 where this OpenCV build cannot encode H.264."""
+
+
+@contextmanager
+def _quiet_stderr() -> Any:
+    """FFmpeg and OpenCV report a missing encoder on file descriptor 2: a probe is not an error."""
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
+def video_writer(path: str, fps: float, size: tuple[int, int]) -> tuple[Any, str]:
+    """An OpenCV writer with the first codec of ``CODECS`` this build can encode, and that codec."""
+    import cv2
+
+    for codec in CODECS:
+        with _quiet_stderr():
+            writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*codec), float(fps), size)
+        if writer.isOpened():
+            return writer, codec
+        writer.release()
+    raise ConfigurationError("--video", "file", path, "a writable .mp4 path")
+
+
 class _VideoRecorder:
-    """Grabs frames from the tracking camera on control ticks and writes them with OpenCV."""
+    """Frames of the tracking camera at ``fps``, written with OpenCV: frame ``j`` shows the robot at the
+    first control tick at or after ``j / fps`` s (rendered once per tick, repeated when ticks are sparser)."""
 
-    def __init__(self, world: Any, path: str, fps: int, period: float, width: int = 640, height: int = 480):
-        import cv2
-
+    def __init__(self, world: Any, path: str, fps: int, width: int = 640, height: int = 480):
         self.world = world
-        self.every = max(1, round(1.0 / (fps * period)))
-        self.writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), 1.0 / (period * self.every),
-                                      (width, height))
-        if not self.writer.isOpened():
-            raise ConfigurationError("--video", "file", path, "a writable .mp4 path")
+        self.fps = fps
+        self.writer, self.codec = video_writer(path, fps, (width, height))
         self.size = (width, height)
         self.camera = "track" if world.robot == "hexapod" else "overhead"
+        self.frames = 0
 
     def tick(self, k: int, t: float) -> None:
         import cv2
 
-        if k % self.every == 0:
-            frame = self.world.render(self.camera, *self.size)
-            self.writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+        due = math.floor(t * self.fps + 1e-9) + 1  # frames at 0, 1/fps, ... up to t
+        if due <= self.frames:
+            return
+        image = cv2.cvtColor(self.world.render(self.camera, *self.size), cv2.COLOR_RGB2BGR)
+        for _ in range(due - self.frames):
+            self.writer.write(image)
+        self.frames = due
+
+    def describe(self) -> str:
+        if self.codec == "avc1":
+            return f"H.264, {self.frames} frames at {self.fps} fps"
+        return (f"{self.codec}, {self.frames} frames at {self.fps} fps: this OpenCV has no H.264 encoder, so "
+                "browsers may not play it; `ffmpeg -i IN -c:v libx264 OUT` converts it")
 
     def close(self) -> None:
         self.writer.release()

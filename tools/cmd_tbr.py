@@ -4,7 +4,8 @@ transferability approach, and damage recovery with a self-model of the intact ro
 ``adapt tbr`` evolves a repertoire in simulation (24-parameter controller, endpoints after 3 s) and, every
 ``--transfer-every`` generations, runs one controller on the robot of ``--backend`` (sim: the simulated
 hexapod with the reality gap of ``--reality-gap``; emulated: the servo emulator on a pty; hardware: the
-description of ``--config``). The repertoire is a map file: ``adapt map info`` reads it too.
+description of ``--config``). The repertoire is a map file: ``adapt map info`` reads it too. ``--log FILE``
+records every transfer on the robot, with what simulation predicted and what the robot did.
 
 ``adapt t-resilience`` searches in the intact self-model while ``--budget`` tests on the damaged robot
 teach it which behaviours still work, and returns the best controller measured on the robot.
@@ -14,12 +15,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from hal.errors import AdaptError
+from learning.progress import progress_bar
 from learning.repertoire import Repertoire
 from learning.t_resilience import SELECTIONS, TResilience, TResilienceConfig, TResilienceResult
 from learning.tasks import ENDPOINT_SECONDS
@@ -28,6 +29,7 @@ from learning.transferability import MODELS, RobotEpisodes, make_model
 from tools import scenarios
 from tools.common import LEG, SEED, Result, add_command, integer, real, robot_factory_of, table, to_jsonable
 from tools.plots import plot_recovery, plot_repertoire, plot_transferability_map
+from tools.trial_logs import add_log_argument, trial_log
 
 
 def _endpoint_robots() -> tuple[str, ...]:
@@ -54,6 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="FILE", help="repertoire file (.npz, map-file format)")
     p.add_argument("--plot", metavar="PNG", help="also plot the repertoire (endpoints and orientations)")
     p.add_argument("--transferability-map", metavar="PNG", help="also plot the transferability map")
+    add_log_argument(p)
 
     p = add_command(sub, "tbr-plot", "plot a repertoire (thesis Fig. 3.4) or its transferability map (Fig. 3.10)",
                     cmd_plot)
@@ -97,11 +100,8 @@ def _robot_arguments(p: argparse.ArgumentParser, damage: bool = True) -> None:
 
 
 def _progress(args: argparse.Namespace, total: int, unit: str) -> tuple[Callable[[int, dict[str, Any]], None], Any]:
-    """A tqdm bar on stderr (off with --no-progress or when stderr is not a terminal)."""
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, unit=unit, file=sys.stderr, dynamic_ncols=True,
-               disable=args.no_progress or not sys.stderr.isatty())
+    """A progress bar in a terminal or a notebook (off with --no-progress)."""
+    bar = progress_bar(total, unit=unit, show=False if args.no_progress else None)
 
     def update(done: int, info: dict[str, Any]) -> None:
         bar.n = done
@@ -140,10 +140,15 @@ def cmd_tbr(args: argparse.Namespace) -> Result:
     algo = TBREvolution(_simulator(ENDPOINT_SECONDS, args.nthread, kind=args.robot), config, robot,
                         make_model(args.model))
     update, bar = _progress(args, args.generations, "gen")
-    try:
-        res = algo.run(update)
-    finally:
-        bar.close()
+    with trial_log(args, "tbr") as log:
+        try:
+            res = algo.run(update)
+        finally:
+            bar.close()
+        if log is not None:  # one trial on the robot per transfer, in order
+            for i, t in enumerate(res.transferability.transfers[:log.count]):
+                log.annotate(i, generation=t.generation, simulated=t.simulated, measured=t.measured,
+                             error_m=-t.score, score=t.score)
     rep = res.repertoire
     rep.metadata.update(robot=args.robot, controller=str(rep.params.shape[1]), duration=ENDPOINT_SECONDS,
                         variant=variant,
@@ -160,6 +165,8 @@ def cmd_tbr(args: argparse.Namespace) -> Result:
         plot_transferability_map(rep, args.transferability_map)
         doc["transferability_map"] = args.transferability_map
     doc["transfer_log"] = _transfer_rows(res)
+    if args.log:
+        doc["trial_log"] = args.log
     return Result(doc, _tbr_text(doc))
 
 
@@ -172,7 +179,8 @@ def _tbr_text(doc: dict[str, Any]) -> str:
     keys = ["variant", "controllers", "sparseness_cm", "orientation_error_deg", "transfers",
             "predicted_within_15cm", "transfers_per_controller", "evaluations", "seconds"]
     rows = [[k, "-" if doc.get(k) is None else doc[k]] for k in keys]
-    return table(["measure", "value"], rows) + f"\nwrote {doc['out']}"
+    return table(["measure", "value"], rows) + f"\nwrote {doc['out']}" + (
+        f"\ntrial log: {doc['trial_log']}" if doc.get("trial_log") else "")
 
 
 def cmd_plot(args: argparse.Namespace) -> Result:

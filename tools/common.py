@@ -94,6 +94,11 @@ def damage_of(args: argparse.Namespace) -> Any:
         raise AdaptError(f"--damage {args.damage}: {exc}", exc.hint) from None
 
 
+def damage_text(damage: str | None) -> str:
+    """A damage condition for people to read: C1 (or none), the undamaged condition, is the intact robot."""
+    return "intact" if damage is None or damage.upper() == "C1" else damage
+
+
 def reality_gap_of(args: argparse.Namespace) -> int | str | None:
     """``--reality-gap SEED`` / ``--no-reality-gap`` / the run's own seed (``scenarios.RUN_SEED``)."""
     from tools.scenarios import RUN_SEED
