@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hal.description import SHIPPED_DIR, RobotDescription, load_description, shipped
+from hal.description import RobotDescription, resolve_description
 from hal.dynamixel.bus import DynamixelBus
 from hal.dynamixel.emulator import HARDWARE_ERRORS, Faults, PtyServer, ServoChain
 from hal.dynamixel.plant import KinematicPlant
@@ -32,13 +32,8 @@ Joint = str | int
 
 
 def description_of(spec: RobotDescription | str | Path) -> RobotDescription:
-    """A description, a description file (``*.toml`` or any existing file), or a shipped robot by name."""
-    if isinstance(spec, RobotDescription):
-        return spec
-    path = Path(spec)
-    if path.suffix == ".toml" or (path.is_file() and not (SHIPPED_DIR / f"{spec}.toml").exists()):
-        return load_description(path)
-    return shipped(str(spec))
+    """A description as it is, else ``resolve_description`` of a file or a shipped robot's name."""
+    return spec if isinstance(spec, RobotDescription) else resolve_description(spec)
 
 
 class VirtualClock(Clock):
