@@ -1,4 +1,4 @@
-"""``adapt robot``: check a robot's servos against its description, or print a description.
+"""``adapt robot``: check a robot's servos against its description, calibrate it by hand, or print a description.
 
 ``check`` pings every servo the description expects and reads its settings: model, position limits
 against the joint limits, operating mode, latched hardware errors, status return level, return delay,
@@ -38,7 +38,7 @@ EPS = 1e-3  # rad: one tick is 1.5e-3
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    group = add_group(sub, "robot", "check a robot's servos against its description, or show a description")
+    group = add_group(sub, "robot", "check a robot's servos against its description, calibrate it, or show it")
     p = add_command(group, "check", "every expected servo present, right model, sane limits; problems with fixes",
                     cmd_check, description=__doc__)
     p.add_argument("description", metavar="ROBOT.toml", help="robot description (or hexapod, arm)")
