@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from hal.calibration import Board, board_corners, calibrate
-from hal.description import load_description
+from hal.description import load_description, save_description
 from hal.errors import AdaptError
 from hal.interfaces import Camera
 from hal.markers import ARUCO_DICTIONARY, EndEffectorTracker, MarkerOdometry
@@ -145,13 +145,7 @@ def _write_intrinsics(path: Path, intrinsics: Any) -> Path:
         raise AdaptError(f"{path} has no [camera] section", "add one ([camera] with its device) first")
     camera = replace(description.camera, width=intrinsics.width, height=intrinsics.height, fx=intrinsics.fx,
                      fy=intrinsics.fy, cx=intrinsics.cx, cy=intrinsics.cy, distortion=intrinsics.distortion)
-    text = replace(description, camera=camera).to_toml()
-    backup = path.with_name(path.name + ".bak")
-    backup.write_bytes(path.read_bytes())
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(text)
-    temporary.replace(path)
-    load_description(path)  # what was written must read back
+    save_description(path, replace(description, camera=camera).to_toml())
     return path
 
 
