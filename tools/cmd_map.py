@@ -187,7 +187,7 @@ def _summary(m: mapfile.Map) -> dict[str, Any]:
     doc.update(evaluations=m.evaluations, complete=bool(meta.get("complete", False)),
                target_evaluations=meta.get("target_evaluations"), seed=meta.get("seed"),
                controller=meta.get("controller"), model_hash=meta.get("model_hash"),
-               performance_name=meta.get("performance"), grid=_grid_text(m.grid),
+               performance_name=meta.get("performance"), grid=_grid_doc(m.grid), param_dim=int(m.params.shape[1]),
                package_version=meta.get("package_version"), resumable=m.state is not None)
     if _is_endpoint_map(m):
         doc["sparseness_cm"] = 100.0 * sparseness(m.descriptors)
@@ -199,6 +199,14 @@ def _is_endpoint_map(m: mapfile.Map) -> bool:
     return m.descriptors.shape[1] == 2 and "yaw" in m.extras
 
 
+def _grid_doc(grid: dict[str, Any]) -> dict[str, Any]:
+    """The grid for scripts: its kind, cell count and, for a grid, the bins per dimension (a list)."""
+    doc = {"kind": grid["kind"], "cells": int(grid["cells"])}
+    if grid["kind"] == "grid":
+        doc["bins"] = [int(b) for b in grid["bins"]]
+    return doc
+
+
 def _grid_text(grid: dict[str, Any]) -> str:
     if grid["kind"] == "grid":
         return " x ".join(str(b) for b in grid["bins"])
@@ -208,7 +216,7 @@ def _grid_text(grid: dict[str, Any]) -> str:
 def _summary_text(doc: dict[str, Any]) -> str:
     keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
             "sparseness_cm", "orientation_error_deg", "grid", "controller", "seed", "complete", "evaluated_on"]
-    rows = [[k, _fmt(doc[k])] for k in keys if k in doc]
+    rows = [[k, _grid_text(doc[k]) if k == "grid" else _fmt(doc[k])] for k in keys if k in doc]
     if "timing" in doc:
         rows.append(["overhead", f"{100 * doc['timing']['overhead_fraction']:.1f}% of {doc['timing']['total_s']:.1f} s"])
     return table(["", "value"], rows)

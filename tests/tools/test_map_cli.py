@@ -103,7 +103,7 @@ def test_plots_for_the_three_layouts(fake_sim, capsys, tmp_path):
 def test_a_cvt_map_over_the_task_ranges(fake_sim, capsys, tmp_path):
     path = tmp_path / "cvt.npz"
     doc = _new(capsys, path, "arm", 1200, "--cvt", "200")
-    assert doc["cells"] == 200 and doc["grid"] == "cvt 200 cells"
+    assert doc["cells"] == 200 and doc["grid"] == {"kind": "cvt", "cells": 200}
     centroids = mapfile.load(path).archive().centroids
     assert centroids.shape == (200, 2) and np.all(np.abs(centroids) <= 0.7)
     code, doc, _ = _run(capsys, "map", "plot", str(path), "--out", str(tmp_path / "cvt.png"), "--json")
