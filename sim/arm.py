@@ -3,9 +3,8 @@
 Eight equal links of 0.0775 m (0.62 m in all) lie in the horizontal plane, every joint turning about
 +z within +-pi/2; at zero the arm lies along +y, so the end effector is at
 (x, y) = (-L sum_i sin(theta_1 + ... + theta_i), L sum_i cos(theta_1 + ... + theta_i)).
-Servos are position actuators modelled on an XM430-W350: kp 30 N m/rad, +-4.1 N m, damping
-0.85 N m s/rad (stall torque over no-load speed), armature 0.01 kg m^2. An ArUco marker faces up at
-the end effector.
+Servos are XM430-W350s (``sim.servo.XM430_W350``: the datasheet's P gain, stall torque and torque-speed
+curve). An ArUco marker faces up at the end effector.
 """
 
 from __future__ import annotations
@@ -22,15 +21,13 @@ from controllers.arm import arm_angles
 from hal.layouts import ARM_JOINT_COUNT, ARM_JOINTS
 from sim.damage import Damage, DamageLike, as_conditions, describe
 from sim.markers import ARM_MARKER_ID, add_marker_material
+from sim.servo import XM430_W350
 
 ARM_LENGTH = 0.62
 LINK_LENGTH = ARM_LENGTH / ARM_JOINT_COUNT
 LINK_MASS = 0.1
 JOINT_RANGE = math.pi / 2
-SERVO_KP = 30.0
-SERVO_TORQUE = 4.1
-SERVO_DAMPING = 0.85
-SERVO_ARMATURE = 0.01
+SERVO = XM430_W350
 END_EFFECTOR = "end_effector"
 OVERHEAD_CAMERA = "overhead"
 
@@ -54,17 +51,10 @@ def arm_spec() -> mujoco.MjSpec:
     parent = spec.worldbody
     for i, name in enumerate(ARM_JOINTS):
         body = parent.add_body(name=link_body(i), pos=[0, 0 if i == 0 else LINK_LENGTH, 0])
-        body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                       range=[-JOINT_RANGE, JOINT_RANGE], damping=SERVO_DAMPING, armature=SERVO_ARMATURE)
+        SERVO.add(spec, body, name, [0, 0, 1], JOINT_RANGE)
         body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, 0, LINK_LENGTH, 0], size=[0.012, 0, 0],
                       mass=LINK_MASS, contype=0, conaffinity=0,
                       rgba=[0.3, 0.3, 0.35, 1] if i % 2 else [0.6, 0.6, 0.65, 1])
-        act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_position(kp=SERVO_KP)
-        act.forcerange = [-SERVO_TORQUE, SERVO_TORQUE]
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.ctrlrange = [-JOINT_RANGE, JOINT_RANGE]
-        act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
         parent = body
     parent.add_site(name=END_EFFECTOR, pos=[0, LINK_LENGTH, 0])
     marker = add_marker_material(spec, "arm_marker", ARM_MARKER_ID)

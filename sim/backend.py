@@ -1,4 +1,8 @@
-"""The HAL on MuJoCo: bus, clock, odometry and camera over one ``SimWorld``, and ``make_robot``."""
+"""The HAL on MuJoCo: bus, clock, odometry and camera over one ``SimWorld``, and ``make_robot``.
+
+On the "real robot" (a reality gap) the sensors are noisy: joint readings and odometry poses get white
+Gaussian noise, seeded by the robot's seed, so repeated trials differ as on hardware.
+"""
 
 from __future__ import annotations
 
@@ -14,16 +18,38 @@ from sim import arm, hexapod
 from sim.damage import DamageLike
 from sim.descriptors import planar_displacement
 from sim.model import build
-from sim.physics import FAST, PhysicsSettings
-from sim.reality_gap import RealityGap
+from sim.physics import PhysicsSettings
+from sim.reality_gap import GapLike
 from sim.world import SimWorld
 
 
-class SimServoBus(ServoBus):
-    """Servo bus whose joints are the world's actuators."""
+class ReadingNoise:
+    """White Gaussian noise (rad) on joint readings: one draw per joint and physics step, so that every read
+    within a step, by the HAL bus or by the emulated servos, sees the same value (an encoder sampled at that
+    instant). None at ``sigma`` 0; the joints of a removed leg read 0."""
 
-    def __init__(self, world: SimWorld):
+    def __init__(self, sigma: float = 0.0, seed: int = 0):
+        self.sigma = float(sigma)
+        self.seed = int(seed)
+        self._drawn: tuple[int, np.ndarray] | None = None
+
+    def __call__(self, world: SimWorld, values: np.ndarray, joints: np.ndarray | None = None) -> np.ndarray:
+        """``values`` read from ``joints`` (indices in the world's layout; all of them by default)."""
+        if self.sigma <= 0:
+            return values
+        joints = np.arange(len(world.joint_names)) if joints is None else np.asarray(joints)
+        if self._drawn is None or self._drawn[0] != world.steps:
+            rng = np.random.default_rng([self.seed, 0x7EAD, world.steps])
+            self._drawn = (world.steps, self.sigma * rng.standard_normal(len(world.joint_names)))
+        return np.where(world.sim.present[joints], values + self._drawn[1][joints], values)
+
+
+class SimServoBus(ServoBus):
+    """Servo bus whose joints are the world's actuators, read through ``noise``."""
+
+    def __init__(self, world: SimWorld, noise: ReadingNoise | None = None):
         self.world = world
+        self.noise = noise or ReadingNoise()
         missing = ~world.sim.present
         self._errors = tuple(("missing",) if m else () for m in missing)
 
@@ -33,11 +59,11 @@ class SimServoBus(ServoBus):
 
     def read_state(self) -> JointState:
         w = self.world
-        return JointState(timestamp=w.time, position=w.positions(), velocity=w.velocities(), effort=w.efforts(),
-                          errors=self._errors)
+        return JointState(timestamp=w.time, position=self.read_positions(), velocity=w.velocities(),
+                          effort=w.efforts(), errors=self._errors)
 
     def read_positions(self) -> np.ndarray:
-        return self.world.positions()
+        return self.noise(self.world, self.world.positions())
 
     def write_positions(self, goals: np.ndarray) -> None:
         self.world.set_targets(np.asarray(goals, dtype=float))
@@ -125,22 +151,28 @@ class SimRobot(Robot):
             self.odometry.reset()
 
 
-def make_robot(robot: str = "hexapod", damage: DamageLike = None, reality_gap: int | RealityGap | None = None,
-               seed: int = 0, camera: str | None = None, physics: PhysicsSettings = FAST) -> SimRobot:
-    """A simulated robot behind the HAL: bus, clock, odometry and camera share one MuJoCo world.
-
-    ``reality_gap`` (a seed) turns it into the "real robot" stand-in, odometry noise included; ``seed``
-    seeds that noise. The camera defaults to the overhead view (which sees the robot's marker).
-    """
-    sim = build(robot, damage, reality_gap, physics)
-    world = SimWorld(sim)
-    gap = sim.gap
+def sensors(world: SimWorld, seed: int) -> tuple[SimOdometry | None, ReadingNoise]:
+    """The world's odometry (the hexapod's) and joint-reading noise, as noisy as its reality gap says."""
+    gap = world.sim.gap
     odometry = None
-    if robot == "hexapod":
+    if world.robot == "hexapod":
         odometry = SimOdometry(world, gap.odometry_position_sigma if gap else 0.0,
                                gap.odometry_yaw_sigma if gap else 0.0, seed)
+    return odometry, ReadingNoise(gap.joint_sigma if gap else 0.0, seed)
+
+
+def make_robot(robot: str = "hexapod", damage: DamageLike = None, reality_gap: GapLike = None,
+               seed: int = 0, camera: str | None = None, physics: PhysicsSettings | None = None) -> SimRobot:
+    """A simulated robot behind the HAL: bus, clock, odometry and camera share one MuJoCo world.
+
+    ``reality_gap`` (a seed, ``"SEED:SEVERITY"`` or a ``sim.RealityGap``) turns it into the "real robot"
+    stand-in (see ``sim.reality_gap``); ``seed`` seeds its sensor noise. The camera defaults to the overhead
+    view (which sees the robot's marker).
+    """
+    world = SimWorld(build(robot, damage, reality_gap, physics))
+    odometry, noise = sensors(world, seed)
     cam = SimCamera(world, camera or (hexapod.OVERHEAD_CAMERA if robot == "hexapod" else arm.OVERHEAD_CAMERA))
-    bus = SimServoBus(world)
+    bus = SimServoBus(world, noise)
     sim_robot = SimRobot.from_description(shipped(robot), bus, SimClock(world), odometry, cam)
     sim_robot.world = world
     return sim_robot

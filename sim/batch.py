@@ -1,10 +1,10 @@
 """Batched hexapod episodes: N parameter vectors run natively in parallel with ``mujoco.rollout``.
 
 Controls are precomputed from the controller's target trajectory on the HAL's tick schedule
-(``controllers.tick_schedule``: a command every 30 ms, held by the servos), shifted by the reality gap's
-latency, and rolled out from the settled start state with the same warm start as ``SimWorld``. Every
-episode is computed alone from the same inputs, so results are bit-identical whatever the batch size,
-the split into chunks or the number of threads.
+(``controllers.tick_schedule``: a command every 30 ms, held by the servos), delayed as the robot's bus
+delays them (``SimModel.command_delays``), and rolled out from the settled start state with the same
+warm start as ``SimWorld``. Every episode is computed alone from the same inputs, so results are
+bit-identical whatever the batch size, the split into chunks or the number of threads.
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ from sim.descriptors import (
     quat_to_rpy,
 )
 from sim.model import SimModel, build
-from sim.physics import FAST, PhysicsSettings
-from sim.reality_gap import RealityGap
+from sim.physics import PhysicsSettings
+from sim.reality_gap import GapLike
 
 CONTROLLERS: dict[str, type[HexapodController]] = {"36": Hexapod36, "24": Hexapod24}
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -86,8 +86,8 @@ class BatchSimulator:
     process that uses them, so it can be shipped to process pools and Dask workers."""
 
     def __init__(self, robot: str = "hexapod", controller: str = "36", duration: float = 5.0,
-                 damage: DamageLike = None, reality_gap: int | RealityGap | None = None,
-                 nthread: int | None = None, period: float = DEFAULT_PERIOD, physics: PhysicsSettings = FAST,
+                 damage: DamageLike = None, reality_gap: GapLike = None,
+                 nthread: int | None = None, period: float = DEFAULT_PERIOD, physics: PhysicsSettings | None = None,
                  chunk: int = 64):
         if robot != "hexapod":
             raise ValueError("batched episodes are for the hexapod; use sim.ArmKinematics for the arm")
@@ -164,18 +164,14 @@ class BatchSimulator:
         return CONTROLLERS[self.controller].batch_trajectory(params, starts, self.sim.missing_legs)
 
     def controls(self, params: np.ndarray) -> np.ndarray:
-        """Per-step actuator controls (N, steps, nu): targets held for a tick, delayed by the latency."""
+        """Per-step actuator controls (N, steps, nu): targets held for a tick, delayed by the bus."""
         sim = self.sim
         targets = self.targets(params)
         spt = int(round(self.period / sim.timestep))
         # Column a of the controls is actuator a, which drives joint joint_of_actuator[a].
         joint_of_actuator = np.empty(sim.model.nu, dtype=int)
         joint_of_actuator[sim.actuator_id[sim.present]] = np.flatnonzero(sim.present)
-        lag = min(sim.latency_steps, self.n_steps)
-        ctrl = np.zeros((targets.shape[0], self.n_steps, sim.model.nu))
-        held = np.repeat(targets[:, :, joint_of_actuator], spt, axis=1)
-        ctrl[:, lag:] = held[:, : self.n_steps - lag]
-        return ctrl
+        return sim.command_delays().controls(targets[:, :, joint_of_actuator], spt, self.n_steps)
 
     # --- rollouts --------------------------------------------------------------------------------
 

@@ -1,6 +1,6 @@
 """The emulated serial robot: MuJoCo behind Dynamixel servos on a pseudo-terminal.
 
-``make_emulated_robot`` builds the same simulated world as ``sim.make_robot`` (damage, reality gap, odometry
+``make_emulated_robot`` builds the same simulated world as ``sim.make_robot`` (damage, reality gap, sensor
 noise), puts a servo emulator in front of it and serves that on a pty; the robot's bus is the unmodified
 ``hal.dynamixel.DynamixelBus`` opened on the pty's path. So every command goes through the real protocol:
 goal-position writes (sync write, ticks) drive the simulated actuators, present-position reads (fast/sync
@@ -27,11 +27,11 @@ from hal.dynamixel import DynamixelBus, PlantState, PtyServer, ServoChain
 from hal.interfaces import Clock
 from hal.robot import JointLimits, Robot
 from sim import arm, hexapod
-from sim.backend import SimCamera, SimOdometry
+from sim.backend import ReadingNoise, SimCamera, sensors
 from sim.damage import DamageLike
 from sim.model import build
-from sim.physics import FAST, PhysicsSettings
-from sim.reality_gap import RealityGap
+from sim.physics import PhysicsSettings
+from sim.reality_gap import GapLike
 from sim.world import SimWorld
 
 LOAD_CEILING = 0.99
@@ -41,14 +41,18 @@ detection would not trip on such short peaks."""
 
 
 class MujocoPlant:
-    """The ``hal.dynamixel.Plant`` of a ``SimWorld``: joints by chain index, angles in the servo frame."""
+    """The ``hal.dynamixel.Plant`` of a ``SimWorld``: joints by chain index, angles in the servo frame, read
+    through ``noise`` (before the servos quantise them)."""
 
-    def __init__(self, world: SimWorld, joints: Sequence[JointConfig], lock: threading.RLock):
+    def __init__(self, world: SimWorld, joints: Sequence[JointConfig], lock: threading.RLock,
+                 noise: ReadingNoise | None = None):
         self.world = world
         self.joints = tuple(joints)
         self.names = tuple(j.name for j in self.joints)
         self.lock = lock
-        act = world.sim.actuator_id[[world.joint_names.index(n) for n in self.names]]
+        self.noise = noise or ReadingNoise()
+        self._layout = np.array([world.joint_names.index(n) for n in self.names])
+        act = world.sim.actuator_id[self._layout]
         limits = np.where(act >= 0, world.model.actuator_forcerange[np.maximum(act, 0), 1], 1.0)
         self._force_limit = np.where(limits > 0, limits, 1.0)
 
@@ -66,7 +70,7 @@ class MujocoPlant:
 
     def present(self, indices: Iterable[int]) -> dict[int, PlantState]:
         with self.lock:
-            position = self.world.positions(self.names)
+            position = self.noise(self.world, self.world.positions(self.names), self._layout)
             velocity = self.world.velocities(self.names)
             effort = self.world.efforts(self.names)
         out = {}
@@ -116,9 +120,9 @@ class EmulatedRobot(Robot):
 
 
 def make_emulated_robot(robot: str = "hexapod", damage: DamageLike = None,
-                        reality_gap: int | RealityGap | None = None, seed: int = 0,
+                        reality_gap: GapLike = None, seed: int = 0,
                         description: RobotDescription | None = None, camera: str | None = None,
-                        physics: PhysicsSettings = FAST, link: str | None = None) -> EmulatedRobot:
+                        physics: PhysicsSettings | None = None, link: str | None = None) -> EmulatedRobot:
     """The robot of ``sim.make_robot(robot, damage, reality_gap, seed)``, reached through a serial port.
 
     ``description`` defaults to the shipped one (its ids, models, protocol and baud are emulated); ``link``
@@ -127,8 +131,9 @@ def make_emulated_robot(robot: str = "hexapod", damage: DamageLike = None,
     """
     description = description or shipped(robot)
     world = SimWorld(build(robot, damage, reality_gap, physics))
+    odometry, noise = sensors(world, seed)
     lock = threading.RLock()
-    plant = MujocoPlant(world, description.joints, lock)
+    plant = MujocoPlant(world, description.joints, lock, noise)
     chain = ServoChain.from_description(description, plant=plant)
     plant.set_torque({i: False for i in range(len(description.joints))})  # servos boot limp
     server = None
@@ -142,11 +147,6 @@ def make_emulated_robot(robot: str = "hexapod", damage: DamageLike = None,
         raise
     clock = EmulatedClock(world, bus, lock)
     bus.clock = clock
-    gap = world.sim.gap
-    odometry = None
-    if robot == "hexapod":
-        odometry = SimOdometry(world, gap.odometry_position_sigma if gap else 0.0,
-                               gap.odometry_yaw_sigma if gap else 0.0, seed)
     cam = SimCamera(world, camera or (hexapod.OVERHEAD_CAMERA if robot == "hexapod" else arm.OVERHEAD_CAMERA))
     result = EmulatedRobot(bus, JointLimits.from_description(description), clock=clock, odometry=odometry,
                            camera=cam, on_limit=description.safety.on_limit, max_step=description.safety.max_step,

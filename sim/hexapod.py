@@ -11,12 +11,10 @@ hip angle moves the foot backwards, on the right forwards); knee and ankle turn 
 so a positive knee angle presses the foot down and the ankle's opposite command keeps the tibia
 vertical. At zero the femur is horizontal and the tibia vertical.
 
-Servos are MuJoCo position actuators modelled on an MX-28: kp 20 N m/rad, torque limit +-2.5 N m
-(stall torque at 12 V), joint damping 0.43 N m s/rad (stall torque over the 55 rpm no-load speed, so
-the leg cannot move faster than the motor) and armature 0.003 kg m^2 (rotor inertia times the square
-of the 193:1 gear ratio). Only feet (tibias) and the body collide, with the floor, through explicit
-contact pairs; a contact sensor per tibia gives the foot contacts of the duty-factor descriptor and one
-on the body tells when the body touches the ground.
+Servos are MX-28s (``sim.servo.MX28``: the datasheet's P gain, stall torque and torque-speed curve).
+Only feet (tibias) and the body collide, with the floor, through explicit contact pairs; a contact
+sensor per tibia gives the foot contacts of the duty-factor descriptor and one on the body tells when
+the body touches the ground.
 """
 
 from __future__ import annotations
@@ -27,6 +25,7 @@ import mujoco
 
 from hal.layouts import HEXAPOD_JOINTS, HEXAPOD_LEGS
 from sim.markers import HEXAPOD_MARKER_ID, add_marker_material
+from sim.servo import MX28
 
 BODY_HALF_SIZE = (0.12, 0.10, 0.02)
 BODY_MASS = 1.03
@@ -38,10 +37,7 @@ HIP_RANGE = math.pi / 8
 LEG_RANGE = math.pi / 4
 SPLAY = math.radians(30)
 
-SERVO_KP = 20.0
-SERVO_TORQUE = 2.5
-SERVO_DAMPING = 0.43
-SERVO_ARMATURE = 0.003
+SERVO = MX28
 FLOOR_FRICTION = 1.0
 # Hip height at rest: tibia plus foot radius, so the robot starts just touching the floor.
 START_HEIGHT = TIBIA_LENGTH + FOOT_RADIUS + 0.005
@@ -116,30 +112,18 @@ def _add_leg(spec: mujoco.MjSpec, torso: mujoco.MjsBody, leg: int) -> None:
     names = HEXAPOD_JOINTS[3 * leg: 3 * leg + 3]
     quat = [math.cos(yaw / 2), 0, 0, math.sin(yaw / 2)]
     coxa = torso.add_body(name=body_name(leg, "coxa"), pos=[x, y, 0], quat=quat)
-    _add_servo_joint(spec, coxa, names[0], [0, 0, 1], HIP_RANGE)
+    SERVO.add(spec, coxa, names[0], [0, 0, 1], HIP_RANGE)
     coxa.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, COXA_LENGTH, 0, 0],
                   size=[SEGMENT_RADIUS, 0, 0], mass=COXA_MASS, contype=0, conaffinity=0, rgba=[0.6, 0.6, 0.6, 1])
     femur = coxa.add_body(name=body_name(leg, "femur"), pos=[COXA_LENGTH, 0, 0])
-    _add_servo_joint(spec, femur, names[1], [0, 1, 0], LEG_RANGE)
+    SERVO.add(spec, femur, names[1], [0, 1, 0], LEG_RANGE)
     femur.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, FEMUR_LENGTH, 0, 0],
                    size=[SEGMENT_RADIUS, 0, 0], mass=FEMUR_MASS, contype=0, conaffinity=0, rgba=[0.2, 0.2, 0.2, 1])
     tibia = femur.add_body(name=body_name(leg, "tibia"), pos=[FEMUR_LENGTH, 0, 0])
-    _add_servo_joint(spec, tibia, names[2], [0, 1, 0], LEG_RANGE)
+    SERVO.add(spec, tibia, names[2], [0, 1, 0], LEG_RANGE)
     tibia.add_geom(name=tibia_geom(leg), type=mujoco.mjtGeom.mjGEOM_CAPSULE,
                    fromto=[0, 0, 0, 0, 0, -TIBIA_LENGTH], size=[FOOT_RADIUS, 0, 0], mass=TIBIA_MASS,
                    contype=0, conaffinity=0, rgba=[0.8, 0.5, 0.2, 1])
-
-
-def _add_servo_joint(spec: mujoco.MjSpec, body: mujoco.MjsBody, name: str, axis: list[float],
-                     limit: float) -> None:
-    body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, range=[-limit, limit],
-                   damping=SERVO_DAMPING, armature=SERVO_ARMATURE)
-    act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-    act.set_to_position(kp=SERVO_KP)
-    act.forcerange = [-SERVO_TORQUE, SERVO_TORQUE]
-    act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-    act.ctrlrange = [-limit, limit]
-    act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
 
 
 def present_legs(spec: mujoco.MjSpec) -> list[int]:

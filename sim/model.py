@@ -13,11 +13,12 @@ from hal.layouts import ARM_JOINTS, HEXAPOD_JOINTS, HEXAPOD_LEGS
 from sim import arm, hexapod
 from sim.damage import Damage, DamageLike, as_conditions, describe, missing_legs
 from sim.physics import FAST, PhysicsSettings
-from sim.reality_gap import RealityGap, as_gap, backlash_joint
+from sim.reality_gap import CommandDelays, GapLike, RealityGap, as_gap
+from sim.servo import backlash_joint
 
 ROBOTS = ("hexapod", "arm")
 SETTLE_TIME = {"hexapod": 0.5, "arm": 2.0}  # s at zero targets before an episode starts
-_BUILD_VERSION = "1"  # bump when the model builders change what they build
+_BUILD_VERSION = "2"  # bump when the model builders change what they build
 
 
 @dataclass
@@ -56,29 +57,42 @@ class SimModel:
     def damage_name(self) -> str:
         return describe(self.damage)
 
+    def command_delays(self) -> CommandDelays:
+        """A fresh stream of bus delays (one per robot reset or batched episode)."""
+        if self.gap is None:
+            return CommandDelays(self.timestep)
+        return self.gap.command_delays(self.timestep)
 
-def build(robot: str = "hexapod", damage: DamageLike = None, reality_gap: int | RealityGap | None = None,
-          physics: PhysicsSettings = FAST) -> SimModel:
-    """Build, damage, perturb, compile and settle a robot model."""
+
+def build(robot: str = "hexapod", damage: DamageLike = None, reality_gap: GapLike = None,
+          physics: PhysicsSettings | None = None) -> SimModel:
+    """Build, damage, perturb, compile and settle a robot model. ``reality_gap`` (a seed, ``"SEED:SEVERITY"``
+    or a ``RealityGap``) makes it the "real robot", at the gap's physics unless ``physics`` says otherwise;
+    without one the physics defaults to ``FAST``."""
     if robot not in ROBOTS:
         raise ValueError(f"robot must be one of {', '.join(ROBOTS)}, got {robot!r}")
     conditions = as_conditions(damage, robot)
     gap = as_gap(reality_gap)
+    physics = physics if physics is not None else (gap.physics if gap else FAST)
     if robot == "hexapod":
         spec = hexapod.hexapod_spec()
-        joints = HEXAPOD_JOINTS
+        joints, servo, torso = HEXAPOD_JOINTS, hexapod.SERVO, hexapod.TORSO
         bodies = (hexapod.TORSO,) + tuple(
             hexapod.body_name(leg, seg) for leg in range(HEXAPOD_LEGS) for seg in ("coxa", "femur", "tibia"))
     else:
         spec = arm.arm_spec()
-        joints = ARM_JOINTS
+        joints, servo, torso = ARM_JOINTS, arm.SERVO, None
         bodies = tuple(arm.link_body(i) for i in range(len(ARM_JOINTS)))
+    if gap is not None:  # servos first: damage (an unpowered leg, an offset horn) edits the varied ones
+        gap.edit_servos(spec, joints, servo)
     for condition in conditions:
         condition.edit_spec(spec)
     if gap is not None:
-        gap.edit_spec(spec, bodies, joints)
+        gap.edit_bodies(spec, bodies, torso)
     if robot == "hexapod":
         hexapod.add_contacts_and_sensors(spec, gap.friction_scale if gap else 1.0)
+        if gap is not None:
+            gap.edit_floor(spec, hexapod.FLOOR)
     physics.apply(spec)
     # A diverging episode must stay visibly diverged (NaN) instead of silently restarting.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_AUTORESET

@@ -2,7 +2,7 @@
 emulated servo chain share. Joints are addressed by the robot's layout names (``hal.layouts``).
 
 The world keeps time as a whole number of physics steps (``time = steps * dt``), applies servo
-targets after the reality gap's control latency, and reads servos as their encoders would (backlash
+targets when the reality gap's bus delivers them, and reads servos as their encoders would (backlash
 included, damaged-joint offsets subtracted). Joints of a removed leg read 0 and ignore targets.
 """
 
@@ -81,6 +81,7 @@ class SimWorld:
         self.data.qacc_warmstart[:] = self.sim.init_warmstart
         self._steps = 0
         self._pending: deque[tuple[int, np.ndarray]] = deque()
+        self._delays = self.sim.command_delays()
         self._torso_touched = False
         self._start_pos = self.data.qpos[:3].copy() if self.robot == "hexapod" else np.zeros(3)
         self._start_quat = self.data.qpos[3:7].copy() if self.robot == "hexapod" else np.array([1.0, 0, 0, 0])
@@ -136,7 +137,7 @@ class SimWorld:
 
     def set_targets(self, values: np.ndarray | Mapping[str, float], names: Sequence[str] | None = None) -> None:
         """Goal positions (rad) in joint order, for ``names``, or as a {name: value} mapping. They reach
-        the servos after the control latency; joints of removed legs ignore them."""
+        the servos after the bus's delay (``SimModel.command_delays``); joints of removed legs ignore them."""
         if isinstance(values, Mapping):
             names, values = list(values.keys()), list(values.values())
         idx = self._indices(names)
@@ -144,7 +145,7 @@ class SimWorld:
         act = self.sim.actuator_id[idx]
         vals = np.asarray(values, dtype=float).reshape(-1)
         ctrl[act[act >= 0]] = vals[act >= 0]
-        self._pending.append((self._steps + self.sim.latency_steps, ctrl))
+        self._pending.append((self._delays.arrival(self._steps), ctrl))
         self._apply_due()
 
     def set_torque(self, enabled: bool, names: Sequence[str] | None = None) -> None:

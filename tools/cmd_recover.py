@@ -22,6 +22,7 @@ from learning.mboa import learned_prior
 from tools import scenarios
 from tools.common import (
     LEG,
+    REALITY_GAP,
     SEED,
     SETTLE,
     TRIALS,
@@ -69,8 +70,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--target", type=real(), nargs=2, default=DEFAULT_TARGET, metavar=("X", "Y"),
                    help=f"arm target (m); default {DEFAULT_TARGET}")
     p.add_argument("--seed", type=SEED, default=0)
-    p.add_argument("--reality-gap", type=SEED, default=None, metavar="SEED",
-                   help="seed of the simulated reality gap (default: the run's seed)")
+    p.add_argument("--reality-gap", type=REALITY_GAP, default=None, metavar="SEED[:SEVERITY]",
+                   help="seed (and severity, default 1) of the simulated reality gap (default: the run's seed)")
     p.add_argument("--no-reality-gap", action="store_true", help="simulate the nominal model")
     p.add_argument("--max-trials", type=TRIALS, default=None, help="trial cap (default: the thesis' 20)")
     p.add_argument("--settle", type=SETTLE, default=1.0, help="seconds at the neutral pose between trials")

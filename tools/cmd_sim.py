@@ -24,6 +24,7 @@ import numpy as np
 from hal.errors import ConfigurationError
 from tools.common import (
     LEG,
+    REALITY_GAP,
     SEED,
     Result,
     add_command,
@@ -46,8 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--damage", default=None,
                    help="C1..C6 (hexapod; legs from --leg or C4:2), or arm faults: stuck3, offset2+stuck5")
     p.add_argument("--leg", type=LEG, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
-    p.add_argument("--reality-gap", type=SEED, default=None, metavar="SEED",
-                   help="run on the perturbed 'real robot' drawn from SEED")
+    p.add_argument("--reality-gap", type=REALITY_GAP, default=None, metavar="SEED[:SEVERITY]",
+                   help="run on the perturbed 'real robot' drawn from SEED, SEVERITY times the default "
+                        "perturbations (default 1)")
     p.add_argument("--duration", type=real(above=0.0, high=3600.0), default=5.0, help="episode length in s (default 5)")
     p.add_argument("--period", type=real(above=0.0, high=1.0), default=0.03, help="control period in s (default 0.03)")
     p.add_argument("--video", metavar="FILE", help="write an MP4 of the episode (MuJoCo renderer, OpenCV writer)")

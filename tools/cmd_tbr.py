@@ -27,7 +27,18 @@ from learning.tasks import ENDPOINT_SECONDS
 from learning.tbr import VARIANTS, TBREvolution, TBRResult
 from learning.transferability import MODELS, RobotEpisodes, make_model
 from tools import scenarios
-from tools.common import LEG, SEED, Result, add_command, integer, real, robot_factory_of, table, to_jsonable
+from tools.common import (
+    LEG,
+    REALITY_GAP,
+    SEED,
+    Result,
+    add_command,
+    integer,
+    real,
+    robot_factory_of,
+    table,
+    to_jsonable,
+)
 from tools.plots import plot_recovery, plot_repertoire, plot_transferability_map
 from tools.trial_logs import add_log_argument, trial_log
 
@@ -86,8 +97,8 @@ def _robot_arguments(p: argparse.ArgumentParser, damage: bool = True) -> None:
                    help="the robot transfers run on: sim (reality-gap MuJoCo), emulated (serial), hardware")
     p.add_argument("--config", help="robot description (TOML) for --backend hardware")
     p.add_argument("--port", help="serial port overriding the description's (hardware)")
-    p.add_argument("--reality-gap", type=SEED, default=None, metavar="SEED",
-                   help="seed of the simulated reality gap (default: --seed)")
+    p.add_argument("--reality-gap", type=REALITY_GAP, default=None, metavar="SEED[:SEVERITY]",
+                   help="seed (and severity, default 1) of the simulated reality gap (default: --seed)")
     p.add_argument("--no-reality-gap", action="store_true", help="the robot is the nominal model")
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--nthread", type=integer(1, 1024), default=None, help="simulation threads (default: all cores)")

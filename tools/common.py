@@ -71,6 +71,19 @@ def _range(low: float | None, high: float | None, above: float | None = None) ->
 
 SEED = integer(0, 2**32 - 1)
 """Seeds are what numpy accepts: non-negative, and kept to 32 bits so every generator takes them."""
+
+
+def _reality_gap(text: str) -> int | str:
+    from sim.reality_gap import RealityGapError, canonical, parse
+
+    try:
+        return canonical(*parse(text))
+    except RealityGapError as exc:
+        raise argparse.ArgumentTypeError(exc.one_line()) from None
+
+
+REALITY_GAP = _reality_gap
+"""``--reality-gap SEED[:SEVERITY]``, as ``sim.make_robot`` takes it: the seed alone at severity 1, else the text."""
 LEG = integer(0, HEXAPOD_LEGS - 1)
 TRIALS = integer(1, 1000)
 FRACTION = real(0.0, 1.0)

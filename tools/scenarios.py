@@ -35,6 +35,8 @@ from learning.transferability import RobotEpisodes
 
 Controller = Callable[[float], np.ndarray]
 RobotFactory = Callable[[int], Robot]
+Gap = int | str | None
+"""A reality gap as the simulators take it: a seed, ``"SEED:SEVERITY"``, or None for the nominal model."""
 RUN_SEED = "seed"
 """``reality_gap=RUN_SEED``: each run's simulated robot draws its reality gap from the run's own seed."""
 BACKENDS = ("sim", "emulated", "hardware")
@@ -149,10 +151,10 @@ class Scenario:
     kind: str
     trial_task: Callable[[Mapping[str, Any], Sequence[float] | None], Task]
     map_tasks: Mapping[str, Callable[[], Task]]
-    simulated: Callable[[Any, int | None, int], Robot]
-    emulated: Callable[[Any, int | None, int], Robot] | None = None
+    simulated: Callable[[Any, Gap, int], Robot]
+    emulated: Callable[[Any, Gap, int], Robot] | None = None
     damage: Callable[[str, Sequence[int]], Any] | None = None
-    batch: Callable[[Any, int | None, float], Any] | None = None
+    batch: Callable[[Any, Gap, float], Any] | None = None
     endpoint_simulator: Callable[[float, int | None, Any], Any] | None = None
     endpoint_controller: Callable[[np.ndarray], Controller] | None = None
     default_target: tuple[float, float] | None = None
@@ -212,7 +214,7 @@ def trial_task(kind: str, metadata: Mapping[str, Any] | None = None, target: Seq
     return scenario(kind).trial_task(metadata, target)
 
 
-def robot_factory(kind: str, backend: str = "sim", damage: Any = None, reality_gap: int | str | None = RUN_SEED,
+def robot_factory(kind: str, backend: str = "sim", damage: Any = None, reality_gap: Gap = RUN_SEED,
                   config: str | Path | None = None, port: str | None = None) -> RobotFactory:
     """``make(seed)`` for a backend. Simulated and emulated robots get ``damage`` and a reality gap (a seed,
     ``RUN_SEED`` for the run's own, None for the nominal model); hardware is what its description says."""
@@ -228,7 +230,7 @@ def robot_factory(kind: str, backend: str = "sim", damage: Any = None, reality_g
     s = scenario(kind)
     make = s.simulated if backend == "sim" else s.needs("emulated")
 
-    def gap(seed: int) -> int | None:
+    def gap(seed: int) -> Gap:
         return seed if reality_gap == RUN_SEED else reality_gap  # type: ignore[return-value]
 
     return lambda seed: make(damage, gap(seed), seed)
@@ -250,7 +252,7 @@ def transfer_robot(kind: str, make: RobotFactory, backend: str, seed: int, durat
     return RobotEpisodes(lambda: make(seed), controller, duration=duration)
 
 
-def batched_oracle(kind: str, elites: Elites, damage: Any, reality_gap: int | None, duration: float) -> Oracle:
+def batched_oracle(kind: str, elites: Elites, damage: Any, reality_gap: Gap, duration: float) -> Oracle:
     """Every elite measured on the damaged robot at once with the batched simulator (thesis: the oracle)."""
     simulator = scenario(kind).needs("batch")(damage, reality_gap, duration)
     try:
@@ -270,7 +272,7 @@ def select(elites: Elites, count: int, seed: int) -> tuple[Elites, np.ndarray]:
     return elites.subset(rows), rows
 
 
-def worst_leg(params: np.ndarray, reality_gap: int | None, duration: float) -> int:
+def worst_leg(params: np.ndarray, reality_gap: Gap, duration: float) -> int:
     """The hexapod leg whose removal shortens this gait's walk the most (six batched episodes)."""
     from hal.layouts import HEXAPOD_LEGS
 
@@ -289,8 +291,8 @@ def worst_leg(params: np.ndarray, reality_gap: int | None, duration: float) -> i
 # --- the shipped robots ---------------------------------------------------------------------------
 
 
-def _sim_robot(kind: str) -> Callable[[Any, int | None, int], Robot]:
-    def make(damage: Any, reality_gap: int | None, seed: int) -> Robot:
+def _sim_robot(kind: str) -> Callable[[Any, Gap, int], Robot]:
+    def make(damage: Any, reality_gap: Gap, seed: int) -> Robot:
         import sim
 
         return sim.make_robot(kind, damage=damage, reality_gap=reality_gap, seed=seed)
@@ -298,8 +300,8 @@ def _sim_robot(kind: str) -> Callable[[Any, int | None, int], Robot]:
     return make
 
 
-def _emulated_robot(kind: str) -> Callable[[Any, int | None, int], Robot]:
-    def make(damage: Any, reality_gap: int | None, seed: int) -> Robot:
+def _emulated_robot(kind: str) -> Callable[[Any, Gap, int], Robot]:
+    def make(damage: Any, reality_gap: Gap, seed: int) -> Robot:
         from sim.emulated import make_emulated_robot
 
         return make_emulated_robot(kind, damage=damage, reality_gap=reality_gap, seed=seed)
@@ -317,7 +319,7 @@ def _damage(kind: str) -> Callable[[str, Sequence[int]], Any]:
 
 
 def _hexapod_batch(controller: str, nthread: int | None = None) -> Callable[..., Any]:
-    def make(damage: Any = None, reality_gap: int | None = None, duration: float = 5.0,
+    def make(damage: Any = None, reality_gap: Gap = None, duration: float = 5.0,
              threads: int | None = nthread) -> Any:
         import sim
 

@@ -39,8 +39,9 @@ def test_an_unpowered_leg_drags(tripod_episode):
     traj = run_episode(robot, Hexapod36(TRIPOD_PARAMS), 3.0)
     error = np.abs(traj.joint_positions - traj.commands).mean(axis=0)
     limp, driven = error[3:6], np.delete(error, [3, 4, 5])
-    # The limp leg's joints do not follow their commands; the powered ones do, within a few degrees.
-    assert limp.min() > 3 * driven.max()
+    # The limp leg's joints do not follow their commands; the powered ones do, within a few degrees (the
+    # MX-28's P gain lets them lag by up to about 5 degrees under load).
+    assert limp.min() > 2 * driven.max() and driven.max() < np.radians(6)
     assert traj.joint_positions[:, 3:6].std(axis=0).max() < 0.5 * traj.commands[:, 3:6].std(axis=0).max()
     # Its foot stays on the ground part of the time, dragged along by the body, which walks less far.
     assert traj.sensed["contacts"][:, 1].mean() > 0.1
