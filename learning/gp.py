@@ -248,7 +248,8 @@ class GaussianProcess:
         self._factor_d = _Factor()  # valid points: the mean
         self._factor_db: _Factor | None = None  # valid + blacklisted points: the variance (None: no blacklist)
         self._beta = np.zeros((0, self.n_outputs))  # L_D^-1 (Y - M)
-        self.version = 0  # bumped whenever kernel, noise or mean change (caches rebuild)
+        self.version = 0  # bumped whenever kernel or noise change, or the data are refactored (caches rebuild)
+        self.mean_version = 0  # bumped when only the prior mean changes (caches keep the kernel's work)
 
     # --- data ---------------------------------------------------------------------------------
 
@@ -310,11 +311,32 @@ class GaussianProcess:
 
     def set_hyperparameters(self, kernel: Kernel | None = None, noise: float | None = None,
                             mean: MeanFunction | None = None) -> None:
-        """Change the kernel, noise or prior mean and refactor the data in one batch."""
+        """Change the kernel, noise or prior mean and refactor the data in one batch.
+
+        A new mean alone keeps the Cholesky factors (they depend on the kernel and the noise only): the
+        residuals and their weights are recomputed in ``O(t^2)``, which is what makes learning a prior's
+        affine correction after every trial cheap over a large map.
+        """
+        kernel_same = kernel is None or kernel == self.kernel
+        noise_same = noise is None or float(noise) == self.noise
+        if kernel_same and noise_same:
+            if mean is not None:
+                self._set_mean(mean)
+            return
         self.kernel = kernel or self.kernel
         self.noise = self.noise if noise is None else float(noise)
         self.mean = mean or self.mean
         self._refactor(self.points, self.data())
+
+    @_serial_blas
+    def _set_mean(self, mean: MeanFunction) -> None:
+        self.mean = mean
+        self.mean_version += 1
+        if not self.n_observations:
+            return
+        residual = self.observations - mean(self.points[self.valid])
+        self._residual = [r for r in residual]
+        self._beta = solve_triangular(self._factor_d.lower, residual, lower=True, check_finite=False)
 
     def data(self) -> list[np.ndarray | None]:
         """Every observation in order, ``None`` for a blacklisted point."""
@@ -410,7 +432,9 @@ class CandidatePosterior:
     def _rebuild(self) -> None:
         gp = self.gp
         self._version = gp.version
-        self._prior = gp.mean(self.candidates)
+        self._mean_version = gp.mean_version
+        self._base: tuple[MeanFunction, np.ndarray] | None = None  # an affine mean's base, at the candidates
+        self._prior = self._prior_of(gp.mean)
         self._kdiag = gp.kernel.diag(self.candidates)
         n = len(self.candidates)
         self._cross: dict[int, np.ndarray] = {}  # point index -> k(C, x_point)
@@ -420,6 +444,14 @@ class CandidatePosterior:
         self._mean_sum = np.zeros((n, gp.n_outputs))
         self._sq_d = np.zeros(n)
         self._sq_db = np.zeros(n)
+
+    def _prior_of(self, mean: MeanFunction) -> np.ndarray:
+        """The prior at the candidates; an affine correction reuses its base's values (``O(N)``)."""
+        if not isinstance(mean, AffineMean):
+            return mean(self.candidates)
+        if self._base is None or self._base[0] is not mean.base:
+            self._base = (mean.base, mean.base(self.candidates))
+        return self._base[1] @ mean.a.T + mean.b
 
     def _cross_of(self, point: int) -> np.ndarray:
         if point not in self._cross:
@@ -441,8 +473,13 @@ class CandidatePosterior:
             self._rebuild()
         start = self._v_d.size
         new = self._extend(self._v_d, gp._factor_d)
-        if len(new):
+        if self._mean_version != gp.mean_version:  # every residual changed: the kernel's rows V still hold
+            self._mean_version = gp.mean_version
+            self._prior = self._prior_of(gp.mean)
+            self._mean_sum = self._v_d.rows.T @ gp._beta
+        elif len(new):
             self._mean_sum += new.T @ gp._beta[start:]
+        if len(new):
             self._sq_d += np.einsum("ij,ij->j", new, new)
         if gp._factor_db is not None:
             if self._v_db is None:
@@ -479,7 +516,8 @@ def learn_hyperparameters(gp: GaussianProcess, learn_length_scale: bool = True, 
     Spec 7.3: the prior becomes ``A m(x) + b`` (starting from ``A = I, b = 0``) and ``A, b`` are learned with
     the kernel's length scale after each trial; L-BFGS-B from the current values and ``restarts`` random
     starts. The length scale learned is isotropic (an ARD kernel comes back with one scale, the best).
-    Updates ``gp`` in place and returns the best log likelihood.
+    With the length scale kept, the likelihood is quadratic in ``A, b`` and its maximum is solved exactly
+    (``affine_fit``). Updates ``gp`` in place and returns the best log likelihood.
     """
     rng = np.random.default_rng(seed)
     base = gp.mean.base if isinstance(gp.mean, AffineMean) else gp.mean
@@ -489,6 +527,9 @@ def learn_hyperparameters(gp: GaussianProcess, learn_length_scale: bool = True, 
     x_valid = gp.points[gp.valid]
     y = gp.observations
     base_valid = base(x_valid)
+    if learn_affine_prior and not learn_length_scale:
+        gp.set_hyperparameters(mean=affine_fit(gp, affine, base_valid, y))
+        return gp.log_marginal_likelihood()
     n_affine = affine.parameters.size if learn_affine_prior else 0
     log_bounds = np.log(length_scale_bounds)
 
@@ -535,3 +576,23 @@ def learn_hyperparameters(gp: GaussianProcess, learn_length_scale: bool = True, 
         mean=affine.with_parameters(ab) if learn_affine_prior else None,
     )
     return gp.log_marginal_likelihood()
+
+
+AFFINE_RCOND = 1e-6
+"""Singular values of the whitened design below this fraction of the largest count as undetermined."""
+
+
+def affine_fit(gp: GaussianProcess, affine: AffineMean, base_valid: np.ndarray, y: np.ndarray) -> AffineMean:
+    """The ``A m(x) + b`` of highest likelihood under ``gp``'s kernel and noise: generalised least squares of
+    the valid data ``y`` on ``[m(x) 1]``, weighted by ``(K + noise I)^-1`` (the log determinant does not
+    depend on the mean). Directions the data leave open (fewer trials than parameters per output, collinear
+    ones) keep ``affine``'s current values: the smallest change, which is where a gradient method started
+    there would stop."""
+    chol = gp._factor_d.lower
+    design = np.column_stack([base_valid, np.ones(len(base_valid))])
+    start = np.vstack([affine.a.T, affine.b[None]])
+    whitened = solve_triangular(chol, design, lower=True, check_finite=False)
+    residual = solve_triangular(chol, y - design @ start, lower=True, check_finite=False)
+    theta = start + np.linalg.lstsq(whitened, residual, rcond=AFFINE_RCOND)[0]
+    m = affine.n_outputs
+    return AffineMean(affine.base, theta[:m].T, theta[m])

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -149,6 +149,14 @@ def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config
     and score it with the task's aggregator (spec 7.1); ``refit`` re-learns hyperparameters after each trial
     (e.g. ``learning.mboa.learned_prior()``, spec 7.3).
     """
+    mboa, method = build_mboa(elites, task, config, prior, seed, model, refit)
+    return search(mboa, evaluate, method, model, episode_seconds, on_trial)
+
+
+def build_mboa(elites: Elites, task: Task | None = None, config: MBOAConfig | None = None,
+               prior: str | np.ndarray = "map", seed: int = 0, model: str = "score",
+               refit: Callable[[GaussianProcess], object] | None = None) -> tuple[MBOA, str]:
+    """The M-BOA of ``recover`` (same arguments) and the name of the method it runs."""
     if model not in ("score", "state"):
         raise ValueError(f"model must be 'score' or 'state', got {model!r}")
     if config is None:
@@ -160,10 +168,9 @@ def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config
             raise ValueError(f"prior must be 'map', 'zero' or an array, got {prior!r}")
         if prior == "map" and task is None:
             raise ValueError("a map prior needs the task that scores the map")
-        values = None if prior == "zero" else task.prior(elites)  # type: ignore[union-attr]
         method = "it&e" if prior == "map" else "bo-zero-prior"
     else:
-        values, method = np.asarray(prior, dtype=float), "bo-custom-prior"
+        method = "bo-custom-prior"
     if model == "state":
         if task is None or task.outcome_prior(elites) is None:
             raise ValueError("a state model needs a task with an outcome prior (e.g. Reach)")
@@ -171,9 +178,18 @@ def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config
         mean: Any = ZeroMean(states.shape[1]) if prior == "zero" else MapMean(elites.descriptors, states)
         mboa = MBOA.from_config(config, elites.descriptors, mean, aggregator=task.aggregator(), seed=seed,
                                 refit=refit)
-        method += "-state"
+        return mboa, method + "-state"
+    if isinstance(prior, str):
+        values = None if prior == "zero" else task.prior(elites)  # type: ignore[union-attr]
     else:
-        mboa = MBOA.from_config(config, elites.descriptors, values, seed=seed, refit=refit)
+        values = np.asarray(prior, dtype=float)
+    return MBOA.from_config(config, elites.descriptors, values, seed=seed, refit=refit), method
+
+
+def search(mboa: MBOA, evaluate: Evaluate, method: str, model: str = "score",
+           episode_seconds: float | None = None, on_trial: OnTrial | None = None) -> Recovery:
+    """Run ``mboa`` on the robot's trials until it stops; what the GP is told is the trial's score, or its
+    outcome with ``model="state"``."""
     result = Recovery(method)
     trials: list[TrialResult] = []
 
@@ -187,6 +203,35 @@ def recover(evaluate: Evaluate, elites: Elites, task: Task | None = None, config
     result.best = mboa.best_score
     result.stopped = reason
     return result
+
+
+def recover_sequence(evaluate_for: Callable[[Task], Evaluate], elites: Elites, tasks: Sequence[Task],
+                     keep_data: bool = True, config: MBOAConfig | None = None, prior: str | np.ndarray = "map",
+                     seed: int = 0, on_trial: Callable[[int, TrialRecord], None] | None = None,
+                     episode_seconds: float | None = None, model: str = "state",
+                     refit: Callable[[GaussianProcess], object] | None = None,
+                     on_task: Callable[[int, Recovery], None] | None = None) -> list[Recovery]:
+    """One recovery per task on the same robot, in order (e.g. successive targets of the arm, spec 7.1).
+
+    With ``keep_data`` the state model goes from task to task (``MBOA.retarget``): what the trials measured
+    describes the robot, so each task starts from the corrected model. Without it every task starts from the
+    map (``recover`` per task). ``evaluate_for(task)`` gives that task's trials; ``on_trial(task index,
+    record)`` follows the trials and ``on_task(task index, recovery)`` the tasks.
+    """
+    if keep_data and model != "state":
+        raise ValueError("data describe the robot only with the state model: keep_data needs model='state'")
+    results: list[Recovery] = []
+    mboa: MBOA | None = None
+    for index, task in enumerate(tasks):
+        if mboa is not None and keep_data:
+            mboa.retarget(task.aggregator())
+        else:
+            mboa, method = build_mboa(elites, task, config, prior, seed + index, model, refit)
+        log = None if on_trial is None else (lambda record, i=index: on_trial(i, record))
+        results.append(search(mboa, evaluate_for(task), method, model, episode_seconds, log))
+        if on_task is not None:
+            on_task(index, results[-1])
+    return results
 
 
 def random_search(evaluate: Evaluate, elites: Elites, budget: int, seed: int = 0,

@@ -161,7 +161,9 @@ class AnyOf:
 
 
 def learned_prior(length_scale: bool = False, restarts: int = 2, seed: int = 0) -> Callable[[GaussianProcess], float]:
-    """A ``refit`` that learns ``m'(x) = A m(x) + b`` (and the length scale if asked) after each trial."""
+    """A ``refit`` that learns ``m'(x) = A m(x) + b`` (and the length scale if asked) after each trial. With the
+    length scale kept, ``A, b`` are solved exactly (``learning.gp.affine_fit``; ``restarts`` and ``seed`` serve
+    the length scale's search only)."""
 
     def refit(gp: GaussianProcess) -> float:
         if not isinstance(gp.mean, AffineMean):
@@ -254,6 +256,7 @@ class MBOA:
         self.aggregator = aggregator
         self.rng = np.random.default_rng(seed)
         self.history: list[Step] = []
+        self.blacklisted: set[int] = set()  # cells whose trial measured nothing, kept across targets
         self._pending: tuple[int, float, float, float] | None = None
 
     @classmethod
@@ -304,7 +307,7 @@ class MBOA:
         score, std = self.predicted_scores()
         value = np.asarray(self.acquisition(score, std, self.best_score), dtype=float).copy()
         if not self.retry_blacklisted:
-            failed = [s.cell for s in self.history if s.measured is None]
+            failed = sorted(self.blacklisted)
             if len(failed) < len(value):
                 value[failed] = -np.inf
         top = np.flatnonzero(value == value.max())
@@ -323,6 +326,8 @@ class MBOA:
         values = None if outcome is None else np.atleast_1d(np.asarray(outcome, dtype=float))
         if values is not None and not np.all(np.isfinite(values)):
             values = None
+        if values is None:
+            self.blacklisted.add(cell)
         self.gp.add(self.descriptors[cell], values)
         if self.refit is not None and values is not None:
             self.refit(self.gp)  # e.g. learn an affine correction of a misleading prior (spec 7.3)
@@ -342,7 +347,8 @@ class MBOA:
     def retarget(self, aggregator: Aggregator | Callable[[np.ndarray], np.ndarray],
                  stopping: StoppingRule | None = None) -> None:
         """Start a new task on the same robot (spec 7.1): the GP keeps every observation, which describes the
-        robot's state rather than the old task's score; the trial log and the best restart."""
+        robot's state rather than the old task's score; the trial log and the best restart. Blacklisted cells
+        stay so: a trial that measured nothing says so of the robot's posture, whatever the target."""
         self.aggregator = aggregator
         self.stopping = stopping or self.stopping
         self.history = []
