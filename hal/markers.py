@@ -19,7 +19,7 @@ from filterpy.kalman import KalmanFilter
 
 from hal.errors import HardwareError
 from hal.interfaces import Camera, Clock, Odometry
-from hal.types import CameraIntrinsics, Pose2D
+from hal.types import CameraIntrinsics, Frame, Pose2D
 
 ARUCO_DICTIONARY = cv2.aruco.DICT_4X4_50
 
@@ -93,6 +93,48 @@ def _square(size: float) -> np.ndarray:
     (marker x right, y up)."""
     h = size / 2
     return np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
+
+
+def marker_centre(corners: np.ndarray) -> np.ndarray:
+    """The image of a square marker's centre (2,): where its diagonals cross. Perspective moves the corners'
+    mean off the centre; lines stay lines, so the diagonals' crossing stays on it."""
+    p = np.asarray(corners, dtype=float).reshape(4, 2)
+    first, second = p[2] - p[0], p[3] - p[1]
+    try:
+        along = np.linalg.solve(np.column_stack([first, -second]), p[1] - p[0])[0]
+    except np.linalg.LinAlgError:  # a degenerate quadrilateral: no crossing to trust
+        return p.mean(axis=0)
+    return p[0] + along * first
+
+
+class MarkerInImage:
+    """Where one marker appears in a camera's frames, in pixels (its centre, ``marker_centre``).
+
+    Nothing about the camera is needed: neither its pose nor its intrinsics (the corners are found in the
+    image; the detector's pose estimate is not used), so a robot can learn from a camera put anywhere without
+    a calibration (spec 7.4). ``locate`` returns ``None`` when the marker is not seen (occluded, partly or
+    wholly out of the image); ``pixels`` raises ``MarkerNotVisible`` instead.
+    """
+
+    def __init__(self, camera: Camera, marker_id: int):
+        self.camera = camera
+        self.marker_id = marker_id
+        self.detector = MarkerDetector(marker_id, 1.0, camera.intrinsics)
+
+    def locate(self, image: np.ndarray) -> np.ndarray | None:
+        seen = self.detector.detect(image)
+        return None if seen is None or seen.corners is None else marker_centre(seen.corners)
+
+    def measure(self) -> tuple[np.ndarray | None, Frame]:
+        """One frame and where the marker is in it (``None``: not seen)."""
+        frame = self.camera.read()
+        return self.locate(frame.image), frame
+
+    def pixels(self) -> np.ndarray:
+        found, _ = self.measure()
+        if found is None:
+            raise MarkerNotVisible(f"marker {self.marker_id} not visible")
+        return found
 
 
 def relative_planar_pose(origin: MarkerPose, current: MarkerPose) -> tuple[float, float, float]:

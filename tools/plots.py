@@ -159,3 +159,31 @@ def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = 
     ax.set_title(title or "IT&E recovery (o measured, x predicted)")
     ax.legend(fontsize=7, loc="lower right")
     return _save(fig, path)
+
+
+def plot_camera_targets(image: np.ndarray, targets: np.ndarray, reached: Sequence[Any], success: Sequence[bool],
+                        tolerance: float, path: str | Path, title: str = "") -> Path:
+    """The camera's view with each target (a circle of the tolerance's radius, numbered) and where the best
+    trial put the marker (a cross joined to its target; none when no trial saw it)."""
+    height, width = image.shape[:2]
+    fig, ax = _axes((7.0, 7.0 * height / width + 0.6))
+    ax.imshow(image)
+    for i, (target, point, ok) in enumerate(zip(np.asarray(targets, dtype=float), reached, success, strict=True)):
+        color = "tab:green" if ok else "tab:red"
+        ax.add_patch(_circle(target, tolerance, color))
+        ax.annotate(str(i + 1), target, xytext=(4, -4), textcoords="offset points", fontsize=7, color=color)
+        if point is not None:
+            ax.plot([target[0], point[0]], [target[1], point[1]], color=color, lw=0.8)
+            ax.plot(point[0], point[1], "x", color=color, ms=5)
+    ax.set_xlim(0, width - 1)
+    ax.set_ylim(height - 1, 0)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title, fontsize=9)
+    return _save(fig, path)
+
+
+def _circle(centre: np.ndarray, radius: float, color: str) -> Any:
+    from matplotlib.patches import Circle
+
+    return Circle((float(centre[0]), float(centre[1])), radius, fill=False, color=color, lw=1.0)
