@@ -219,7 +219,7 @@ class CameraArm:
     camera: Any  # sim.placed_camera.PlacedCamera
     elites: Elites
     damage: str
-    reality_gap: int | None
+    reality_gap: int | str | None
     plane: float  # height (m) of the marker's face
 
     @property
@@ -245,7 +245,7 @@ class CameraArm:
         self.robot.close()
 
 
-def camera_arm(damage: str | None, camera_seed: int, reality_gap: int | None, seed: int = 0,
+def camera_arm(damage: str | None, camera_seed: int, reality_gap: int | str | None, seed: int = 0,
                map_path: str | Path = SHIPPED_MAP, elites: Elites | None = None) -> CameraArm:
     """The simulated arm with ``damage`` (an arm condition, e.g. ``stuck2+offset5``; None: intact) and a
     reality gap, seen by a camera at the pose ``camera_seed`` draws."""

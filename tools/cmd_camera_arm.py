@@ -15,7 +15,7 @@ import argparse
 from typing import Any
 
 from tools import camera_arm
-from tools.common import SEED, TRIALS, Result, add_command, integer, real
+from tools.common import REALITY_GAP, SEED, TRIALS, Result, add_command, integer, real
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -26,8 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--targets", type=integer(1, 1000), default=camera_arm.THESIS_TARGETS,
                    help=f"successive targets (default {camera_arm.THESIS_TARGETS}, as in the thesis)")
     p.add_argument("--seed", type=SEED, default=0, help="seeds the targets, the reality gap and M-BOA's ties")
-    p.add_argument("--reality-gap", type=SEED, default=None, metavar="SEED",
-                   help="seed of the simulated reality gap (default: --seed)")
+    p.add_argument("--reality-gap", type=REALITY_GAP, default=None, metavar="SEED[:SEVERITY]",
+                   help="the simulated reality gap (default: --seed's)")
     p.add_argument("--no-reality-gap", action="store_true", help="simulate the nominal model")
     p.add_argument("--variant", choices=tuple(camera_arm.VARIANTS), default="full",
                    help="full: the method; the others take one part away (see bench/camera_arm_report.py)")
