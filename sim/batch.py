@@ -20,6 +20,7 @@ import numpy as np
 from controllers.episode import DEFAULT_PERIOD, Trajectory, tick_schedule
 from controllers.hexapod import Hexapod24, Hexapod36, HexapodController
 from hal.layouts import HEXAPOD_LEGS
+from sim import hexapod
 from sim.damage import DamageLike
 from sim.descriptors import (
     alive,
@@ -29,6 +30,7 @@ from sim.descriptors import (
     planar_displacement,
     quat_relative,
     quat_to_rpy,
+    upright,
 )
 from sim.model import SimModel, build
 from sim.physics import PhysicsSettings
@@ -77,7 +79,8 @@ class EpisodeBatch:
             forward=poses[-1:, 0], displacement=poses[-1:, :2], yaw=poses[-1:, 2],
             duty_factor=duty_factor(contacts, present), orientation=orientation(s["attitude"][None]),
             endpoint=poses[k:k + 1, :2], endpoint_yaw=poses[k:k + 1, 2], contacts=contacts,
-            valid=alive(s["torso_touched"][-1:], s["height"][None], s["speed"][None], s["finite"].all()[None]),
+            valid=alive(s["torso_touched"][-1:], s["legs_touched"][-1:], s["height"][None], s["upright"][None],
+                        s["speed"][None], s["finite"].all()[None]),
         )
 
 
@@ -164,9 +167,13 @@ class BatchSimulator:
         return CONTROLLERS[self.controller].batch_trajectory(params, starts, self.sim.missing_legs)
 
     def controls(self, params: np.ndarray) -> np.ndarray:
-        """Per-step actuator controls (N, steps, nu): targets held for a tick, delayed by the bus."""
+        """Per-step actuator controls (N, steps, nu) of parameter rows (N, P)."""
+        return self.controls_for(self.targets(params))
+
+    def controls_for(self, targets: np.ndarray) -> np.ndarray:
+        """Per-step actuator controls (N, steps, nu) for joint targets (N, ticks, 18) on the tick schedule
+        (any targets, not only a controller's): each held for a tick, delayed by the bus."""
         sim = self.sim
-        targets = self.targets(params)
         spt = int(round(self.period / sim.timestep))
         # Column a of the controls is actuator a, which drives joint joint_of_actuator[a].
         joint_of_actuator = np.empty(sim.model.nu, dtype=int)
@@ -222,5 +229,7 @@ class BatchSimulator:
             forward=disp[:, -1, 0], displacement=disp[:, -1], yaw=rpy[:, -1, 2],
             duty_factor=duty_factor(contacts, present), orientation=orientation(rpy),
             endpoint=disp[:, k], endpoint_yaw=rpy[:, k, 2], contacts=contacts,
-            valid=alive(sensordata[:, :, sim.torso_sensor_adr].max(axis=1) > 0, qpos[:, :, 2], speeds, finite),
+            valid=alive(sensordata[:, :, sim.torso_sensor_adr].max(axis=1) > 0,
+                        sensordata[:, :, hexapod.leg_contact_sensors(sim.model)].max(axis=(1, 2), initial=0) > 0,
+                        qpos[:, :, 2], upright(qpos[:, :, 3:7]), speeds, finite),
         )

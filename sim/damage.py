@@ -80,13 +80,13 @@ class LegDamage(Damage):
 
 @dataclass(frozen=True)
 class C2(LegDamage):
-    """One leg shortened by half: the tibia (foot segment) of ``leg`` is 0.0475 m instead of 0.095 m,
-    with half its mass. The body tilts towards that leg, whose foot touches the ground less often."""
+    """One leg shortened by half: the tibia (foot segment) of ``leg`` reaches 0.0475 m below the ankle
+    instead of 0.095 m, with half its mass. The body tilts towards that leg, whose foot touches the ground
+    less often."""
 
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
-        geom = spec.geom(hexapod.tibia_geom(self.leg))
-        geom.fromto = [0, 0, 0, 0, 0, -hexapod.TIBIA_LENGTH / 2]
-        geom.mass = hexapod.TIBIA_MASS / 2
+        hexapod.shape_tibia(spec, self.leg, hexapod.TIBIA_LENGTH / 2)
+        spec.geom(hexapod.tibia_geom(self.leg)).mass = hexapod.TIBIA_MASS / 2
 
 
 @dataclass(frozen=True)
@@ -151,10 +151,8 @@ class C6(LegDamage):
     2 cm shorter (0.075 m tibia), fatter (radius 0.015 m) and slippery (friction 0.4 instead of 1)."""
 
     def edit_spec(self, spec: mujoco.MjSpec) -> None:
-        geom = spec.geom(hexapod.tibia_geom(self.leg))
-        geom.fromto = [0, 0, 0, 0, 0, -(hexapod.TIBIA_LENGTH - 0.02)]
-        geom.size = [0.015, 0, 0]
-        geom.friction = [0.4, 0.005, 0.0001]
+        hexapod.shape_tibia(spec, self.leg, hexapod.TIBIA_LENGTH - 0.02, 0.015)
+        spec.geom(hexapod.foot_geom(self.leg)).friction = [0.4, 0.005, 0.0001]
 
 
 def _check_joint(joint: int) -> None:

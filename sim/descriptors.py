@@ -10,6 +10,7 @@ import numpy as np
 ORIENTATION_THRESHOLD = 0.005 * math.pi
 FLY_AWAY_HEIGHT = 0.5  # m: the body above this height has left the ground for good
 MAX_SPEED = 50.0  # rad/s or m/s: any generalised velocity above this means the simulation diverged
+FLIPPED = 0.0  # cosine of the body's tilt below which it has turned over (tilted past 90 degrees)
 ENDPOINT_TIME = 3.0
 
 
@@ -20,6 +21,13 @@ def quat_to_rpy(quat: np.ndarray) -> np.ndarray:
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def upright(quat: np.ndarray) -> np.ndarray:
+    """Cosine of the tilt of bodies with unit quaternions (..., 4) (w, x, y, z): the vertical component of
+    their up axis, 1 level, 0 on a side, -1 upside down."""
+    _, x, y, _ = np.moveaxis(np.asarray(quat, dtype=float), -1, 0)
+    return 1 - 2 * (x * x + y * y)
 
 
 def quat_relative(q0: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -67,9 +75,13 @@ def endpoint_index(times: np.ndarray, at: float = ENDPOINT_TIME) -> int:
     return int(np.argmin(np.abs(np.asarray(times) - at)))
 
 
-def alive(torso_touched: np.ndarray, heights: np.ndarray, speeds: np.ndarray, finite: np.ndarray) -> np.ndarray:
-    """The negation of spec 3.1's "dead": the body touched the ground, flew away, or the simulation
-    diverged (non-finite state or absurd speed). Adjacent legs cannot meet within the joint ranges
-    (``sim.hexapod``), so leg collisions need no check. Inputs per episode, over samples (N, T)."""
-    return (~np.asarray(torso_touched, dtype=bool) & np.all(np.asarray(heights) < FLY_AWAY_HEIGHT, axis=-1)
+def alive(torso_touched: np.ndarray, legs_touched: np.ndarray, heights: np.ndarray, uprights: np.ndarray,
+          speeds: np.ndarray, finite: np.ndarray) -> np.ndarray:
+    """The negation of spec 3.1's "dead": the body touched the ground, two legs touched each other, the
+    robot turned over or flew away, or the simulation diverged (non-finite state or absurd speed).
+    Contacts and finiteness per episode (N,), as the contact sensors saw them at any physics step;
+    heights, uprightness (``upright``) and speeds over samples (N, T)."""
+    return (~np.asarray(torso_touched, dtype=bool) & ~np.asarray(legs_touched, dtype=bool)
+            & np.all(np.asarray(heights) < FLY_AWAY_HEIGHT, axis=-1)
+            & np.all(np.asarray(uprights) > FLIPPED, axis=-1)
             & np.all(np.asarray(speeds) < MAX_SPEED, axis=-1) & np.asarray(finite, dtype=bool))

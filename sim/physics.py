@@ -3,8 +3,8 @@
 ``FAST`` (every model's default): dt = 10 ms (a 30-ms control tick is 3 steps), semi-implicit Euler
 (joint damping, where the servos' damping lives, is integrated implicitly), Newton solver capped at 10
 iterations and 10 line-search steps (it stops earlier at its tolerance; fewer iterations cost accuracy),
-explicit floor contact pairs only. ``REFERENCE`` is the fine check: dt = 2 ms, implicitfast, a converged
-solver. FAST costs 1/5 of REFERENCE's steps per simulated second.
+explicit contact pairs only (no broadphase). ``REFERENCE`` is the fine check: dt = 2 ms, implicitfast, a
+converged solver. FAST costs 1/5 of REFERENCE's steps per simulated second.
 
 ``bench/bench_physics.py`` measures how far FAST (and its variants: 3 iterations, dt 5 ms) is from
 REFERENCE: the tripod's distance in 5 s and, over random gaits, the rank correlation of the forward

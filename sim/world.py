@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from sim import hexapod
-from sim.descriptors import planar_displacement, quat_relative, quat_to_rpy
+from sim.descriptors import planar_displacement, quat_relative, quat_to_rpy, upright
 from sim.model import SimModel, reset_data
 
 _STEP_EPS = 1e-9
@@ -31,6 +31,7 @@ class SimWorld:
         # A private copy: torque off edits the actuator gains of this world only.
         self.model: mujoco.MjModel = copy.copy(sim.model)
         self.data = mujoco.MjData(self.model)
+        self._leg_sensors = hexapod.leg_contact_sensors(self.model) if sim.robot == "hexapod" else np.zeros(0, int)
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self.reset()
 
@@ -83,6 +84,7 @@ class SimWorld:
         self._pending: deque[tuple[int, np.ndarray]] = deque()
         self._delays = self.sim.command_delays()
         self._torso_touched = False
+        self._legs_touched = False
         self._start_pos = self.data.qpos[:3].copy() if self.robot == "hexapod" else np.zeros(3)
         self._start_quat = self.data.qpos[3:7].copy() if self.robot == "hexapod" else np.array([1.0, 0, 0, 0])
 
@@ -166,13 +168,15 @@ class SimWorld:
     # --- time ------------------------------------------------------------------------------------
 
     def step(self, n: int = 1) -> None:
-        torso = self.sim.torso_sensor_adr
+        torso, legs = self.sim.torso_sensor_adr, self._leg_sensors
         for _ in range(n):
             self._apply_due()
             mujoco.mj_step(self.model, self.data)
             self._steps += 1
             if torso >= 0 and self.data.sensordata[torso] > 0:
                 self._torso_touched = True
+            if legs.size and self.data.sensordata[legs].any():
+                self._legs_touched = True
 
     def step_to(self, t: float) -> None:
         """Advance the physics until ``time >= t`` (whole steps)."""
@@ -208,8 +212,10 @@ class SimWorld:
         return self.data.site(0).xpos.copy()
 
     def sense(self) -> dict[str, np.ndarray | float | bool]:
-        """What a simulated robot can report beyond the HAL: foot contacts, body attitude, height, and
-        whether the episode is still valid (spec 3.1) since the last reset."""
+        """What a simulated robot can report beyond the HAL: foot contacts, body attitude, height, and what
+        decides whether the episode is still valid (spec 3.1, ``sim.descriptors.alive``): whether the body
+        touched the ground or two legs touched (at any physics step since the last reset), how upright the
+        body is now, its speed and whether the state is finite."""
         if self.robot != "hexapod":
             return {"end_effector": self.end_effector()}
         finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
@@ -219,6 +225,8 @@ class SimWorld:
             "height": float(self.data.qpos[2]),
             "speed": float(np.max(np.abs(self.data.qvel))) if finite else math.inf,
             "torso_touched": self._torso_touched,
+            "legs_touched": self._legs_touched,
+            "upright": float(upright(self.data.qpos[3:7])),
             "finite": finite,
         }
 

@@ -141,7 +141,8 @@ def cmd_run(args: argparse.Namespace) -> Result:
             f"displacement  dx={ep.displacement[0, 0]:.3f} m  dy={ep.displacement[0, 1]:.3f} m",
             f"yaw           {np.degrees(ep.yaw[0]):.1f} deg",
             "duty factor   " + table([f"leg {i}" for i in range(6)], [list(ep.duty_factor[0])]).replace("\n", "\n              "),
-            f"valid         {'yes' if ep.valid[0] else 'no (body touched the ground, flew away or diverged)'}",
+            "valid         " + ("yes" if ep.valid[0] else
+                                  "no (body touched the ground, legs collided, turned over, flew away or diverged)"),
         ])
     if args.video:
         doc.update(video=args.video, video_codec=recorder.codec, video_fps=args.fps)

@@ -15,12 +15,19 @@ def _geom(model, name):
     return model.geom(name)
 
 
+def _tip_depth(model, leg):
+    """How far below the ankle axis the tip of the leg's foot is."""
+    foot = _geom(model, hexapod.foot_geom(leg))
+    return foot.size[0] - foot.pos[2]
+
+
 def test_c2_halves_the_tibia():
     intact, damaged = sim.build("hexapod").model, sim.build("hexapod", C2(3)).model
+    assert _tip_depth(intact, 3) == pytest.approx(hexapod.TIBIA_LENGTH)
+    assert _tip_depth(damaged, 3) == pytest.approx(hexapod.TIBIA_LENGTH / 2)
+    assert _tip_depth(damaged, 2) == pytest.approx(hexapod.TIBIA_LENGTH)
     name = hexapod.tibia_geom(3)
-    assert _geom(damaged, name).size[1] == pytest.approx(_geom(intact, name).size[1] / 2)
-    assert _geom(damaged, name).size[1] == pytest.approx(hexapod.TIBIA_LENGTH / 4)  # capsule half-length
-    assert _geom(damaged, hexapod.tibia_geom(2)).size[1] == _geom(intact, hexapod.tibia_geom(2)).size[1]
+    assert damaged.body_mass[_geom(damaged, name).bodyid] == pytest.approx(hexapod.TIBIA_MASS / 2)
 
 
 def test_c3_removes_the_servo_torque_of_one_leg_only():
@@ -41,9 +48,8 @@ def test_c4_and_c5_remove_legs_and_their_servos():
 
 def test_c6_replaces_the_tip_with_a_shorter_fatter_slippery_cap():
     model = sim.build("hexapod", C6(1)).model
-    geom = _geom(model, hexapod.tibia_geom(1))
-    assert geom.size[0] == pytest.approx(0.015)
-    assert 2 * geom.size[1] == pytest.approx(hexapod.TIBIA_LENGTH - 0.02)
+    assert _geom(model, hexapod.foot_geom(1)).size[0] == pytest.approx(0.015)
+    assert _tip_depth(model, 1) == pytest.approx(hexapod.TIBIA_LENGTH - 0.02)
     pair = model.pair("floor_leg1")
     assert pair.friction[0] == pytest.approx(0.4)
     assert model.pair("floor_leg0").friction[0] == pytest.approx(1.0)

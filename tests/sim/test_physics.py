@@ -12,7 +12,7 @@ from sim.damage import C3, C4, C5
 def test_tripod_walks_forward_clearly_and_stays_upright(tripod_episode):
     ep = tripod_episode
     assert ep.valid[0]
-    assert ep.forward[0] > 1.0  # about 1.28 m in 5 s with the fast settings
+    assert ep.forward[0] > 1.0  # bench/bench_tripod.py prints the distance
     assert abs(ep.displacement[0, 1]) < 0.2 and abs(ep.yaw[0]) < 0.3
     robot = sim.make_robot("hexapod")
     traj = run_episode(robot, Hexapod36(TRIPOD_PARAMS), 5.0)
@@ -85,27 +85,3 @@ def test_fast_settings_rank_random_gaits_like_a_fine_time_step(random_params):
     assert spearmanr(fast.forward, fine.forward)[0] > 0.9
     assert np.abs(fast.duty_factor - fine.duty_factor).mean() < 0.05
 
-
-def test_adjacent_legs_cannot_meet_within_the_joint_ranges():
-    """Why validity needs no leg-collision check: the splayed mounts keep legs apart everywhere."""
-    import mujoco
-
-    model = sim.build("hexapod").model
-    data = mujoco.MjData(model)
-    geoms: dict[int, list[int]] = {}
-    for g in range(model.ngeom):
-        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g]) or ""
-        if name.startswith("leg"):
-            geoms.setdefault(int(name[3]), []).append(g)
-    lo, hi = model.jnt_range[1:, 0], model.jnt_range[1:, 1]
-    rng = np.random.default_rng(0)
-    configs = [rng.uniform(lo, hi) for _ in range(300)] + [np.where(rng.random(18) < 0.5, lo, hi) for _ in range(100)]
-    closest = np.inf
-    for q in configs:
-        data.qpos[7:] = q
-        mujoco.mj_kinematics(model, data)
-        for a, b in [(0, 1), (1, 2), (3, 4), (4, 5), (0, 5), (2, 3)]:
-            for ga in geoms[a]:
-                for gb in geoms[b]:
-                    closest = min(closest, mujoco.mj_geomDistance(model, data, ga, gb, 1.0, None))
-    assert closest > 0.02
