@@ -83,8 +83,7 @@ _JITTER_BLOCK = 1024
 class RealityGapError(AdaptError, ValueError):
     """A reality gap that cannot be drawn."""
 
-    hint = (f"write SEED[:SEVERITY]: SEED a whole number in 0..{MAX_SEED}, SEVERITY a number in "
-            f"0..{MAX_SEVERITY:g} (default 1), e.g. 3 or 3:1.5")
+    hint = "write SEED[:SEVERITY], e.g. 3 or 3:1.5; SEVERITY defaults to 1, and 0 is the learning model at reference physics"
 
 
 def parse(text: str) -> tuple[int, float]:
@@ -93,13 +92,13 @@ def parse(text: str) -> tuple[int, float]:
     try:
         seed = int(seed_text)
     except ValueError:
-        raise RealityGapError(f"reality gap {text!r}: the seed must be a whole number") from None
+        raise RealityGapError(f"expected a reality gap SEED[:SEVERITY] with a whole-number seed, got {text!r}") from None
     severity = 1.0
     if sep:
         try:
             severity = float(severity_text)
         except ValueError:
-            raise RealityGapError(f"reality gap {text!r}: the severity must be a number") from None
+            raise RealityGapError(f"expected a reality gap SEED[:SEVERITY] with a numeric severity, got {text!r}") from None
     check(seed, severity)
     return seed, severity
 
@@ -111,9 +110,9 @@ def canonical(seed: int, severity: float) -> int | str:
 
 def check(seed: int, severity: float) -> None:
     if not 0 <= seed <= MAX_SEED:
-        raise RealityGapError(f"reality gap seed {seed} is outside 0..{MAX_SEED}")
+        raise RealityGapError(f"expected a reality gap seed in 0..{MAX_SEED}, got {seed}")
     if not (math.isfinite(severity) and 0 <= severity <= MAX_SEVERITY):
-        raise RealityGapError(f"reality gap severity {severity:g} is outside 0..{MAX_SEVERITY:g}")
+        raise RealityGapError(f"expected a reality gap severity in 0..{MAX_SEVERITY:g}, got {severity:g}")
 
 
 def _factor(rng: np.random.Generator, bounds: tuple[float, float], severity: float,
@@ -310,13 +309,11 @@ def as_gap(reality_gap: int | str | RealityGap | None) -> RealityGap | None:
     """A reality gap from ``None`` (none), a seed, ``"SEED[:SEVERITY]"`` or a ``RealityGap``."""
     if reality_gap is None or isinstance(reality_gap, RealityGap):
         return reality_gap
-    if isinstance(reality_gap, bool):
-        raise RealityGapError(f"reality gap {reality_gap!r} is not a seed")
-    if isinstance(reality_gap, (int, np.integer)):
+    if isinstance(reality_gap, (int, np.integer)) and not isinstance(reality_gap, bool):
         return RealityGap.draw(int(reality_gap))
     if isinstance(reality_gap, str):
         return RealityGap.draw(*parse(reality_gap))
-    raise RealityGapError(f"reality gap {reality_gap!r} is not a seed")
+    raise RealityGapError(f"expected a reality gap seed, \"SEED:SEVERITY\" or RealityGap, got {reality_gap!r}")
 
 
 GapLike = int | str | RealityGap | None
