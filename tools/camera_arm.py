@@ -491,12 +491,20 @@ class Video:
 
 def plot_run(setup: CameraArm, run: CameraArmRun, episode: MarkerEpisode, path: str | Path) -> Path:
     """The camera's last frame with the run's targets and where the best trial of each put the marker."""
+    image = episode.last_image if episode.last_image is not None else setup.camera.read().image
+    return plot_view(setup, image, [t.target_px for t in run.targets], [t.reached for t in run.targets],
+                     [t.success for t in run.targets], run.trials, run.robot_seconds, run.tolerance, path)
+
+
+def plot_view(setup: CameraArm, image: np.ndarray, targets: Sequence[Sequence[float]],
+              reached: Sequence[Sequence[float] | None], success: Sequence[bool], trials: int, robot_seconds: float,
+              tolerance: float, path: str | Path) -> Path:
+    """A frame of the camera with a run's targets, where the best trial of each put the marker, and the run's
+    totals in the title."""
     from tools.plots import plot_camera_targets
 
-    image = episode.last_image if episode.last_image is not None else setup.camera.read().image
     pose = setup.camera.pose
     title = (f"{setup.damage}, camera {pose.distance:.2f} m away, roll {pose.roll:.0f} deg: "
-             f"{run.successes}/{len(run.targets)} targets within {run.tolerance:g} px, {run.trials} trials, "
-             f"{run.robot_seconds:.0f} s")
-    return plot_camera_targets(image, np.array([t.target_px for t in run.targets]), [t.reached for t in run.targets],
-                               [t.success for t in run.targets], run.tolerance, path, title)
+             f"{sum(success)}/{len(success)} targets within {tolerance:g} px, {trials} trials, {robot_seconds:.0f} s")
+    return plot_camera_targets(image, np.asarray(targets, dtype=float), list(reached), list(success), tolerance,
+                               path, title)
