@@ -26,13 +26,14 @@ def test_robot_has_the_layout_joints_and_the_description_limits(robot):
 
 
 def test_clock_advances_the_physics_in_whole_steps(robot):
+    dt = robot.world.timestep
     assert robot.clock.now() == 0.0
     robot.clock.sleep_until(0.03)
-    assert robot.world.steps == 3 and robot.clock.now() == pytest.approx(0.03)
+    assert robot.world.steps == round(0.03 / dt) and robot.clock.now() == pytest.approx(0.03)
     robot.clock.sleep_until(0.025)  # the past: nothing happens
-    assert robot.world.steps == 3
+    assert robot.world.steps == round(0.03 / dt)
     robot.clock.sleep(0.1)
-    assert robot.world.steps == 13
+    assert robot.world.steps == round(0.13 / dt)
 
 
 def test_bus_drives_and_reads_the_joints(robot):

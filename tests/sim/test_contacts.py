@@ -117,7 +117,7 @@ def test_legs_that_have_no_contact_pairs_never_meet():
                 ankles = rng.uniform(-hexapod.LEG_RANGE, hexapod.LEG_RANGE, HEXAPOD_LEGS)
                 q[2::3] = ankles if episode % 2 else -q[1::3]
                 world.set_targets(q)
-            world.step(3)
+            world.step(round(0.03 / world.timestep))  # a 30-ms tick
             closest = min(closest, min(mujoco.mj_geomDistance(model, data, a, b, 0.01, None) for a, b in apart))
         collided += world.sense()["legs_touched"]
     assert closest > 0 and collided >= 8  # the legs with pairs did meet

@@ -3,10 +3,12 @@ the fast settings agree with a fine time step."""
 
 import numpy as np
 import pytest
+from scipy.stats import spearmanr
 
 import sim
 from controllers import TRIPOD_PARAMS, Hexapod36, run_episode
 from sim.damage import C3, C4, C5
+from sim.servo import TICK
 
 
 def test_tripod_walks_forward_clearly_and_stays_upright(tripod_episode):
@@ -67,21 +69,35 @@ def test_ten_thousand_random_gaits_stay_physical():
     assert ep.valid.mean() > 0.9
 
 
-def test_fast_settings_agree_with_a_fine_time_step(tripod_episode):
-    fine = sim.BatchSimulator(physics=sim.REFERENCE, nthread=2).evaluate(TRIPOD_PARAMS[None])
-    fast = tripod_episode
+# FAST's tolerances against REFERENCE (a finer time step): docs/simulation.md (bench/bench_fidelity.py) measures
+# both against a finer setting still, with more gaits; the bounds leave room for the few gaits here.
+
+
+def test_fast_settings_agree_with_a_fine_time_step(tripod_episode, intact, random_params):
+    params = random_params[:16]
+    fine = sim.BatchSimulator(physics=sim.REFERENCE, nthread=2).evaluate(np.vstack([TRIPOD_PARAMS, params]))
+    fast = intact.evaluate(params)
     assert fine.valid[0]
-    assert abs(fast.forward[0] - fine.forward[0]) < 0.1 * fine.forward[0]
-    assert np.abs(fast.duty_factor - fine.duty_factor).max() <= 0.08
+    assert abs(tripod_episode.forward[0] - fine.forward[0]) < 0.01 * fine.forward[0]
+    # One leg's duty factor moves by a few hundredths between fine steps; their mean does not.
+    assert abs(tripod_episode.duty_factor[0].mean() - fine.duty_factor[0].mean()) < 0.01
+    assert spearmanr(fast.forward, fine.forward[1:])[0] >= 0.97
+    assert np.median(np.linalg.norm(fast.displacement - fine.displacement[1:], axis=1)) < 0.01
+    assert np.abs(fast.duty_factor - fine.duty_factor[1:]).mean() < 0.015
+
+
+def _tick_change(simulator: sim.BatchSimulator, params: np.ndarray) -> np.ndarray:
+    """How far each 5-s walk changes when every servo goal moves by one encoder tick."""
+    shifted = simulator.describe(*simulator.rollout(simulator.controls_for(simulator.targets(params) + TICK)))
+    return np.abs(shifted.forward - simulator.evaluate(params).forward)
 
 
 @pytest.mark.slow
-def test_fast_settings_rank_random_gaits_like_a_fine_time_step(random_params):
-    from scipy.stats import spearmanr
-
-    params = random_params[:32]
-    fast = sim.BatchSimulator(nthread=2).evaluate(params)
-    fine = sim.BatchSimulator(physics=sim.REFERENCE, nthread=2).evaluate(params)
-    assert spearmanr(fast.forward, fine.forward)[0] > 0.9
-    assert np.abs(fast.duty_factor - fine.duty_factor).mean() < 0.05
-
+def test_fast_settings_rank_random_gaits_and_react_to_a_tick_like_a_fine_time_step():
+    params = np.random.default_rng(99).random((128, 36))
+    fast, fine = sim.BatchSimulator(nthread=2), sim.BatchSimulator(physics=sim.REFERENCE, nthread=2)
+    assert spearmanr(fast.evaluate(params).forward, fine.evaluate(params).forward)[0] >= 0.99
+    # Coarser steps turn a one-tick change into several times the change; the 90th percentile tells them apart
+    # with this many gaits (the median's spread is wider than the difference).
+    ratio = np.percentile(_tick_change(fast, params), 90) / np.percentile(_tick_change(fine, params), 90)
+    assert 0.5 <= ratio <= 2.0
