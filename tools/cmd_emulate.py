@@ -14,12 +14,12 @@ import json
 import signal
 import sys
 
-from hal.description import RobotDescription
+from hal.description import RobotDescription, resolve_description
 from hal.dynamixel.emulator import Faults, PtyServer, ServoChain
 from hal.dynamixel.plant import KinematicPlant
 from hal.dynamixel.tables import RegisterError
 from hal.errors import AdaptError
-from tools.common import FRACTION, Result, add_command, integer, real, robot_description, to_jsonable
+from tools.common import FRACTION, Result, add_command, integer, real, to_jsonable
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,7 +51,7 @@ def _protocol_hint(description: RobotDescription, protocol: float) -> str | None
 
 
 def cmd_emulate(args: argparse.Namespace) -> Result:
-    description = robot_description(args.robot)
+    description = resolve_description(args.robot)
     protocol = float(args.protocol if args.protocol is not None else description.bus.protocol)
     plant = KinematicPlant(len(description.joints), speed=args.speed,
                            initial=[float(j.to_servo(0.0)) for j in description.joints])

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from hal.description import resolve_description
 from hal.errors import AdaptError
 from learning import logs
 from tools.common import (
@@ -25,7 +26,6 @@ from tools.common import (
     damage_text,
     integer,
     real,
-    robot_description,
     table,
 )
 from tools.trial_logs import add_log_argument, trial_log
@@ -63,7 +63,7 @@ def _robot(args: argparse.Namespace, kind: str) -> Any:
         raise AdaptError("--damage, --leg and --reality-gap describe a simulated robot", "drop them, or use --sim")
     from hal.connect import open_robot
 
-    return open_robot(robot_description(args.config or kind), port=args.port)
+    return open_robot(resolve_description(args.config or kind), port=args.port)
 
 
 def cmd_replay(args: argparse.Namespace) -> Result:

@@ -23,7 +23,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from hal.description import SHIPPED_DIR, RobotDescription, rewrite_joints, save_description
+from hal.description import (
+    SHIPPED_DIR,
+    RobotDescription,
+    resolve_description,
+    rewrite_joints,
+    save_description,
+)
 from hal.dynamixel.bus import DynamixelBus
 from hal.dynamixel.port import DynamixelPort
 from hal.dynamixel.tables import SHIPPED, Model, RegisterError
@@ -31,7 +37,7 @@ from hal.dynamixel.transport import SerialTransport, latency_fix
 from hal.errors import AdaptError, CommunicationError, ConfigurationError, HardwareError
 from hal.homing import CalibrationPlan, Step, calibrate, uncalibrated
 from hal.interfaces import WallClock
-from tools.common import Result, add_command, add_group, id_ranges, real, robot_description, table
+from tools.common import Result, add_command, add_group, id_ranges, real, table
 
 POSITION_MODES = {3: "position", 4: "extended position", 5: "current-based position"}
 EPS = 1e-3  # rad: one tick is 1.5e-3
@@ -60,7 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_show(args: argparse.Namespace) -> Result:
-    d = robot_description(args.description)
+    d = resolve_description(args.description)
     doc = dataclasses.asdict(dataclasses.replace(d, models=(), models_toml=None))
     doc["models"] = d.models_toml if isinstance(d.models_toml, str) else list(d.models_toml or ())
     return Result({"source": d.source, "description": doc}, d.to_toml().rstrip())
@@ -96,7 +102,7 @@ class _Report:
 
 
 def cmd_check(args: argparse.Namespace) -> Result:
-    d = robot_description(args.description)
+    d = resolve_description(args.description)
     if d.bus.type != "dynamixel":
         raise ConfigurationError(d.source, "bus.type", d.bus.type, '"dynamixel" (this check talks to Dynamixel servos)')
     path = args.port or d.bus.port
@@ -288,7 +294,7 @@ def _ask(prompt: str, stream: Any) -> str:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> Result:
-    d = robot_description(args.description)
+    d = resolve_description(args.description)
     path = Path(d.source)
     if SHIPPED_DIR.resolve() in path.resolve().parents:
         raise AdaptError(f"{d.source} ships with the package: calibrating writes the description",

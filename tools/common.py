@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from hal.description import RobotDescription, resolve_description
 from hal.errors import AdaptError
 from hal.layouts import HEXAPOD_LEGS
 from learning.evaluation import CONNECT_TIMEOUT_S, DaskOptions
@@ -130,11 +129,6 @@ def robot_factory_of(args: argparse.Namespace) -> Callable[[int], Any]:
                          "pass --config ROBOT.toml, e.g. a copy of hal/descriptions/hexapod.toml")
     damage = damage_of(args) if args.backend != "hardware" else None
     return scenarios.robot_factory(args.robot, args.backend, damage, reality_gap_of(args), args.config, args.port)
-
-
-def robot_description(name: str) -> RobotDescription:
-    """A description file (``*.toml`` or any existing file), else a shipped description by name."""
-    return resolve_description(name)
 
 
 TRIAL_COLUMNS = ["run", "trial", "cell", "predicted", "measured", "elapsed_s"]
