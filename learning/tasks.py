@@ -192,12 +192,14 @@ class EpisodeSimulator(Protocol):
     """The batched hexapod simulator (``sim.BatchSimulator``): its ``evaluate`` returns arrays
     ``forward (N,)``, ``duty_factor (N, 6)``, ``orientation (N, 6)``, ``endpoint (N, 2)`` (3 s),
     ``endpoint_yaw (N,)``, ``contacts (N, 6, T)``, ``valid (N,)``. ``controller`` names the controller it
-    runs, ``model_hash`` the compiled model (maps record it, and refuse to resume on another)."""
+    runs, ``model_hash`` the compiled model (maps record it, and refuse to resume on another),
+    ``engine_info`` which engine runs the episodes and where (``{"engine": "cpu", ...}``; maps record it)."""
 
     controller: str
     model_hash: str
     damage: Any
     duration: float
+    engine_info: dict[str, Any]
 
     def evaluate(self, params: np.ndarray) -> Any: ...
 
@@ -227,7 +229,8 @@ class _HexapodTask(Task):
     def metadata(self) -> dict[str, Any]:
         meta = super().metadata()
         meta.update(robot="hexapod", controller=self.controller, model_hash=str(self.simulator.model_hash),
-                    damage=_plain(self.simulator.damage), duration=self.simulator.duration)
+                    damage=_plain(self.simulator.damage), duration=self.simulator.duration,
+                    engine=dict(self.simulator.engine_info))
         return meta
 
     def variation(self) -> Variation:

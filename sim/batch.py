@@ -1,10 +1,15 @@
-"""Batched hexapod episodes: N parameter vectors run natively in parallel with ``mujoco.rollout``.
+"""Batched hexapod episodes: N parameter vectors run at once, on one of two engines.
 
-Controls are precomputed from the controller's target trajectory on the HAL's tick schedule
-(``controllers.tick_schedule``: a command every 30 ms, held by the servos), delayed as the robot's bus
-delays them (``SimModel.command_delays``), and rolled out from the settled start state with the same
-warm start as ``SimWorld``. Every episode is computed alone from the same inputs, so results are
-bit-identical whatever the batch size, the split into chunks or the number of threads.
+``cpu`` (the default) runs them natively in parallel with ``mujoco.rollout``; ``warp`` runs them on MuJoCo
+Warp (``sim.warp_engine``: a GPU, or Warp's CPU device). Controls are computed from the controller's
+target trajectory on the HAL's tick schedule (``controllers.tick_schedule``: a command every 30 ms, held by
+the servos), delayed as the robot's bus delays them (``SimModel.command_delays``), and the episodes start
+from the settled start state with the same warm start as ``SimWorld``. Both engines hand the descriptors
+the same ``Samples`` (the body's pose, speed and foot contacts at the end of each tick, and the contacts
+that make an episode invalid), so they give the same ``EpisodeBatch``; how closely their physics agree
+(float64 against float32) is measured by ``bench/bench_engines.py``. On the CPU engine every episode is
+computed alone from the same inputs, so results are bit-identical whatever the batch size, the split into
+chunks or the number of threads.
 """
 
 from __future__ import annotations
@@ -12,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import os
 from dataclasses import dataclass, fields
+from typing import Any
 
 import mujoco
 import mujoco.rollout
@@ -34,7 +40,10 @@ from sim.descriptors import (
 )
 from sim.model import SimModel, build
 from sim.physics import PhysicsSettings
-from sim.reality_gap import GapLike
+from sim.reality_gap import GapLike, hold
+from sim.warp_engine import Samples
+
+ENGINES = ("cpu", "warp")
 
 CONTROLLERS: dict[str, type[HexapodController]] = {"36": Hexapod36, "24": Hexapod24}
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -86,16 +95,24 @@ class EpisodeBatch:
 
 class BatchSimulator:
     """Evaluate many hexapod controllers at once. Picklable: compiled objects are rebuilt lazily in the
-    process that uses them, so it can be shipped to process pools and Dask workers."""
+    process that uses them, so it can be shipped to process pools and Dask workers.
+
+    ``engine`` ``cpu``: ``nthread`` threads, ``chunk`` episodes per rollout call. ``warp``: ``device``
+    (``cuda``, ``cuda:N`` or ``cpu``; default a GPU where Warp sees one) with ``worlds`` episodes per
+    launch (default: as many as fit, up to 16,384 on a GPU; 256 on the CPU device)."""
 
     def __init__(self, robot: str = "hexapod", controller: str = "36", duration: float = 5.0,
                  damage: DamageLike = None, reality_gap: GapLike = None,
                  nthread: int | None = None, period: float = DEFAULT_PERIOD, physics: PhysicsSettings | None = None,
-                 chunk: int = 64):
+                 chunk: int = 64, engine: str = "cpu", device: str | None = None, worlds: int | None = None):
         if robot != "hexapod":
             raise ValueError("batched episodes are for the hexapod; use sim.ArmKinematics for the arm")
         if str(controller) not in CONTROLLERS:
             raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+        if engine == "cpu" and (device is not None or worlds is not None):
+            raise ValueError("device and worlds are the warp engine's; the cpu engine takes nthread and chunk")
         self.robot = robot
         self.controller = str(controller)
         self.duration = float(duration)
@@ -105,15 +122,19 @@ class BatchSimulator:
         self.period = float(period)
         self.physics = physics
         self.chunk = int(chunk)
+        self.engine = engine
+        self.device = device
+        self.worlds = worlds
         self._sim: SimModel | None = None
         self._runner: mujoco.rollout.Rollout | None = None
         self._datas: list[mujoco.MjData] = []
+        self._warp: Any = None
 
     # --- pickling and lazy compilation -----------------------------------------------------------
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state.update(_sim=None, _runner=None, _datas=[])
+        state.update(_sim=None, _runner=None, _datas=[], _warp=None)
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -154,7 +175,26 @@ class BatchSimulator:
     def close(self) -> None:
         if self._runner is not None:
             self._runner.close()
-        self._runner, self._datas = None, []
+        self._runner, self._datas, self._warp = None, [], None
+
+    @property
+    def warp(self) -> Any:
+        """The ``sim.warp_engine.WarpEngine`` of the warp engine (built on first use)."""
+        if self.engine != "warp":
+            raise ValueError("this simulator runs the cpu engine")
+        if self._warp is None:
+            from sim.warp_engine import WarpEngine
+
+            self._warp = WarpEngine(self.sim, hexapod.leg_contact_sensors(self.sim.model), self.n_steps,
+                                    self._sample_rows(), device=self.device, worlds=self.worlds)
+        return self._warp
+
+    @property
+    def engine_info(self) -> dict[str, Any]:
+        """Which engine runs the episodes, and where (maps record it)."""
+        if self.engine == "cpu":
+            return {"engine": "cpu", "threads": self._threads()}
+        return {"engine": "warp", "device": self.warp.device, "worlds": self.warp.worlds}
 
     # --- controls --------------------------------------------------------------------------------
 
@@ -173,12 +213,23 @@ class BatchSimulator:
     def controls_for(self, targets: np.ndarray) -> np.ndarray:
         """Per-step actuator controls (N, steps, nu) for joint targets (N, ticks, 18) on the tick schedule
         (any targets, not only a controller's): each held for a tick, delayed by the bus."""
+        return hold(*self._commands(targets))
+
+    def _commands(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The commands (N, ticks, nu) in actuator order, and the command each physics step holds
+        (steps,), -1 before the first has arrived."""
         sim = self.sim
-        spt = int(round(self.period / sim.timestep))
-        # Column a of the controls is actuator a, which drives joint joint_of_actuator[a].
+        # Column a of the commands is actuator a, which drives joint joint_of_actuator[a].
         joint_of_actuator = np.empty(sim.model.nu, dtype=int)
         joint_of_actuator[sim.actuator_id[sim.present]] = np.flatnonzero(sim.present)
-        return sim.command_delays().controls(targets[:, :, joint_of_actuator], spt, self.n_steps)
+        spt = int(round(self.period / sim.timestep))
+        held = sim.command_delays().held(targets.shape[1], spt, self.n_steps)
+        return targets[:, :, joint_of_actuator], held
+
+    def _sample_rows(self) -> np.ndarray:
+        """Physics steps after which the descriptors sample the episode: the end of every tick."""
+        _, ends = tick_schedule(self.duration, self.period)
+        return np.rint(ends / self.sim.timestep).astype(int) - 1  # step s's output holds the state after it
 
     # --- rollouts --------------------------------------------------------------------------------
 
@@ -200,6 +251,9 @@ class BatchSimulator:
     def evaluate(self, params: np.ndarray) -> EpisodeBatch:
         """Episodes for parameter rows (N, P) in [0, 1]."""
         params = np.atleast_2d(np.asarray(params, dtype=float))
+        if self.engine == "warp":  # the engine splits the batch into chunks of the worlds it holds
+            commands, held = self._commands(self.targets(params))
+            return self.describe_samples(self.warp.run(commands, held))
         out = [self._evaluate_chunk(params[i: i + self.chunk]) for i in range(0, len(params), self.chunk)]
         return EpisodeBatch.concatenate(out)
 
@@ -208,28 +262,37 @@ class BatchSimulator:
         return self.describe(state, sensordata)
 
     def describe(self, state: np.ndarray, sensordata: np.ndarray) -> EpisodeBatch:
-        """Descriptors, performance and validity from rollout outputs (N, steps, ...)."""
+        """Descriptors, performance and validity from CPU rollout outputs (N, steps, ...)."""
         sim = self.sim
-        _, ends = tick_schedule(self.duration, self.period)
-        rows = np.rint(ends / sim.timestep).astype(int) - 1  # output row s holds the state after step s + 1
+        rows = self._sample_rows()
         nq = sim.model.nq
-        qpos = state[:, rows, 1: 1 + nq]
         qvel = state[:, rows, 1 + nq: 1 + nq + sim.model.nv]
+        feet = np.zeros((len(state), len(rows), HEXAPOD_LEGS))
+        present = sim.foot_sensor_adr >= 0
+        feet[:, :, present] = sensordata[:, rows][:, :, sim.foot_sensor_adr[present]]
+        return self.describe_samples(Samples(
+            pose=state[:, rows, 1: 8], speed=np.where(np.isfinite(qvel), np.abs(qvel), np.inf).max(axis=2),
+            feet=feet, finite=np.isfinite(state[:, rows]).all(axis=(1, 2)),
+            torso_touched=sensordata[:, :, sim.torso_sensor_adr].max(axis=1) > 0,
+            legs_touched=sensordata[:, :, hexapod.leg_contact_sensors(sim.model)].max(axis=(1, 2), initial=0) > 0))
+
+    def describe_samples(self, samples: Samples) -> EpisodeBatch:
+        """Descriptors, performance and validity from the samples of either engine."""
+        sim = self.sim
+        n = len(samples.pose)
+        _, ends = tick_schedule(self.duration, self.period)
         q0 = sim.init_state[4:8]
         yaw0 = quat_to_rpy(q0)[2]
-        disp = planar_displacement(sim.init_state[1:4], np.full(len(state), yaw0), qpos[:, :, :3])
-        rpy = quat_to_rpy(quat_relative(np.broadcast_to(q0, (len(state), 4)), qpos[:, :, 3:7]))
+        pose = samples.pose
+        disp = planar_displacement(sim.init_state[1:4], np.full(n, yaw0), pose[:, :, :3])
+        rpy = quat_to_rpy(quat_relative(np.broadcast_to(q0, (n, 4)), pose[:, :, 3:7]))
         present = sim.foot_sensor_adr >= 0
-        contacts = np.zeros((len(state), HEXAPOD_LEGS, len(rows)), dtype=bool)
-        contacts[:, present] = np.moveaxis(sensordata[:, rows][:, :, sim.foot_sensor_adr[present]] > 0, 2, 1)
-        finite = np.isfinite(state[:, rows]).all(axis=(1, 2))
-        speeds = np.where(np.isfinite(qvel), np.abs(qvel), np.inf).max(axis=2)
+        contacts = np.moveaxis(samples.feet > 0, 2, 1) & present[None, :, None]
         k = endpoint_index(ends)
         return EpisodeBatch(
             forward=disp[:, -1, 0], displacement=disp[:, -1], yaw=rpy[:, -1, 2],
             duty_factor=duty_factor(contacts, present), orientation=orientation(rpy),
             endpoint=disp[:, k], endpoint_yaw=rpy[:, k, 2], contacts=contacts,
-            valid=alive(sensordata[:, :, sim.torso_sensor_adr].max(axis=1) > 0,
-                        sensordata[:, :, hexapod.leg_contact_sensors(sim.model)].max(axis=(1, 2), initial=0) > 0,
-                        qpos[:, :, 2], upright(qpos[:, :, 3:7]), speeds, finite),
+            valid=alive(samples.torso_touched, samples.legs_touched, pose[:, :, 2], upright(pose[:, :, 3:7]),
+                        samples.speed, samples.finite),
         )

@@ -279,14 +279,16 @@ class CommandDelays:
         delays = self._delays(0, int(transaction[-1]) + 1)
         return np.maximum.accumulate(sent + delays[transaction])
 
+    def held(self, ticks: int, steps_per_tick: int, n_steps: int) -> np.ndarray:
+        """For commands sent every ``steps_per_tick`` from step 0, the one each of ``n_steps`` physics steps
+        holds: the last that has arrived, -1 before the first."""
+        arrive = self.arrivals(np.arange(ticks) * steps_per_tick)
+        return np.searchsorted(arrive, np.arange(n_steps), side="right") - 1
+
     def controls(self, targets: np.ndarray, steps_per_tick: int, n_steps: int) -> np.ndarray:
-        """Per-step controls (N, n_steps, nu) of commands (N, ticks, nu) sent every ``steps_per_tick`` from
-        step 0: each step holds the last command that has arrived (zero before the first)."""
-        arrive = self.arrivals(np.arange(targets.shape[1]) * steps_per_tick)
-        held = np.searchsorted(arrive, np.arange(n_steps), side="right") - 1
-        out = targets[:, np.maximum(held, 0)]
-        out[:, held < 0] = 0.0
-        return out
+        """Per-step controls (N, n_steps, nu) of commands (N, ticks, nu): each step holds ``held``'s command
+        (zero before the first)."""
+        return hold(targets, self.held(targets.shape[1], steps_per_tick, n_steps))
 
     def _delays(self, first: int, n: int) -> np.ndarray:
         if self.jitter <= 0:
@@ -303,6 +305,14 @@ class CommandDelays:
             u = np.random.default_rng([self.seed, 0xB05, block]).random(_JITTER_BLOCK)
             self._block = (block, self.jitter * u)
         return self._block[1]
+
+
+def hold(commands: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """Per-step controls (N, steps, nu) from commands (N, ticks, nu) and the command each step holds
+    (``CommandDelays.held``; zero controls where none has arrived)."""
+    out = commands[:, np.maximum(held, 0)]
+    out[:, held < 0] = 0.0
+    return out
 
 
 def as_gap(reality_gap: int | str | RealityGap | None) -> RealityGap | None:

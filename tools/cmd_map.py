@@ -7,7 +7,10 @@ uninterrupted one gives; with a larger --evals it extends a finished map (a map 
 robot model, or with a damaged driver state, is refused). The run holds --out for its whole length: a
 second run on the same file is refused at its start, and only a regular file is ever written. Evaluation
 runs in the calling process (--workers 1), in K local processes, or on Dask (--dask tcp://HOST:PORT joins
-a scheduler, --dask local:N starts a local cluster of N workers).
+a scheduler, --dask local:N starts a local cluster of N workers). The hexapod's episodes run on the cpu
+engine (mujoco.rollout) or on MuJoCo Warp (--engine warp: a GPU, with --batch in the thousands, e.g.
+16384; in one process unless --workers says otherwise). A map records its engine, and resumes on it only:
+the two engines' physics agree closely but not bit for bit.
 """
 
 from __future__ import annotations
@@ -34,8 +37,10 @@ from tools.common import (
     Result,
     add_command,
     add_dask_arguments,
+    add_engine_arguments,
     add_group,
     dask_options,
+    engine_options,
     integer,
     table,
     to_jsonable,
@@ -68,6 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="evaluations between checkpoints (default 10000)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off when stderr is not a tty)")
     p.add_argument("--metrics", metavar="FILE", help="append the map's measures as JSON lines at every checkpoint")
+    add_engine_arguments(p)
 
     p = add_command(group, "info", "summarise a map file", cmd_info)
     p.add_argument("file")
@@ -100,14 +106,16 @@ def _new(args: argparse.Namespace, out: Path) -> Result:
     resumed = _resume(out, args) if args.resume and out.exists() else None
     if resumed is None and out.exists() and not args.force:
         raise AdaptError(f"{out} exists", "pass --resume to continue its run, or --force to start over")
-    task = build_task(args.task)
+    engine = engine_options(args)
+    task = build_task(args.task, **engine)
     if resumed is not None:
         driver = _check_resumed(out, *resumed, task)
     else:
         seed = 0 if args.seed is None else args.seed
         driver = MapElites(_archive(task, args.cvt, seed), task.variation(), seed=seed,
                            batch_size=args.batch or task.batch_size, initial=task.initial_batch)
-    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    default_workers = 1 if engine["engine"] == "warp" else (os.cpu_count() or 1)  # the device is the parallelism
+    workers = args.workers if args.workers is not None else default_workers
     checkpoint = Checkpoint(out, args.checkpoint_every, lambda d: run_metadata(task, d, args.evals))
     callbacks: list[Any] = [checkpoint]
     if args.metrics:
@@ -162,6 +170,11 @@ def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task)
     if saved.metadata.get("model_hash") and current and saved.metadata["model_hash"] != current:
         raise ConfigurationError(str(out), "model_hash", saved.metadata["model_hash"], current,
                                  "the robot model changed since this map was started: start a new map")
+    saved_engine = (saved.metadata.get("engine") or {}).get("engine", "cpu")
+    current_engine = (task.metadata().get("engine") or {}).get("engine", "cpu")
+    if saved_engine != current_engine:
+        raise ConfigurationError(str(out), "engine", saved_engine, current_engine,
+                                 f"resume with --engine {saved_engine}: a run's map is reproducible on one engine")
     expected, _ = task.archive().definition()
     keys = ["kind", "bins", "low", "high"] if saved.grid["kind"] == "grid" else []  # a CVT has its own cells
     keys += ["descriptor_dim", "param_dim", "extra_fields", "replacement"]
@@ -188,7 +201,8 @@ def _summary(m: mapfile.Map) -> dict[str, Any]:
                target_evaluations=meta.get("target_evaluations"), seed=meta.get("seed"),
                controller=meta.get("controller"), model_hash=meta.get("model_hash"),
                performance_name=meta.get("performance"), grid=_grid_doc(m.grid), param_dim=int(m.params.shape[1]),
-               package_version=meta.get("package_version"), resumable=m.state is not None)
+               package_version=meta.get("package_version"), resumable=m.state is not None,
+               engine=meta.get("engine"))
     if _is_endpoint_map(m):
         doc["sparseness_cm"] = 100.0 * sparseness(m.descriptors)
         doc["orientation_error_deg"] = mean_orientation_error(m.descriptors, m.extras["yaw"])
@@ -215,11 +229,22 @@ def _grid_text(grid: dict[str, Any]) -> str:
 
 def _summary_text(doc: dict[str, Any]) -> str:
     keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
-            "sparseness_cm", "orientation_error_deg", "grid", "controller", "seed", "complete", "evaluated_on"]
-    rows = [[k, _grid_text(doc[k]) if k == "grid" else _fmt(doc[k])] for k in keys if k in doc]
+            "sparseness_cm", "orientation_error_deg", "grid", "controller", "engine", "seed", "complete",
+            "evaluated_on"]
+    shown = {"grid": _grid_text, "engine": _engine_text}
+    rows = [[k, shown.get(k, _fmt)(doc[k])] for k in keys if k in doc]
     if "timing" in doc:
         rows.append(["overhead", f"{100 * doc['timing']['overhead_fraction']:.1f}% of {doc['timing']['total_s']:.1f} s"])
     return table(["", "value"], rows)
+
+
+def _engine_text(engine: dict[str, Any] | None) -> str:
+    """``cpu`` or ``warp on cuda, 16384 worlds`` (``-`` for a map that does not say)."""
+    if not engine:
+        return "-"
+    where = [f"on {engine['device']}"] if engine.get("device") else []
+    where += [f"{engine['worlds']} worlds"] if engine.get("worlds") else []
+    return f"{engine.get('engine', '?')} {', '.join(where)}".strip()
 
 
 def _fmt(value: Any) -> str:

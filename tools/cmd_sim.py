@@ -28,9 +28,11 @@ from tools.common import (
     SEED,
     Result,
     add_command,
+    add_engine_arguments,
     add_group,
     damage_of,
     damage_text,
+    engine_options,
     integer,
     real,
     table,
@@ -63,6 +65,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=integer(1, 1_000_000), default=64, help="episodes per batch (default 64)")
     p.add_argument("--repeats", type=integer(1, 1000), default=3, help="timed repeats, the median is reported (default 3)")
     p.add_argument("--threads", type=integer(1, 1024), default=None, help="rollout threads (default: the CPU count)")
+    add_engine_arguments(p)
 
 
 def load_params(gait: str, robot: str, seed: int) -> np.ndarray:
@@ -152,6 +155,19 @@ def cmd_run(args: argparse.Namespace) -> Result:
     return Result(doc, text)
 
 
+def _bench_warp(doc: dict[str, Any]) -> Result:
+    rows = [[name, f"{c['warp_episodes_per_s']:.1f}", f"{c['cpu_episodes_per_s']:.1f}", f"{c['spearman_forward']:.3f}",
+             f"{100 * c['median_endpoint_diff_m']:.2f}", f"{c['median_duty_diff']:.3f}", f"{c['valid_agreement']:.3f}",
+             "yes" if c["agrees"] else "NO"] for name, c in doc["conditions"].items()]
+    text = "\n".join([
+        f"warp engine on {doc['device']} ({doc['worlds']} worlds) against the cpu engine on {doc['cpu_threads']} "
+        f"threads, {doc['episodes']} random 5-s gaits:",
+        table(["damage", "warp eps/s", "cpu eps/s", "rank corr", "endpoint cm", "duty", "valid", "agrees"], rows),
+        f"memory: {next(iter(doc['conditions'].values()))['memory_mb_per_1000_worlds']:.0f} MB per 1000 worlds",
+    ])
+    return Result(doc, text, 0 if doc["agrees"] else 1)
+
+
 CODECS = ("avc1", "mp4v")
 """H.264 first: browsers and notebooks play it; MPEG-4 part 2 where this OpenCV build cannot encode H.264."""
 
@@ -216,8 +232,12 @@ class _VideoRecorder:
 
 
 def cmd_bench(args: argparse.Namespace) -> Result:
-    from sim.bench import bench_arm, bench_batch
+    from sim.bench import bench_arm, bench_batch, bench_warp
 
+    engine = engine_options(args)
+    if engine["engine"] == "warp":
+        return _bench_warp(bench_warp(episodes=args.episodes, device=engine["device"], worlds=engine["worlds"],
+                                      nthread=args.threads))
     doc = bench_batch(episodes=args.episodes, repeats=args.repeats, nthread=args.threads)
     doc.update(bench_arm(n=100_000, repeats=args.repeats))
     text = "\n".join([

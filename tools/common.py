@@ -147,6 +147,31 @@ def trial_printer(stream: Any = None) -> Callable[[int, Any], None]:
     return show
 
 
+# --- engines --------------------------------------------------------------------------------------
+
+
+def add_engine_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--engine`` of the batched hexapod episodes, and the warp engine's ``--device`` and ``--worlds``."""
+    parser.add_argument("--engine", choices=("cpu", "warp"), default="cpu",
+                        help="cpu: mujoco.rollout on CPU threads (default); warp: MuJoCo Warp on a GPU, or on "
+                             "Warp's CPU device (pip install -e '.[gpu]')")
+    parser.add_argument("--device", metavar="D", help="warp engine: cuda, cuda:N or cpu (default: a GPU if Warp "
+                                                      "sees one, else cpu)")
+    parser.add_argument("--worlds", type=integer(1, 1_000_000), metavar="W",
+                        help="warp engine: episodes stepped together (default: as many as fit in the device's "
+                             "memory, up to 16384; 256 on the CPU device); larger batches run in chunks")
+
+
+def engine_options(args: argparse.Namespace) -> dict[str, Any]:
+    """What :func:`add_engine_arguments` asks for, as ``sim.BatchSimulator`` keywords."""
+    if args.engine == "cpu":
+        given = [name for name in ("device", "worlds") if getattr(args, name) is not None]
+        if given:
+            raise AdaptError(f"--{given[0]} is an option of the warp engine", "add --engine warp, or drop it")
+        return {"engine": "cpu"}
+    return {"engine": "warp", "device": args.device, "worlds": args.worlds}
+
+
 # --- Dask ---------------------------------------------------------------------------------------
 
 

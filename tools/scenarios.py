@@ -141,7 +141,8 @@ class Scenario:
     """Everything that belongs to one kind of robot.
 
     ``trial_task(metadata, target)`` is the IT&E task for a map with that metadata (its episode length);
-    ``map_tasks`` build the map tasks on the simulator; ``simulated`` / ``emulated`` give the robot in
+    ``map_tasks`` build the map tasks on the simulator (called with no arguments for the cpu engine, with
+    ``sim.BatchSimulator``'s ``engine``, ``device`` and ``worlds`` for another); ``simulated`` / ``emulated`` give the robot in
     simulation or behind a pty from ``(damage, reality_gap, seed)``; ``damage(text, legs)`` parses the
     robot's damage conditions; ``batch(damage, reality_gap, duration)`` is the batched simulator of the
     trial task's episodes (oracles); ``endpoint_simulator(duration, nthread, damage)`` and
@@ -150,7 +151,7 @@ class Scenario:
 
     kind: str
     trial_task: Callable[[Mapping[str, Any], Sequence[float] | None], Task]
-    map_tasks: Mapping[str, Callable[[], Task]]
+    map_tasks: Mapping[str, Callable[..., Task]]
     simulated: Callable[[Any, Gap, int], Robot]
     emulated: Callable[[Any, Gap, int], Robot] | None = None
     damage: Callable[[str, Sequence[int]], Any] | None = None
@@ -195,11 +196,13 @@ def map_task_names() -> list[str]:
     return [name for s in SCENARIOS.values() for name in s.map_tasks]
 
 
-def map_task(name: str) -> Task:
-    """The map task ``name`` on its robot's simulator."""
+def map_task(name: str, engine: str = "cpu", device: str | None = None, worlds: int | None = None) -> Task:
+    """The map task ``name`` on its robot's simulator, run by ``engine`` (``sim.BatchSimulator``'s)."""
     for s in SCENARIOS.values():
         if name in s.map_tasks:
-            return s.map_tasks[name]()
+            if engine == "cpu":
+                return s.map_tasks[name]()
+            return s.map_tasks[name](engine=engine, device=device, worlds=worlds)
     raise AdaptError(f"no map task {name!r}", f"known tasks: {', '.join(map_task_names())}")
 
 
@@ -320,34 +323,42 @@ def _damage(kind: str) -> Callable[[str, Sequence[int]], Any]:
 
 def _hexapod_batch(controller: str, nthread: int | None = None) -> Callable[..., Any]:
     def make(damage: Any = None, reality_gap: Gap = None, duration: float = 5.0,
-             threads: int | None = nthread) -> Any:
+             threads: int | None = nthread, **engine: Any) -> Any:
         import sim
 
+        if engine.get("engine", "cpu") != "cpu":
+            threads = None  # the warp engine's parallelism is its worlds
         return sim.BatchSimulator(robot="hexapod", controller=controller, duration=duration, damage=damage,
-                                  reality_gap=reality_gap, nthread=threads)
+                                  reality_gap=reality_gap, nthread=threads, **engine)
 
     return make
 
 
-def _hexapod_map_task(name: str) -> Callable[[], Task]:
-    """Each simulator runs one thread: parallelism comes from the evaluator's workers, so that K workers
-    use K cores and no more."""
-    def build() -> Task:
+def _hexapod_map_task(name: str) -> Callable[..., Task]:
+    """On the cpu engine each simulator runs one thread: parallelism comes from the evaluator's workers,
+    so that K workers use K cores and no more."""
+    def build(engine: str = "cpu", device: str | None = None, worlds: int | None = None) -> Task:
+        options: dict[str, Any] = {"engine": engine}
+        if engine != "cpu":
+            options.update(device=device, worlds=worlds)
         if name == "hexapod-endpoint":
             from controllers.episode import tick_schedule
 
-            simulator = _hexapod_batch("24", 1)(duration=ENDPOINT_SECONDS)
+            simulator = _hexapod_batch("24", 1)(duration=ENDPOINT_SECONDS, **options)
             steps = len(tick_schedule(simulator.duration, simulator.period)[1])
             return HexapodEndpointTask(simulator, contact_steps=steps)
-        simulator = _hexapod_batch("36", 1)(duration=5.0)
+        simulator = _hexapod_batch("36", 1)(duration=5.0, **options)
         return HexapodDutyTask(simulator) if name == "hexapod-duty" else HexapodOrientationTask(simulator)
 
     return build
 
 
-def _arm_map() -> Task:
+def _arm_map(engine: str = "cpu", **_: Any) -> Task:
     import sim
 
+    if engine != "cpu":
+        raise AdaptError("the arm's map is built on its forward kinematics, which no physics engine runs",
+                         "drop --engine")
     return ArmTask(sim.ArmKinematics())
 
 

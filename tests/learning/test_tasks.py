@@ -60,6 +60,7 @@ class FakeHexapod:
     same fields and shapes (T = 10 contact samples). Runs whose first parameter is exactly 1 are dead."""
 
     model_hash = "fake-hexapod"
+    engine_info = {"engine": "fake"}
     damage = None
     duration = 5.0
     steps = 10

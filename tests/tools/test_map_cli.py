@@ -23,7 +23,7 @@ FAKES = {
 
 @pytest.fixture
 def fake_sim(monkeypatch):
-    monkeypatch.setattr(cmd_map, "build_task", lambda name: FAKES[name]())
+    monkeypatch.setattr(cmd_map, "build_task", lambda name, **engine: FAKES[name]())
 
 
 def _run(capsys, *argv: str) -> tuple[int, dict | str, str]:

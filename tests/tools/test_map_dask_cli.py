@@ -18,7 +18,7 @@ pytestmark = pytest.mark.dask
 
 @pytest.fixture(autouse=True)
 def fake_arm(monkeypatch):
-    monkeypatch.setattr(cmd_map, "build_task", lambda name: ArmTask(FakeArm(), bins=20))
+    monkeypatch.setattr(cmd_map, "build_task", lambda name, **engine: ArmTask(FakeArm(), bins=20))
 
 
 def _new(capsys, tmp_path, *dask: str) -> tuple[int, str]:

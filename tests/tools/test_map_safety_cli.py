@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.fixture
 def fake_sim(monkeypatch):
-    monkeypatch.setattr(cmd_map, "build_task", lambda name: FAKES[name]())
+    monkeypatch.setattr(cmd_map, "build_task", lambda name, **engine: FAKES[name]())
 
 
 def _map_new(capsys, out: Path, *extra: str, evals: int = 800) -> tuple[int, str, str]:
@@ -116,7 +116,7 @@ def test_resume_refuses_another_grid_than_the_saved_one(checkpoint, capsys, tmp_
     code, _, err = _map_new(capsys, cvt, "--resume", "--cvt", "60", evals=2000)
     _refused(code, err, "grid", "cvt 40 cells")
     assert _map_new(capsys, cvt, "--resume", "--cvt", "40", evals=1200)[0] == 0  # the same grid resumes
-    monkeypatch.setattr(cmd_map, "build_task", lambda name: ArmTask(FakeArm(), bins=20))  # the task changed
+    monkeypatch.setattr(cmd_map, "build_task", lambda name, **engine: ArmTask(FakeArm(), bins=20))  # the task changed
     code, _, err = _map_new(capsys, checkpoint, "--resume", evals=2000)
     _refused(code, err, "grid.bins", "[30, 30]", "[20, 20]")
     assert mapfile.load(checkpoint).evaluations == 800  # nothing was run on the wrong grid
