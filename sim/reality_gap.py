@@ -2,8 +2,8 @@
 learning code is never told.
 
 ``RealityGap.draw(seed, severity)`` draws, once per seed, how the robot a result is tested on differs from
-the model it was learned on. It differs in fidelity (``REFERENCE`` physics: 2-ms steps, a converged solver,
-instead of ``FAST``), in its servos (each one varied around the datasheet servo of ``sim.servo``), its bus,
+the model it was learned on. It differs in fidelity (``REFERENCE`` physics: 1-ms steps, implicitfast, a converged
+solver, instead of ``FAST``), in its servos (each one varied around the datasheet servo of ``sim.servo``), its bus,
 its sensors, its body and its floor. ``SEVERITY`` multiplies the magnitude of every perturbation: 0 is the
 learning model at reference physics, 1 the defaults below, 2 twice as far. Factors are drawn log-uniformly
 between their bounds (``x e^(s u)``, u uniform in ln lo .. ln hi: always positive), amounts uniformly and

@@ -16,7 +16,8 @@ actuator, ``force = gainprm[0] ctrl + biasprm[0] + biasprm[1] q + biasprm[2] qdo
 biasprm = (0, -kp, 0), i.e. ``kp (goal - q)``, clamped by forcerange +-tau_s as the PWM is by its limit. The
 back-EMF part, ``-(tau_s / omega_0) qdot``, is joint damping: it sits outside the clamp (a clamped
 biasprm[2] term would still give torque at the no-load speed whenever the P term is saturated) and both
-integrators (Euler, implicitfast) integrate joint damping implicitly, which the 10-ms learning step needs.
+integrators (Euler, implicitfast) integrate joint damping implicitly, which keeps stiff servos stable at any
+time step the fidelity study tried (up to 10 ms).
 
 Deadband. MuJoCo's actuators are affine, so a dead zone in the controller cannot be written as one. A
 dry friction of ``kp x deadband`` on the joint (``frictionloss``) stops the servo wherever its P torque
