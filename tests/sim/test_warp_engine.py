@@ -102,9 +102,9 @@ def test_engine_errors_say_what_to_do(monkeypatch):
     assert missing.value.one_line().endswith("(pip install -e '.[gpu]')")
 
 
-def test_map_records_its_engine_and_resumes_only_on_it(tmp_path, monkeypatch):
-    """``adapt map new --engine warp`` writes the same map file, with the engine in its metadata; ``map
-    info`` shows it; resuming it on the cpu engine is refused on one line."""
+def test_map_records_its_engine_and_resumes_only_on_it(tmp_path, monkeypatch, capsys):
+    """``adapt map new --engine warp`` writes the same map file, with the engine in its metadata, that
+    ``map info``, ``map plot`` and ``recover`` read; resuming it on the cpu engine is refused."""
     from tools import cmd_map, scenarios
     from tools.cli import main
 
@@ -124,7 +124,13 @@ def test_map_records_its_engine_and_resumes_only_on_it(tmp_path, monkeypatch):
     assert saved.metadata["engine"] == {"engine": "warp", "device": "cpu", "worlds": 4}
     assert saved.evaluations == 8
     assert main(["map", "info", str(out)]) == 0
+    assert main(["map", "plot", str(out), "--out", str(tmp_path / "m.png")]) == 0
+    assert main(["recover", "--map", str(out), "--damage", "C4", "--leg", "1", "--max-trials", "2",
+                 "--no-reality-gap"]) == 0
+    capsys.readouterr()
     assert main(argv[:4] + ["--evals", "12", "--out", str(out), "--resume", "--no-progress"]) != 0
+    refusal = capsys.readouterr().err.strip().splitlines()
+    assert len(refusal) == 1 and "engine" in refusal[0] and "--engine warp" in refusal[0]
 
 
 @pytest.mark.slow
