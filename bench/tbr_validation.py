@@ -28,8 +28,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import subprocess
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +52,7 @@ from learning.t_resilience import TResilience, TResilienceConfig
 from learning.tasks import ENDPOINT_SECONDS, HexapodEndpointTask
 from learning.tbr import Snapshot, TBRConfig, TBREvolution, run_variant
 from learning.transferability import RobotEpisodes
+from sim.physics import FAST, REFERENCE
 from tools.common import to_jsonable
 from tools.plots import draw_repertoire, plot_transferability_map
 from tools.scenarios import Walk, scenario
@@ -556,6 +559,35 @@ def findings_c(c: dict[str, Any]) -> list[str]:
     return lines
 
 
+def provenance() -> dict[str, Any]:
+    """What a part ran on: the commit (and whether the tree had changes), the learning simulator's and the
+    real robot's physics."""
+    def git(*argv: str) -> str:
+        done = subprocess.run(["git", *argv], cwd=Path(__file__).resolve().parent, capture_output=True, text=True)
+        return done.stdout.strip()
+
+    return {"commit": git("rev-parse", "--short", "HEAD"), "changes": bool(git("status", "--porcelain", "--", "*.py")),
+            "learning_physics": asdict(FAST), "real_robot_physics": asdict(REFERENCE)}
+
+
+def _provenance_text(results: dict[str, Any]) -> str:
+    """Where each part's numbers come from, as its stored provenance says."""
+    parts, older = [], []
+    for part in "ABC":
+        p = results.get(part, {}).get("provenance")
+        if isinstance(p, dict):
+            fast, ref = p["learning_physics"], p["real_robot_physics"]
+            parts.append(f"part {part} ran on commit {p['commit']}{' with local changes' if p['changes'] else ''}, "
+                         f"learning simulator dt {1000 * fast['timestep']:g} ms {fast['integrator']}, real robot "
+                         f"dt {1000 * ref['timestep']:g} ms {ref['integrator']}")
+        elif part in results and "provenance" in results:
+            older.append(part)
+    if older:
+        parts.append(f"part{'s' * (len(older) > 1)} {', '.join(older)} come{'s' * (len(older) == 1)} from an earlier "
+                     f"run: {results['provenance']}")
+    return "; ".join(parts)
+
+
 def _command(results: dict[str, Any]) -> str:
     """The command that reruns the stored parts with the stored settings."""
     a, b, c = results.get("A", {}), results.get("B", {}), results.get("C", {})
@@ -638,8 +670,8 @@ def report(results: dict[str, Any]) -> str:
             "    .venv/bin/python bench/tbr_validation.py --from-json docs/transferability-results.json", ""]
     note = "Every search is seeded and the simulator is deterministic, so the same command on the same code gives " \
            "the same numbers."
-    if "provenance" in results:
-        note += f" The numbers below come from {results['provenance']}."
+    if _provenance_text(results):
+        note += f" Provenance: {_provenance_text(results)}."
     if "seconds" in results:
         note += f" The stored run took about {sum(results['seconds'].values()) / 60:.0f} minutes."
     text += [note, "", "## Set-up", "", *setup(results), ""]
@@ -716,6 +748,7 @@ def main() -> int:
     for part in args.parts:
         t0 = time.perf_counter()
         {"A": part_a, "B": part_b, "C": part_c}[part](args, results)
+        results[part]["provenance"] = provenance()
         results.setdefault("seconds", {})[part] = time.perf_counter() - t0
         path.write_text(json.dumps(to_jsonable(results), indent=1) + "\n")
     log(f"done in {time.perf_counter() - started:.0f} s; wrote {path} and {write_report(json.loads(path.read_text()), where)}")
