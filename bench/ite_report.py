@@ -38,6 +38,7 @@ from learning.ite import TrialResult, recover
 from learning.mapfile import load
 from learning.mboa import ARM, HEXAPOD
 from sim.damage import ARM_CONDITIONS
+from tools.common import provenance_text, run_provenance
 from tools.scenarios import Reach, Walk
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -275,7 +276,8 @@ def map_info(args: argparse.Namespace, full: Any) -> dict[str, Any]:
             "map_evaluations": meta.get("evaluations"), "map_best": float(full.performance.max()),
             "episode_s": hexapod_task(meta).duration,
             "replicates": args.replicates, "elites": args.elites, "hal": args.hal, "arm_runs": args.arm_runs,
-            "arm_hal": args.arm_hal, "seed": args.seed, "bench_line": args.bench_line}
+            "arm_hal": args.arm_hal, "seed": args.seed, "bench_line": args.bench_line,
+            "provenance": run_provenance()}
 
 
 def _n(x: float) -> str:
@@ -413,8 +415,10 @@ def render(saved: dict[str, Any]) -> str:
         f"{episode:g} s (the original maps: "
         f"{maps['elites'][0]:,}-{maps['elites'][1]:,} elites, {maps['best_m'][0]:.2f}-{maps['best_m'][1]:.2f} m, "
         f"from about {maps['evaluations'] / 1e6:g} M evaluations each).",
-        "- Each hexapod scenario draws its damaged leg(s), a reality gap (`sim.RealityGap`: friction, masses, "
-        f"servo gains, backlash, latency) and a subset of {info['elites']} elites of the map, so that the oracle "
+        *([f"- Ran on {provenance_text(info['provenance'])}."] if "provenance" in info else []),
+        "- Each hexapod scenario draws its damaged leg(s), a reality gap (`sim.RealityGap`: the real robot's finer "
+        "physics, servos varied around the MX-28 model, bus delays, sensor noise, body and floor perturbations) "
+        f"and a subset of {info['elites']} elites of the map, so that the oracle "
         "(every elite measured on the damaged robot with the batched simulator) fits two cores. IT&E and the "
         "baselines run on that table; the baselines get IT&E's trial count as their budget (random search: "
         "elites drawn without replacement; BO with a zero prior: same kernel, noise and kappa, no alpha rule).",

@@ -28,10 +28,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -52,8 +50,7 @@ from learning.t_resilience import TResilience, TResilienceConfig
 from learning.tasks import ENDPOINT_SECONDS, HexapodEndpointTask
 from learning.tbr import Snapshot, TBRConfig, TBREvolution, run_variant
 from learning.transferability import RobotEpisodes
-from sim.physics import FAST, REFERENCE
-from tools.common import to_jsonable
+from tools.common import provenance_text, run_provenance, to_jsonable
 from tools.plots import draw_repertoire, plot_transferability_map
 from tools.scenarios import Walk, scenario
 
@@ -559,27 +556,13 @@ def findings_c(c: dict[str, Any]) -> list[str]:
     return lines
 
 
-def provenance() -> dict[str, Any]:
-    """What a part ran on: the commit (and whether the tree had changes), the learning simulator's and the
-    real robot's physics."""
-    def git(*argv: str) -> str:
-        done = subprocess.run(["git", *argv], cwd=Path(__file__).resolve().parent, capture_output=True, text=True)
-        return done.stdout.strip()
-
-    return {"commit": git("rev-parse", "--short", "HEAD"), "changes": bool(git("status", "--porcelain", "--", "*.py")),
-            "learning_physics": asdict(FAST), "real_robot_physics": asdict(REFERENCE)}
-
-
 def _provenance_text(results: dict[str, Any]) -> str:
     """Where each part's numbers come from, as its stored provenance says."""
     parts, older = [], []
     for part in "ABC":
         p = results.get(part, {}).get("provenance")
         if isinstance(p, dict):
-            fast, ref = p["learning_physics"], p["real_robot_physics"]
-            parts.append(f"part {part} ran on commit {p['commit']}{' with local changes' if p['changes'] else ''}, "
-                         f"learning simulator dt {1000 * fast['timestep']:g} ms {fast['integrator']}, real robot "
-                         f"dt {1000 * ref['timestep']:g} ms {ref['integrator']}")
+            parts.append(f"part {part} ran on {provenance_text(p)}")
         elif part in results and "provenance" in results:
             older.append(part)
     if older:
@@ -748,7 +731,7 @@ def main() -> int:
     for part in args.parts:
         t0 = time.perf_counter()
         {"A": part_a, "B": part_b, "C": part_c}[part](args, results)
-        results[part]["provenance"] = provenance()
+        results[part]["provenance"] = run_provenance()
         results.setdefault("seconds", {})[part] = time.perf_counter() - t0
         path.write_text(json.dumps(to_jsonable(results), indent=1) + "\n")
     log(f"done in {time.perf_counter() - started:.0f} s; wrote {path} and {write_report(json.loads(path.read_text()), where)}")

@@ -229,6 +229,32 @@ def add_group(sub: argparse._SubParsersAction, name: str, help: str) -> argparse
     return parser.add_subparsers(dest=f"{name}_command", metavar="COMMAND")
 
 
+def run_provenance() -> dict[str, Any]:
+    """What a stored experiment ran on: the commit (and whether the tree had uncommitted code), the learning
+    simulator's and the real robot's physics."""
+    import subprocess
+    from dataclasses import asdict
+    from pathlib import Path
+
+    from sim.physics import FAST, REFERENCE
+
+    def git(*argv: str) -> str:
+        done = subprocess.run(["git", *argv], cwd=Path(__file__).resolve().parent, capture_output=True, text=True)
+        return done.stdout.strip()
+
+    return {"commit": git("rev-parse", "--short", "HEAD") or "unknown",
+            "changes": bool(git("status", "--porcelain", "--", "*.py")),
+            "learning_physics": asdict(FAST), "real_robot_physics": asdict(REFERENCE)}
+
+
+def provenance_text(p: dict[str, Any]) -> str:
+    """``run_provenance`` as a report says it."""
+    fast, ref = p["learning_physics"], p["real_robot_physics"]
+    return (f"commit {p['commit']}{' with uncommitted code' if p['changes'] else ''}, learning simulator dt "
+            f"{1000 * fast['timestep']:g} ms {fast['integrator']}, real robot dt {1000 * ref['timestep']:g} ms "
+            f"{ref['integrator']}")
+
+
 def to_jsonable(value: Any) -> Any:
     """numpy scalars and arrays, tuples and paths -> plain JSON values."""
     if isinstance(value, dict):
