@@ -12,6 +12,7 @@ and, on a machine without one (slow: the CPU device steps a few thousand world-s
     MUJOCO_GL=egl nice .venv/bin/python bench/bench_engines.py --device cpu --episodes 256 --map-evals 512
 
 The JSON document goes to ``--out`` (and stdout); each part is written as soon as it is measured.
+``--from-json FILE --page docs/engines.md`` writes the page of a stored run without running anything.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -27,6 +29,9 @@ from learning.evaluation import Evaluator
 from learning.map_elites import MapElites
 from sim.bench import bench_batch, bench_warp
 from tools import scenarios
+from tools.common import markdown_table, provenance_text, run_provenance
+
+THESIS_EVALUATIONS = 40_000_000  # per map (spec 3.1)
 
 
 def bench_map(evals: int, device: str | None, worlds: int | None, seed: int = 0) -> dict:
@@ -46,6 +51,45 @@ def bench_map(evals: int, device: str | None, worlds: int | None, seed: int = 0)
             **task.simulator.engine_info}
 
 
+def page(doc: dict) -> str:
+    """The engines page, written from a stored run."""
+    cpu, warp = doc["cpu_engine"], doc["warp_engine"]
+    one, every = cpu["single_thread"], cpu["all_threads"]
+    rows = [[name, f"{c['warp_episodes_per_s']:.1f}", f"{c['cpu_episodes_per_s']:.1f}", f"{c['spearman_forward']:.4f}",
+             f"{100 * c['median_endpoint_diff_m']:.2g}", f"{c['median_duty_diff']:.2f}",
+             f"{c['valid_agreement']:.3f}", "yes" if c["agrees"] else "no"]
+            for name, c in warp["conditions"].items()]
+    limits = warp["thresholds"]
+    text = [
+        "# Engines of the batched episodes: cpu (mujoco.rollout) and warp (MuJoCo Warp)", "",
+        f"Measured by `{doc.get('command', 'bench/bench_engines.py')}` on {doc['machine']['cpus']} CPUs "
+        f"({doc['machine']['platform']}); "
+        + (f"ran on {provenance_text(doc['provenance'])}. " if "provenance" in doc else "")
+        + "`.venv/bin/python bench/bench_engines.py --from-json FILE --page docs/engines.md` rewrites this page.", "",
+        "## cpu engine against a plain `mujoco.rollout` of the same controls", "",
+        markdown_table(["threads", "episodes/s", "plain rollout/s", "ratio", "controls + descriptors"],
+              [[str(r["threads"]), f"{r['episodes_per_s']:.1f}", f"{r['baseline_episodes_per_s']:.1f}",
+                f"{1 / (1 + r['overhead']):.3f}", f"{100 * r['overhead_parts']:.1f}%"] for r in (one, every)]), "",
+        f"## warp engine on {warp['device']} ({warp['worlds']} worlds) against the cpu engine", "",
+        f"{warp['episodes']} random 5-s gaits per condition; the cpu engine on {warp['cpu_threads']} threads. "
+        f"Agreement required: rank correlation of the forward displacement >= {limits['spearman_forward']}, "
+        f"median 3-s endpoint difference <= {100 * limits['median_endpoint_diff_m']:g} cm, median largest "
+        f"duty-factor difference <= {limits['median_duty_diff']}, validity agreeing on >= "
+        f"{100 * limits['valid_agreement']:g}% of the gaits.", "",
+        markdown_table(["damage", "warp eps/s", "cpu eps/s", "rank corr", "endpoint cm", "duty", "valid", "agrees"], rows), "",
+        f"Memory: {next(iter(warp['conditions'].values()))['memory_mb_per_1000_worlds']:.0f} MB per 1,000 worlds.",
+    ]
+    if "map_elites" in doc:
+        m = doc["map_elites"]
+        hours = THESIS_EVALUATIONS / m["evaluations_per_s"] / 3600
+        text += ["", "## MAP-Elites on the warp engine", "",
+                 f"{m['evaluations']:,} evaluations in batches of {m['batch']:,} on {m['device']}: "
+                 f"{m['evaluations_per_s']:.1f} evaluations/s, {100 * m['overhead_fraction']:.2f}% of the wall time "
+                 f"outside the engine (archive insertion, variation); a {THESIS_EVALUATIONS / 1e6:g} M-evaluation "
+                 f"map (the thesis' budget) would take {hours:,.1f} hours at this rate on this device."]
+    return "\n".join(text) + "\n"
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default=None, help="warp engine device: cuda, cuda:N or cpu (default: a GPU if any)")
@@ -54,8 +98,14 @@ def main() -> None:
     p.add_argument("--cpu-episodes", type=int, default=128, help="episodes of the cpu engine's own bench")
     p.add_argument("--map-evals", type=int, default=0, help="MAP-Elites evaluations on the warp engine (0: none)")
     p.add_argument("--out", type=Path, default=None, help="JSON results file")
+    p.add_argument("--from-json", type=Path, metavar="FILE", help="run nothing: write --page from a stored run")
+    p.add_argument("--page", type=Path, default=None, help="markdown page written from the results")
     args = p.parse_args()
-    doc: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform()}}
+    if args.from_json:
+        (args.page or Path("docs/engines.md")).write_text(page(json.loads(args.from_json.read_text())))
+        return
+    doc: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+                 "command": "bench/bench_engines.py " + " ".join(sys.argv[1:]), "provenance": run_provenance()}
 
     def save() -> None:
         if args.out:
@@ -69,6 +119,8 @@ def main() -> None:
     if args.map_evals:
         doc["map_elites"] = bench_map(args.map_evals, args.device, args.worlds)
         save()
+    if args.page:
+        args.page.write_text(page(doc))
     print(json.dumps(doc, indent=1))
 
 

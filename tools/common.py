@@ -229,6 +229,12 @@ def add_group(sub: argparse._SubParsersAction, name: str, help: str) -> argparse
     return parser.add_subparsers(dest=f"{name}_command", metavar="COMMAND")
 
 
+def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
+    """A table for a report page (``table`` is the terminal's)."""
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows])
+
+
 def run_provenance() -> dict[str, Any]:
     """What a stored experiment ran on: the commit (and whether the tree had uncommitted code), the learning
     simulator's and the real robot's physics."""
