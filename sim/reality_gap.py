@@ -285,11 +285,6 @@ class CommandDelays:
         arrive = self.arrivals(np.arange(ticks) * steps_per_tick)
         return np.searchsorted(arrive, np.arange(n_steps), side="right") - 1
 
-    def controls(self, targets: np.ndarray, steps_per_tick: int, n_steps: int) -> np.ndarray:
-        """Per-step controls (N, n_steps, nu) of commands (N, ticks, nu): each step holds ``held``'s command
-        (zero before the first)."""
-        return hold(targets, self.held(targets.shape[1], steps_per_tick, n_steps))
-
     def _delays(self, first: int, n: int) -> np.ndarray:
         if self.jitter <= 0:
             return np.full(n, int(round(self.latency / self.timestep)), dtype=np.int64)
