@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from learning.evaluation import Evaluator
+from learning.evaluation import Evaluator, dask_cluster
 from learning.map_elites import MapElites
 from sim.bench import bench_batch, bench_warp
 from tools import scenarios
@@ -49,6 +49,24 @@ def bench_map(evals: int, device: str | None, worlds: int | None, seed: int = 0)
             "evaluations_per_s": evals / driver.timing.total,
             "overhead_fraction": driver.timing.overhead_fraction(1), "filled": int(driver.archive.filled.sum()),
             **task.simulator.engine_info}
+
+
+def bench_dask(evals: int, workers: tuple[int, ...] = (1, 2), seed: int = 0) -> dict:
+    """MAP-Elites evaluations per second on the cpu engine with local Dask clusters of 1, 2, ... workers
+    (one thread each), the same run each time after a first batch that starts the workers."""
+    out = {}
+    for n in workers:
+        task = scenarios.map_task("hexapod-duty")
+        driver = MapElites(task.archive(), task.variation(), seed=seed, batch_size=task.batch_size,
+                           initial=task.initial_batch)
+        with dask_cluster(task, f"local:{n}") as evaluator:
+            driver.run(task.initial_batch, evaluator, progress=False)
+            driver.timing.total = driver.timing.simulate = driver.timing.evaluate = 0.0
+            driver.run(task.initial_batch + evals, evaluator, progress=False)
+        rate = evals / driver.timing.total
+        out[str(n)] = {"evaluations_per_s": rate, "per_worker": rate / n,
+                       "overhead_fraction": driver.timing.overhead_fraction(n)}
+    return {"evaluations": evals, "workers": out}
 
 
 def page(doc: dict) -> str:
@@ -79,6 +97,13 @@ def page(doc: dict) -> str:
         markdown_table(["damage", "warp eps/s", "cpu eps/s", "rank corr", "endpoint cm", "duty", "valid", "agrees"], rows), "",
         f"Memory: {next(iter(warp['conditions'].values()))['memory_mb_per_1000_worlds']:.0f} MB per 1,000 worlds.",
     ]
+    if "dask" in doc:
+        d = doc["dask"]
+        text += ["", "## MAP-Elites on local Dask workers (cpu engine)", "",
+                 markdown_table(["workers", "evaluations/s", "per worker", "outside the simulator"],
+                                [[n, f"{w['evaluations_per_s']:.1f}", f"{w['per_worker']:.1f}",
+                                  f"{100 * w['overhead_fraction']:.1f}%"] for n, w in d["workers"].items()]),
+                 "", f"{d['evaluations']:,} evaluations per row, after the first batch."]
     if "map_elites" in doc:
         m = doc["map_elites"]
         hours = THESIS_EVALUATIONS / m["evaluations_per_s"] / 3600
@@ -97,7 +122,11 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=256, help="random gaits per condition for the engines")
     p.add_argument("--cpu-episodes", type=int, default=128, help="episodes of the cpu engine's own bench")
     p.add_argument("--map-evals", type=int, default=0, help="MAP-Elites evaluations on the warp engine (0: none)")
-    p.add_argument("--out", type=Path, default=None, help="JSON results file")
+    p.add_argument("--dask-evals", type=int, default=0,
+                   help="MAP-Elites evaluations on local Dask clusters of 1 and 2 workers (0: none)")
+    p.add_argument("--parts", nargs="+", choices=("cpu", "warp"), default=["cpu", "warp"],
+                   help="the engines to measure (MAP-Elites and Dask: --map-evals, --dask-evals)")
+    p.add_argument("--out", type=Path, default=None, help="JSON results file (parts not run now are kept)")
     p.add_argument("--from-json", type=Path, metavar="FILE", help="run nothing: write --page from a stored run")
     p.add_argument("--page", type=Path, default=None, help="markdown page written from the results")
     args = p.parse_args()
@@ -111,11 +140,18 @@ def main() -> None:
         if args.out:
             args.out.write_text(json.dumps(doc, indent=1) + "\n")
 
-    doc["cpu_engine"] = {"single_thread": bench_batch(args.cpu_episodes, nthread=1),
-                         "all_threads": bench_batch(args.cpu_episodes)}
-    save()
-    doc["warp_engine"] = bench_warp(episodes=args.episodes, device=args.device, worlds=args.worlds)
-    save()
+    if args.out and args.out.is_file():  # parts measured earlier stay, those run now replace theirs
+        doc = {**json.loads(args.out.read_text()), **doc}
+    if "cpu" in args.parts:
+        doc["cpu_engine"] = {"single_thread": bench_batch(args.cpu_episodes, nthread=1),
+                             "all_threads": bench_batch(args.cpu_episodes)}
+        save()
+    if "warp" in args.parts:
+        doc["warp_engine"] = bench_warp(episodes=args.episodes, device=args.device, worlds=args.worlds)
+        save()
+    if args.dask_evals:
+        doc["dask"] = bench_dask(args.dask_evals)
+        save()
     if args.map_evals:
         doc["map_elites"] = bench_map(args.map_evals, args.device, args.worlds)
         save()
