@@ -80,10 +80,10 @@ def page(doc: dict) -> str:
     limits = warp["thresholds"]
     text = [
         "# Engines of the batched episodes: cpu (mujoco.rollout) and warp (MuJoCo Warp)", "",
-        f"Measured by `{doc.get('command', 'bench/bench_engines.py')}` on {doc['machine']['cpus']} CPUs "
-        f"({doc['machine']['platform']}); "
-        + (f"ran on {provenance_text(doc['provenance'])}. " if "provenance" in doc else "")
-        + "`.venv/bin/python bench/bench_engines.py --from-json FILE --page docs/engines.md` rewrites this page.", "",
+        f"Measured on {doc['machine']['cpus']} CPUs ({doc['machine']['platform']}) by "
+        + "; then ".join(f"`{r['command']}` ({provenance_text(r['provenance'])})" for r in doc.get("runs", []))
+        + ". `.venv/bin/python bench/bench_engines.py --from-json FILE --page docs/engines.md` rewrites this page.",
+        "",
         "## cpu engine against a plain `mujoco.rollout` of the same controls", "",
         markdown_table(["threads", "episodes/s", "plain rollout/s", "ratio", "controls + descriptors"],
               [[str(r["threads"]), f"{r['episodes_per_s']:.1f}", f"{r['baseline_episodes_per_s']:.1f}",
@@ -133,15 +133,16 @@ def main() -> None:
     if args.from_json:
         (args.page or Path("docs/engines.md")).write_text(page(json.loads(args.from_json.read_text())))
         return
-    doc: dict = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
-                 "command": "bench/bench_engines.py " + " ".join(sys.argv[1:]), "provenance": run_provenance()}
+    doc: dict = json.loads(args.out.read_text()) if args.out and args.out.is_file() else {}
+    doc["machine"] = {"cpus": os.cpu_count(), "platform": platform.platform()}
+    # Parts measured earlier stay (those run now replace theirs); each run says what it measured.
+    doc.setdefault("runs", []).append({"command": "bench/bench_engines.py " + " ".join(sys.argv[1:]),
+                                       "provenance": run_provenance()})
 
     def save() -> None:
         if args.out:
             args.out.write_text(json.dumps(doc, indent=1) + "\n")
 
-    if args.out and args.out.is_file():  # parts measured earlier stay, those run now replace theirs
-        doc = {**json.loads(args.out.read_text()), **doc}
     if "cpu" in args.parts:
         doc["cpu_engine"] = {"single_thread": bench_batch(args.cpu_episodes, nthread=1),
                              "all_threads": bench_batch(args.cpu_episodes)}
