@@ -81,7 +81,8 @@ def page(doc: dict) -> str:
     text = [
         "# Engines of the batched episodes: cpu (mujoco.rollout) and warp (MuJoCo Warp)", "",
         f"Measured on {doc['machine']['cpus']} CPUs ({doc['machine']['platform']}) by "
-        + "; then ".join(f"`{r['command']}` ({provenance_text(r['provenance'])})" for r in doc.get("runs", []))
+        + ("; then ".join(f"`{r['command']}` ({provenance_text(r['provenance'])})" for r in doc["runs"])
+           if doc.get("runs") else "`bench/bench_engines.py` (its command line was not stored)")
         + ". `.venv/bin/python bench/bench_engines.py --from-json FILE --page docs/engines.md` rewrites this page.",
         "",
         "## cpu engine against a plain `mujoco.rollout` of the same controls", "",
