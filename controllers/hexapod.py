@@ -3,7 +3,8 @@
 Both are pure functions of (parameters, time): ``ctrl(t)`` gives the 18 joint targets (rad, in
 ``hal.layouts.HEXAPOD_JOINTS`` order) and ``trajectory(times)`` the whole target array at once, which
 the batched simulator precomputes. Joint 2 (knee) positive presses the foot down; joint 3 (ankle) is
-driven with the opposite sign so that the tibia keeps its attitude (see ``sim.hexapod``).
+driven with the opposite sign so that the tibia keeps its attitude (see ``sim.hexapod``). The signal of
+spec 2.1 is ``controllers.periodic``'s, shared with the legged robots' controller (``controllers.legged``).
 """
 
 from __future__ import annotations
@@ -14,16 +15,11 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from controllers.periodic import SAMPLES_PER_PERIOD, check_params, periodic_signal, sample_index
 from hal.layouts import HEXAPOD_LEGS
 
 HIP_AMPLITUDE = math.pi / 8
 LEG_AMPLITUDE = math.pi / 4
-SAMPLES_PER_PERIOD = 100  # 10 ms resolution over the 1 s period
-_SMOOTH_HALF_WIDTH = 10
-_SMOOTH_SIGMA = 3.0
-# floor(100 t) is taken on 100 t + _EPS so that t = k * 0.03 computed in floating point lands on the
-# sample it names (0.29 * 100 = 28.999999999999996 would otherwise give sample 28).
-_EPS = 1e-9
 
 # Reference "handmade" tripod gait, per leg (a0, p0, d0, a1, p1, d1): legs {0, 2, 4} and {1, 3, 5}
 # alternate; left and right hips run in antiphase because their yaw axes point the same way (+z).
@@ -35,51 +31,6 @@ TRIPOD_PARAMS = np.array([
     1, 0.5, 0.5, 0.25, 0.25, 0.5,
     1, 0, 0.5, 0.25, 0.75, 0.5,
 ], dtype=float)
-
-
-def _gaussian_kernel() -> np.ndarray:
-    j = np.arange(-_SMOOTH_HALF_WIDTH, _SMOOTH_HALF_WIDTH + 1)
-    w = np.exp(-(j**2) / (2 * _SMOOTH_SIGMA**2))
-    return w / w.sum()
-
-
-_KERNEL = _gaussian_kernel()
-
-
-def periodic_signal(amplitude: np.ndarray, phase: np.ndarray, duty: np.ndarray) -> np.ndarray:
-    """Spec 2.1 signals for arrays of (a, p, d): a smoothed, phase-shifted square wave per row.
-
-    Returns an array of shape ``amplitude.shape + (100,)`` (one sample per 10 ms of the period).
-    """
-    a = np.asarray(amplitude, dtype=float)[..., None]
-    p = np.asarray(phase, dtype=float)
-    d = np.asarray(duty, dtype=float)[..., None]
-    i = np.arange(SAMPLES_PER_PERIOD)
-    square = np.where(i < np.floor(SAMPLES_PER_PERIOD * d), a, -a)
-    # Circular convolution: smoothed[k] = sum_j w_j square[k - j], j = -10..10 (kernel is symmetric).
-    smoothed = np.zeros_like(square)
-    for w, j in zip(_KERNEL, range(-_SMOOTH_HALF_WIDTH, _SMOOTH_HALF_WIDTH + 1), strict=True):
-        smoothed += w * np.roll(square, j, axis=-1)
-    shift = np.floor(SAMPLES_PER_PERIOD * p).astype(int)
-    index = (i + shift[..., None]) % SAMPLES_PER_PERIOD
-    return np.take_along_axis(smoothed, index, axis=-1)
-
-
-def sample_index(times: np.ndarray | float) -> np.ndarray:
-    """Sample of the 100-sample period that time ``t`` (s) reads: floor(100 t) mod 100."""
-    t = np.asarray(times, dtype=float)
-    return np.floor(SAMPLES_PER_PERIOD * t + _EPS).astype(int) % SAMPLES_PER_PERIOD
-
-
-def _check_params(params: np.ndarray | Iterable[float], size: int, name: str) -> np.ndarray:
-    """Parameter rows as an (N, size) float array, refused unless finite and in [0, 1]."""
-    p = np.asarray(params, dtype=float)
-    p = p.reshape(1, -1) if p.ndim < 2 else p
-    if p.ndim != 2 or p.shape[1] != size:
-        raise ValueError(f"{name} takes {size} parameters per row, got shape {np.shape(params)}")
-    if not np.all(np.isfinite(p)) or p.min() < 0 or p.max() > 1:
-        raise ValueError(f"{name} parameters must lie in [0, 1]")
-    return p
 
 
 def _legs_mask(missing_legs: Iterable[int]) -> np.ndarray:
@@ -103,7 +54,7 @@ class HexapodController(ABC):
     period = 1.0
 
     def __init__(self, params: np.ndarray | Iterable[float], missing_legs: Iterable[int] = ()):
-        self.params = _check_params(np.ravel(params), self.n_params, type(self).__name__)[0]
+        self.params = check_params(np.ravel(params), self.n_params, type(self).__name__)[0]
         self.missing_legs = tuple(sorted(set(missing_legs)))
         self.present = _legs_mask(self.missing_legs)
 
@@ -116,7 +67,7 @@ class HexapodController(ABC):
     def batch_trajectory(cls, params: np.ndarray, times: np.ndarray | Iterable[float],
                          missing_legs: Iterable[int] = ()) -> np.ndarray:
         """Joint targets (N, T, 18) for parameter rows (N, P) at the given times (s)."""
-        p = _check_params(params, cls.n_params, cls.__name__)
+        p = check_params(params, cls.n_params, cls.__name__)
         t = np.atleast_1d(np.asarray(times, dtype=float))
         hk = cls._leg_targets(p, t)
         out = np.empty((p.shape[0], t.size, HEXAPOD_LEGS, 3))
@@ -172,3 +123,9 @@ class Hexapod24(HexapodController):
 def tripod() -> Hexapod36:
     """The reference tripod gait."""
     return Hexapod36(TRIPOD_PARAMS)
+
+
+__all__ = [
+    "HIP_AMPLITUDE", "LEG_AMPLITUDE", "SAMPLES_PER_PERIOD", "TRIPOD_PARAMS", "Hexapod24", "Hexapod36",
+    "HexapodController", "periodic_signal", "sample_index", "tripod",
+]

@@ -14,8 +14,18 @@ ports, ids and offsets for your robot. Layout::
                 ``hal.dynamixel.user_models``), or ``models = "my-servos.toml"``: a file of such tables,
                 relative to the description
 
+A robot simulated from a MuJoCo model of its own (``sim.import_robot``; optional sections)::
+
+    [model]     file (MJCF .xml or .urdf, relative to the description, or "PACKAGE:path" inside an
+                installed package), floor (geom), torso (body), settle (s at the neutral pose first)
+    [servo]     kp (N m/rad), torque (N m), speed (rad/s at no load), armature (kg m^2), backlash (rad):
+                the position servo every described joint gets where the model has no position actuator
+    [[legs]]    name, joints (names from [[joints]]), foot (a geom or body touching the floor), body (the
+                limb's root, what ``remove:NAME`` takes away); the legged controllers and descriptors read them
+
 Calibration: joint angle = sign * (servo angle - offset), where the servo angle is 0 at the servo's
-centre tick. Every error names the file, the key, what was found and what was expected.
+centre tick (in a MuJoCo model: the model's joint angle). Every error names the file, the key, what was
+found and what was expected.
 """
 
 from __future__ import annotations
@@ -42,7 +52,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 SHIPPED_DIR = Path(__file__).parent / "descriptions"
-TABLES = ("models", "robot", "bus", "safety", "joints", "camera", "odometry")
+TABLES = ("models", "robot", "bus", "safety", "joints", "camera", "odometry", "model", "servo", "legs")
 BUS_TYPES = ("dynamixel", "can", "mujoco")
 PROTOCOLS = (1.0, 2.0)
 LIMIT_POLICIES = ("clip", "refuse")
@@ -53,6 +63,8 @@ MAX_PIXELS = 16_384
 MAX_FPS = 1_000.0
 MAX_MARKER_ID = 1_023  # the largest standard ArUco dictionary has 1,024 markers
 MAX_MARKER_SIZE = 2.0  # m
+MAX_SETTLE = 60.0  # s
+MAX_GAIN = 1e7  # N m/rad, N m, rad/s, kg m^2: beyond these a value is a typing error
 
 
 @dataclass(frozen=True)
@@ -118,6 +130,38 @@ class OdometryConfig:
 
 
 @dataclass(frozen=True)
+class ModelConfig:
+    """Where a simulated robot's MuJoCo model is, and what in it is the floor and the torso (found when absent)."""
+
+    file: str | None = None
+    floor: str | None = None
+    torso: str | None = None
+    settle: float = 1.0
+
+
+@dataclass(frozen=True)
+class ServoConfig:
+    """A position servo: stiffness, stall torque, no-load speed (absent: the model joint's damping is its
+    back-EMF), reflected rotor inertia (absent: the model joint's armature) and gear play."""
+
+    kp: float
+    torque: float
+    speed: float | None = None
+    armature: float | None = None
+    backlash: float = 0.0
+
+
+@dataclass(frozen=True)
+class LegConfig:
+    """One leg: its joints (from the hip out), the foot that touches the floor, the limb's root body."""
+
+    name: str
+    joints: tuple[str, ...]
+    foot: str
+    body: str | None = None
+
+
+@dataclass(frozen=True)
 class RobotDescription:
     name: str
     kind: str
@@ -129,6 +173,9 @@ class RobotDescription:
     source: str = "<memory>"
     models: tuple[Any, ...] = ()  # the bus's models this description registers (Dynamixel ``Model``)
     models_toml: str | tuple[dict[str, Any], ...] | None = None  # as written: a file name, or the tables
+    model: ModelConfig | None = None
+    servo: ServoConfig | None = None
+    legs: tuple[LegConfig, ...] = ()
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -158,8 +205,14 @@ class RobotDescription:
             out.append(_table("camera", self.camera))
         if self.odometry is not None:
             out.append(_table("odometry", self.odometry))
+        if self.model is not None:
+            out.append(_table("model", self.model))
+        if self.servo is not None:
+            out.append(_table("servo", self.servo))
         for j in self.joints:
             out.append(_table("joints", j, array=True))
+        for leg in self.legs:
+            out.append(_table("legs", leg, array=True))
         if isinstance(self.models_toml, tuple):
             out += ["[[models]]\n" + "".join(f"{k} = {_toml(v)}\n" for k, v in t.items()) for t in self.models_toml]
         return "\n".join(out)
@@ -258,6 +311,7 @@ def parse_description(data: dict[str, Any], source: str = "<memory>", folder: Pa
             marker_size=r.get(odo_t, "odometry.marker_size", float, default=0.08, within=(0.0, MAX_MARKER_SIZE),
                               open_low=True),
         )
+    model, servo, legs = _simulation(r, data, joints)
     return RobotDescription(
         name=r.get(robot, "robot.name", str),
         kind=r.get(robot, "robot.kind", str, default="generic"),
@@ -269,6 +323,67 @@ def parse_description(data: dict[str, Any], source: str = "<memory>", folder: Pa
         source=source,
         models=models,
         models_toml=models_toml,
+        model=model,
+        servo=servo,
+        legs=legs,
+    )
+
+
+def _simulation(r: Reader, data: dict[str, Any], joints: tuple[JointConfig, ...]
+                ) -> tuple[ModelConfig | None, ServoConfig | None, tuple[LegConfig, ...]]:
+    """The optional [model], [servo] and [[legs]] of a robot simulated from its own MuJoCo model."""
+    model = None
+    model_t = r.table(data, "model", optional=True)
+    if model_t is not None:
+        r.known(model_t, _keys(ModelConfig), "[model]")
+        model = ModelConfig(
+            file=r.get(model_t, "model.file", str, optional=True),
+            floor=r.get(model_t, "model.floor", str, optional=True),
+            torso=r.get(model_t, "model.torso", str, optional=True),
+            settle=r.get(model_t, "model.settle", float, default=1.0, within=(0.0, MAX_SETTLE), open_low=True),
+        )
+    servo = None
+    servo_t = r.table(data, "servo", optional=True)
+    if servo_t is not None:
+        r.known(servo_t, _keys(ServoConfig), "[servo]")
+        positive = {"within": (0.0, MAX_GAIN), "open_low": True}
+        servo = ServoConfig(
+            kp=r.get(servo_t, "servo.kp", float, **positive),
+            torque=r.get(servo_t, "servo.torque", float, **positive),
+            speed=r.get(servo_t, "servo.speed", float, optional=True, **positive),
+            armature=r.get(servo_t, "servo.armature", float, optional=True, within=(0.0, MAX_GAIN)),
+            backlash=r.get(servo_t, "servo.backlash", float, default=0.0, within=(0.0, math.pi / 4)),
+        )
+    legs_raw = data.get("legs")
+    if legs_raw is None:
+        return model, servo, ()
+    if not isinstance(legs_raw, list) or not legs_raw:
+        raise ConfigurationError(r.source, "legs", legs_raw, "a non-empty array of [[legs]] tables")
+    names = [j.name for j in joints]
+    legs = tuple(_leg(r, t, f"legs[{i}]", names) for i, t in enumerate(legs_raw))
+    _unique(r.source, "legs.name", [leg.name for leg in legs])
+    _unique(r.source, "legs.joints", [j for leg in legs for j in leg.joints])
+    _unique(r.source, "legs.foot", [leg.foot for leg in legs])
+    return model, servo, legs
+
+
+def _leg(r: Reader, t: Any, key: str, joint_names: list[str]) -> LegConfig:
+    if not isinstance(t, dict):
+        raise ConfigurationError(r.source, key, t, "a table with name, joints, foot")
+    r.known(t, _keys(LegConfig), f"[[legs]] ({key})")
+    joints = t.get("joints")
+    if not isinstance(joints, list) or not joints or not all(isinstance(j, str) for j in joints):
+        raise ConfigurationError(r.source, f"{key}.joints", joints, "a non-empty list of joint names")
+    for j in joints:
+        if j not in joint_names:
+            close = difflib.get_close_matches(j, joint_names, n=1, cutoff=0.6)
+            raise ConfigurationError(r.source, f"{key}.joints", j, "the name of one of the [[joints]]",
+                                     f"did you mean {close[0]!r}?" if close else "add a [[joints]] table for it")
+    return LegConfig(
+        name=r.get(t, f"{key}.name", str),
+        joints=tuple(joints),
+        foot=r.get(t, f"{key}.foot", str),
+        body=r.get(t, f"{key}.body", str, optional=True),
     )
 
 

@@ -7,17 +7,19 @@ Gaussian noise, seeded by the robot's seed, so repeated trials differ as on hard
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
-from hal.description import shipped
+from hal.description import RobotDescription, shipped
 from hal.interfaces import Camera, Clock, Odometry, ServoBus
 from hal.robot import Robot
 from hal.types import CameraIntrinsics, Frame, JointState, Pose2D
 from sim import arm, hexapod
 from sim.damage import DamageLike
 from sim.descriptors import planar_displacement
-from sim.model import build
+from sim.imported import ImportedRobot, ModelError, import_robot
+from sim.model import RobotLike, build
 from sim.physics import PhysicsSettings
 from sim.reality_gap import GapLike
 from sim.world import SimWorld
@@ -152,27 +154,40 @@ class SimRobot(Robot):
 
 
 def sensors(world: SimWorld, seed: int) -> tuple[SimOdometry | None, ReadingNoise]:
-    """The world's odometry (the hexapod's) and joint-reading noise, as noisy as its reality gap says."""
+    """The world's odometry (a legged robot's: its free-floating body's pose) and joint-reading noise, as
+    noisy as its reality gap says."""
     gap = world.sim.gap
     odometry = None
-    if world.robot == "hexapod":
+    if world.sim.legged:
         odometry = SimOdometry(world, gap.odometry_position_sigma if gap else 0.0,
                                gap.odometry_yaw_sigma if gap else 0.0, seed)
     return odometry, ReadingNoise(gap.joint_sigma if gap else 0.0, seed)
 
 
-def make_robot(robot: str = "hexapod", damage: DamageLike = None, reality_gap: GapLike = None,
-               seed: int = 0, camera: str | None = None, physics: PhysicsSettings | None = None) -> SimRobot:
+def make_robot(robot: RobotLike = "hexapod", damage: DamageLike = None, reality_gap: GapLike = None,
+               seed: int = 0, camera: str | None = None, physics: PhysicsSettings | None = None, *,
+               model: str | Path | None = None, description: str | Path | RobotDescription | None = None) -> SimRobot:
     """A simulated robot behind the HAL: bus, clock, odometry and camera share one MuJoCo world.
 
-    ``reality_gap`` (a seed, ``"SEED:SEVERITY"`` or a ``sim.RealityGap``) turns it into the "real robot"
-    stand-in (see ``sim.reality_gap``); ``seed`` seeds its sensor noise. The camera defaults to the overhead
-    view (which sees the robot's marker).
+    ``robot`` is a shipped robot (``"hexapod"``, ``"arm"``) or an imported one (``sim.import_robot``);
+    ``model`` (an MJCF or URDF file) with ``description`` (its robot description: a file or a shipped
+    name) imports one here, ``description`` alone when it names its model. ``reality_gap`` (a seed,
+    ``"SEED:SEVERITY"`` or a ``sim.RealityGap``) turns it into the "real robot" stand-in (see
+    ``sim.reality_gap``); ``seed`` seeds its sensor noise. The camera defaults to the overhead view (which
+    sees the hexapod's marker), on an imported robot to the tracking one.
     """
+    if model is not None or description is not None:
+        if description is None:
+            raise ModelError("a model needs its robot description", "pass description=ROBOT.toml with model=")
+        robot = import_robot(model, description)
     world = SimWorld(build(robot, damage, reality_gap, physics))
     odometry, noise = sensors(world, seed)
-    cam = SimCamera(world, camera or (hexapod.OVERHEAD_CAMERA if robot == "hexapod" else arm.OVERHEAD_CAMERA))
+    if isinstance(robot, ImportedRobot):
+        desc, default_camera = robot.description, hexapod.TRACKING_CAMERA
+    else:
+        desc, default_camera = shipped(robot), (hexapod.OVERHEAD_CAMERA if robot == "hexapod" else arm.OVERHEAD_CAMERA)
+    cam = SimCamera(world, camera or default_camera)
     bus = SimServoBus(world, noise)
-    sim_robot = SimRobot.from_description(shipped(robot), bus, SimClock(world), odometry, cam)
+    sim_robot = SimRobot.from_description(desc, bus, SimClock(world), odometry, cam)
     sim_robot.world = world
     return sim_robot

@@ -1,4 +1,7 @@
-"""Batched hexapod episodes: N parameter vectors run at once, on one of two engines.
+"""Batched episodes of a legged robot: N parameter vectors run at once, on one of two engines.
+
+The robot is the hexapod (its 36- and 24-parameter controllers, ``CONTROLLERS``) or one imported from its own
+model (``sim.import_robot``: the periodic controller of its legs, ``controllers.legged``; any number of feet).
 
 ``cpu`` (the default) runs them natively in parallel with ``mujoco.rollout``; ``warp`` runs them on MuJoCo
 Warp (``sim.warp_engine``: a GPU, or Warp's CPU device). Controls are computed from the controller's
@@ -25,10 +28,9 @@ import numpy as np
 
 from controllers.episode import DEFAULT_PERIOD, Trajectory, tick_schedule
 from controllers.hexapod import Hexapod24, Hexapod36, HexapodController
-from hal.layouts import HEXAPOD_LEGS
-from sim import hexapod
 from sim.damage import DamageLike
 from sim.descriptors import (
+    FLY_AWAY_HEIGHT,
     alive,
     duty_factor,
     endpoint_index,
@@ -38,7 +40,8 @@ from sim.descriptors import (
     quat_to_rpy,
     upright,
 )
-from sim.model import SimModel, build
+from sim.imported import ImportedRobot
+from sim.model import RobotLike, SimModel, build
 from sim.physics import PhysicsSettings
 from sim.reality_gap import GapLike, hold
 from sim.warp_engine import Samples
@@ -56,11 +59,11 @@ class EpisodeBatch:
     forward: np.ndarray  # (N,) m along the walking axis after the episode
     displacement: np.ndarray  # (N, 2) final body (dx, dy), m
     yaw: np.ndarray  # (N,) final yaw relative to the start, rad in (-pi, pi]
-    duty_factor: np.ndarray  # (N, 6) spec 3.1
+    duty_factor: np.ndarray  # (N, legs) spec 3.1
     orientation: np.ndarray  # (N, 6) spec 3.2
     endpoint: np.ndarray  # (N, 2) body (dx, dy) at 3 s, spec 3.3
     endpoint_yaw: np.ndarray  # (N,) yaw at 3 s
-    contacts: np.ndarray  # (N, 6, T) bool, foot contacts at the end of each 30-ms tick
+    contacts: np.ndarray  # (N, legs, T) bool, foot contacts at the end of each 30-ms tick
     valid: np.ndarray  # (N,) bool: not "dead" (spec 3.1)
 
     def __len__(self) -> int:
@@ -76,45 +79,55 @@ class EpisodeBatch:
         return cls(**{f.name: np.concatenate([getattr(b, f.name) for b in batches]) for f in fields(cls)})
 
     @classmethod
-    def from_trajectory(cls, trajectory: Trajectory, missing_legs: tuple[int, ...] = ()) -> EpisodeBatch:
-        """The same descriptors from an episode run through the HAL on a simulated robot (N = 1)."""
+    def from_trajectory(cls, trajectory: Trajectory, missing_legs: tuple[int, ...] = (),
+                        fly_away_height: float = FLY_AWAY_HEIGHT) -> EpisodeBatch:
+        """The same descriptors from an episode run through the HAL on a simulated robot (N = 1);
+        ``fly_away_height`` is the robot's (``SimModel.fly_away_height``)."""
         s = trajectory.sensed
         poses = trajectory.poses
         k = endpoint_index(trajectory.timestamps)
-        present = np.ones(HEXAPOD_LEGS, dtype=bool)
-        present[list(missing_legs)] = False
         contacts = s["contacts"].T[None].astype(bool)
+        present = np.ones(contacts.shape[1], dtype=bool)
+        present[list(missing_legs)] = False
         return cls(
             forward=poses[-1:, 0], displacement=poses[-1:, :2], yaw=poses[-1:, 2],
             duty_factor=duty_factor(contacts, present), orientation=orientation(s["attitude"][None]),
             endpoint=poses[k:k + 1, :2], endpoint_yaw=poses[k:k + 1, 2], contacts=contacts,
             valid=alive(s["torso_touched"][-1:], s["legs_touched"][-1:], s["height"][None], s["upright"][None],
-                        s["speed"][None], s["finite"].all()[None]),
+                        s["speed"][None], s["finite"].all()[None], fly_away_height),
         )
 
 
 class BatchSimulator:
-    """Evaluate many hexapod controllers at once. Picklable: compiled objects are rebuilt lazily in the
-    process that uses them, so it can be shipped to process pools and Dask workers.
+    """Evaluate many controllers of a legged robot at once: the hexapod's (``controller`` ``"36"`` or
+    ``"24"``), or the periodic gait (``"periodic"``) of a robot imported from its model (``robot`` a
+    ``sim.import_robot(...)``). Picklable: compiled objects are rebuilt lazily in the process that uses
+    them, so it can be shipped to process pools and Dask workers.
 
     ``engine`` ``cpu``: ``nthread`` threads, ``chunk`` episodes per rollout call. ``warp``: ``device``
     (``cuda``, ``cuda:N`` or ``cpu``; default a GPU where Warp sees one) with ``worlds`` episodes per
     launch (default: as many as fit, up to 16,384 on a GPU; 256 on the CPU device)."""
 
-    def __init__(self, robot: str = "hexapod", controller: str = "36", duration: float = 5.0,
+    def __init__(self, robot: RobotLike = "hexapod", controller: str | None = None, duration: float = 5.0,
                  damage: DamageLike = None, reality_gap: GapLike = None,
                  nthread: int | None = None, period: float = DEFAULT_PERIOD, physics: PhysicsSettings | None = None,
                  chunk: int = 64, engine: str = "cpu", device: str | None = None, worlds: int | None = None):
-        if robot != "hexapod":
-            raise ValueError("batched episodes are for the hexapod; use sim.ArmKinematics for the arm")
-        if str(controller) not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
+        imported = isinstance(robot, ImportedRobot)
+        if not imported and robot != "hexapod":
+            raise ValueError("batched episodes are for legged robots (the hexapod, or one from sim.import_robot); "
+                             "use sim.ArmKinematics for the arm")
+        controller = str(controller if controller is not None else ("periodic" if imported else "36"))
+        known = ("periodic",) if imported else tuple(CONTROLLERS)
+        if controller not in known:
+            raise ValueError(f"controller must be one of {', '.join(known)}, got {controller!r}")
+        if imported:
+            robot.gait  # noqa: B018 -- refuse a robot without legs now, not in a worker
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
         if engine == "cpu" and (device is not None or worlds is not None):
             raise ValueError("device and worlds are the warp engine's; the cpu engine takes nthread and chunk")
         self.robot = robot
-        self.controller = str(controller)
+        self.controller = controller
         self.duration = float(duration)
         self.damage = damage
         self.reality_gap = reality_gap
@@ -156,8 +169,20 @@ class BatchSimulator:
         return hashlib.sha256(extra.encode()).hexdigest()[:12]
 
     @property
+    def gait(self) -> Any:
+        """The controller family whose ``batch_trajectory`` gives the targets (a class for the hexapod)."""
+        if isinstance(self.robot, ImportedRobot):
+            return self.robot.gait
+        return CONTROLLERS[self.controller]
+
+    @property
     def n_params(self) -> int:
-        return CONTROLLERS[self.controller].n_params
+        return self.gait.n_params
+
+    @property
+    def feet(self) -> int:
+        """How many feet the duty factors cover (6 on the hexapod)."""
+        return len(self.robot.legs) if isinstance(self.robot, ImportedRobot) else len(self.sim.foot_sensor_adr)
 
     @property
     def n_steps(self) -> int:
@@ -185,8 +210,8 @@ class BatchSimulator:
         if self._warp is None:
             from sim.warp_engine import WarpEngine
 
-            self._warp = WarpEngine(self.sim, hexapod.leg_contact_sensors(self.sim.model), self.n_steps,
-                                    self._sample_rows(), device=self.device, worlds=self.worlds)
+            self._warp = WarpEngine(self.sim, self.sim.leg_sensor_adr, self.n_steps, self._sample_rows(),
+                                    device=self.device, worlds=self.worlds)
         return self._warp
 
     @property
@@ -199,32 +224,36 @@ class BatchSimulator:
     # --- controls --------------------------------------------------------------------------------
 
     def targets(self, params: np.ndarray) -> np.ndarray:
-        """Joint targets (N, ticks, 18) on the tick schedule."""
+        """Joint targets (N, ticks, joints) on the tick schedule."""
         params = np.atleast_2d(np.asarray(params, dtype=float))
         if params.shape[1] != self.n_params:
             raise ValueError(f"expected params of shape (N, {self.n_params}), got {params.shape}")
         starts, _ = tick_schedule(self.duration, self.period)
-        return CONTROLLERS[self.controller].batch_trajectory(params, starts, self.sim.missing_legs)
+        return self.gait.batch_trajectory(params, starts, self.sim.missing_legs)
 
     def controls(self, params: np.ndarray) -> np.ndarray:
         """Per-step actuator controls (N, steps, nu) of parameter rows (N, P)."""
         return self.controls_for(self.targets(params))
 
     def controls_for(self, targets: np.ndarray) -> np.ndarray:
-        """Per-step actuator controls (N, steps, nu) for joint targets (N, ticks, 18) on the tick schedule
+        """Per-step actuator controls (N, steps, nu) for joint targets (N, ticks, joints) on the tick schedule
         (any targets, not only a controller's): each held for a tick, delayed by the bus."""
         return hold(*self._commands(targets))
 
     def _commands(self, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The commands (N, ticks, nu) in actuator order, and the command each physics step holds
-        (steps,), -1 before the first has arrived."""
+        (steps,), -1 before the first has arrived. Actuators no joint of the robot's names (a model's own,
+        on joints its description leaves out) get 0."""
         sim = self.sim
         # Column a of the commands is actuator a, which drives joint joint_of_actuator[a].
-        joint_of_actuator = np.empty(sim.model.nu, dtype=int)
-        joint_of_actuator[sim.actuator_id[sim.present]] = np.flatnonzero(sim.present)
+        driven = sim.present & (sim.actuator_id >= 0)
+        joint_of_actuator = np.full(sim.model.nu, -1, dtype=int)
+        joint_of_actuator[sim.actuator_id[driven]] = np.flatnonzero(driven)
         spt = int(round(self.period / sim.timestep))
         held = sim.command_delays().held(targets.shape[1], spt, self.n_steps)
-        return targets[:, :, joint_of_actuator], held
+        commands = targets[:, :, joint_of_actuator]
+        commands[:, :, joint_of_actuator < 0] = 0.0
+        return commands, held
 
     def _sample_rows(self) -> np.ndarray:
         """Physics steps after which the descriptors sample the episode: the end of every tick."""
@@ -266,25 +295,27 @@ class BatchSimulator:
         sim = self.sim
         rows = self._sample_rows()
         nq = sim.model.nq
+        root = 1 + sim.root_qpos_adr
         qvel = state[:, rows, 1 + nq: 1 + nq + sim.model.nv]
-        feet = np.zeros((len(state), len(rows), HEXAPOD_LEGS))
+        feet = np.zeros((len(state), len(rows), len(sim.foot_sensor_adr)))
         present = sim.foot_sensor_adr >= 0
         feet[:, :, present] = sensordata[:, rows][:, :, sim.foot_sensor_adr[present]]
         return self.describe_samples(Samples(
-            pose=state[:, rows, 1: 8], speed=np.where(np.isfinite(qvel), np.abs(qvel), np.inf).max(axis=2),
+            pose=state[:, rows, root: root + 7], speed=np.where(np.isfinite(qvel), np.abs(qvel), np.inf).max(axis=2),
             feet=feet, finite=np.isfinite(state[:, rows]).all(axis=(1, 2)),
             torso_touched=sensordata[:, :, sim.torso_sensor_adr].max(axis=1) > 0,
-            legs_touched=sensordata[:, :, hexapod.leg_contact_sensors(sim.model)].max(axis=(1, 2), initial=0) > 0))
+            legs_touched=sensordata[:, :, sim.leg_sensor_adr].max(axis=(1, 2), initial=0) > 0))
 
     def describe_samples(self, samples: Samples) -> EpisodeBatch:
         """Descriptors, performance and validity from the samples of either engine."""
         sim = self.sim
         n = len(samples.pose)
         _, ends = tick_schedule(self.duration, self.period)
-        q0 = sim.init_state[4:8]
+        root = 1 + sim.root_qpos_adr
+        q0 = sim.init_state[root + 3: root + 7]
         yaw0 = quat_to_rpy(q0)[2]
         pose = samples.pose
-        disp = planar_displacement(sim.init_state[1:4], np.full(n, yaw0), pose[:, :, :3])
+        disp = planar_displacement(sim.init_state[root: root + 3], np.full(n, yaw0), pose[:, :, :3])
         rpy = quat_to_rpy(quat_relative(np.broadcast_to(q0, (n, 4)), pose[:, :, 3:7]))
         present = sim.foot_sensor_adr >= 0
         contacts = np.moveaxis(samples.feet > 0, 2, 1) & present[None, :, None]
@@ -294,5 +325,5 @@ class BatchSimulator:
             duty_factor=duty_factor(contacts, present), orientation=orientation(rpy),
             endpoint=disp[:, k], endpoint_yaw=rpy[:, k, 2], contacts=contacts,
             valid=alive(samples.torso_touched, samples.legs_touched, pose[:, :, 2], upright(pose[:, :, 3:7]),
-                        samples.speed, samples.finite),
+                        samples.speed, samples.finite, sim.fly_away_height),
         )

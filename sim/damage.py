@@ -3,6 +3,13 @@
 Conditions compose: pass a sequence (``[C4(2), C3(0)]``) wherever one is accepted. Hexapod conditions
 follow the thesis (Fig. 4.9), arm conditions the Nature paper (spec 1.3). Parse command-line strings
 with ``parse`` (``"C4"`` with ``legs=[2]``, ``"C3:1+C4:2"``, ``"stuck2+offset5"``).
+
+A robot imported from its own model (``sim.import_robot``) takes conditions named after its description
+and model, parsed by ``parse_model``: ``remove:BODY`` (a limb: a leg's name or number, or any body),
+``lock:JOINT[=RAD]`` (seized, at the middle of its limits by default), ``offset:JOINT=RAD`` (a horn
+remounted off by RAD), ``weak:JOINT=FRACTION`` (its servo's stiffness and torque times FRACTION, 0 for
+unpowered), ``friction:FOOT=SCALE`` (a foot's sliding friction times SCALE; FOOT a leg or a geom), joined
+with ``+``. Angles are the description's joint angles (calibrated, in rad).
 """
 
 from __future__ import annotations
@@ -10,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -18,7 +26,12 @@ from hal.errors import AdaptError
 from hal.layouts import ARM_JOINT_COUNT, ARM_JOINTS, HEXAPOD_JOINTS, HEXAPOD_LEGS
 from sim import hexapod
 
+if TYPE_CHECKING:
+    from sim.imported import ImportedRobot
+
 ARM_FAULT_ANGLE = math.pi / 4
+MODEL = "model"
+"""The ``robot`` of the conditions of a robot imported from its own model (any of them)."""
 
 
 @dataclass(frozen=True)
@@ -248,7 +261,9 @@ class DamageError(AdaptError, ValueError):
 
 
 _CONDITIONS = {"hexapod": f"C1..C6 on legs 0..{HEXAPOD_LEGS - 1}",
-               "arm": f"stuckJ or offsetJ on joints J = 0..{ARM_JOINT_COUNT - 1}, joined with +"}
+               "arm": f"stuckJ or offsetJ on joints J = 0..{ARM_JOINT_COUNT - 1}, joined with +",
+               MODEL: "remove:LEG, lock:JOINT[=RAD], offset:JOINT=RAD, weak:JOINT=FRACTION, friction:FOOT=SCALE, "
+                      "joined with +"}
 
 
 def parse(text: str, legs: Iterable[int] = (), robot: str | None = None) -> tuple[Damage, ...]:
@@ -337,3 +352,223 @@ def missing_legs(conditions: Iterable[Damage]) -> tuple[int, ...]:
 def describe(conditions: Iterable[Damage]) -> str:
     names = [c.name for c in conditions]
     return "+".join(names) if names else "C1"
+
+
+# --- robots imported from their own model ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ModelDamage(Damage):
+    """A condition of an imported robot, on the model's names (resolved by ``parse_model``)."""
+
+    robot = MODEL
+    target: str = ""
+    hits: tuple[int, ...] = ()  # the legs it damages
+    label: str = ""  # what the condition was called (a leg's name for its limb), "" for the target
+
+    @property
+    def legs(self) -> tuple[int, ...]:
+        return self.hits
+
+    @property
+    def name(self) -> str:
+        return f"{type(self).__name__.lower()}:{self.label or self.target}"
+
+    def _actuator(self, spec: mujoco.MjSpec) -> mujoco.MjsActuator:
+        act = spec.actuator(self.target)
+        if act is None:
+            raise DamageError(f"{self.name}: the model has no servo on joint {self.target}",
+                              "name a joint of the description's [[joints]] that its limb still carries")
+        return act
+
+
+@dataclass(frozen=True)
+class Remove(ModelDamage):
+    """A limb taken away: body ``target`` and everything it carries (joints, servos, feet). Its joints stay on
+    the bus, read 0 and ignore commands; a removed foot's duty factor is 0."""
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        body = spec.body(self.target)
+        if body is None:
+            raise DamageError(f"{self.name}: the model has no body {self.target}", "name a body still on the robot")
+        spec.delete(body)
+
+
+@dataclass(frozen=True)
+class Lock(ModelDamage):
+    """Joint ``target`` seized at ``angle`` (model rad): an equality constraint holds it and its servo has no
+    effect; it reads where it is held."""
+
+    angle: float = 0.0
+    shown: float = 0.0  # the same angle in the description's units, for the name
+
+    @property
+    def name(self) -> str:
+        return f"lock:{self.target}={self.shown:.4g}"
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        act = self._actuator(spec)
+        spec.add_equality(name=f"{self.target}_locked", type=mujoco.mjtEq.mjEQ_JOINT, name1=self.target,
+                          objtype=mujoco.mjtObj.mjOBJ_JOINT, data=[self.angle] + [0.0] * 11)
+        act.gainprm[0] = 0.0
+        act.biasprm[0], act.biasprm[1], act.biasprm[2] = 0.0, 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class JointOffset(ModelDamage):
+    """Joint ``target`` off by ``angle`` (model rad), a horn remounted a spline off: the link sits at the
+    commanded angle plus the offset, its range moved with it, while the servo reads the commanded angle."""
+
+    angle: float = 0.0
+    shown: float = 0.0
+
+    @property
+    def name(self) -> str:
+        return f"offset:{self.target}={self.shown:.4g}"
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        act = self._actuator(spec)
+        joint = spec.joint(self.target)
+        unit = 180 / math.pi if spec.compiler.degree and joint.type == mujoco.mjtJoint.mjJNT_HINGE else 1.0
+        joint.range = [joint.range[0] + self.angle * unit, joint.range[1] + self.angle * unit]
+        act.biasprm[0] = act.biasprm[0] - act.biasprm[1] * self.angle  # force = kp (command + offset - q)
+
+    def reading_offsets(self) -> dict[str, float]:
+        return {self.target: self.angle}
+
+
+@dataclass(frozen=True)
+class Weak(ModelDamage):
+    """Joint ``target``'s servo at ``fraction`` of its stiffness and torque (worn gears, a failing motor;
+    0 is unpowered). Its back-EMF and gears still resist motion."""
+
+    fraction: float = 0.0
+
+    @property
+    def name(self) -> str:
+        return f"weak:{self.target}={self.fraction:.4g}"
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        act = self._actuator(spec)
+        act.gainprm[0] = act.gainprm[0] * self.fraction
+        act.biasprm[0], act.biasprm[1] = act.biasprm[0] * self.fraction, act.biasprm[1] * self.fraction
+        act.biasprm[2] = act.biasprm[2] * self.fraction
+        if self.fraction > 0:  # MuJoCo refuses an empty force range; an unpowered servo gives no force anyway
+            act.forcerange = [v * self.fraction for v in act.forcerange]
+
+
+@dataclass(frozen=True)
+class Friction(ModelDamage):
+    """Geoms ``geoms`` (a foot) with ``scale`` times their sliding friction: a worn or taped foot. The floor's
+    contact takes the lower of the floor's and the foot's, so a foot made stickier than the floor is not."""
+
+    geoms: tuple[str, ...] = ()
+    scale: float = 1.0
+
+    @property
+    def name(self) -> str:
+        return f"friction:{self.target}={self.scale:.4g}"
+
+    def edit_spec(self, spec: mujoco.MjSpec) -> None:
+        for name in self.geoms:
+            geom = spec.geom(name)
+            if geom is None:
+                raise DamageError(f"{self.name}: the model has no geom {name}", "name a foot still on the robot")
+            geom.friction = [geom.friction[0] * self.scale, geom.friction[1], geom.friction[2]]
+
+
+_MODEL_KINDS = ("remove", "lock", "offset", "weak", "friction")
+
+
+def parse_model(text: str, robot: ImportedRobot, legs: Iterable[int] = ()) -> tuple[Damage, ...]:
+    """Conditions of an imported robot from a string (see the module docstring); ``C1`` or ``intact`` is none.
+    Raises ``DamageError`` naming what is wrong and what the robot has."""
+    if list(legs):
+        raise DamageError(f"{text}: --leg numbers the hexapod's legs",
+                          f"name the leg in the condition instead, e.g. remove:{_leg_names(robot)[0]}")
+    out: list[Damage] = []
+    for part in (p.strip() for p in text.split("+") if p.strip()):
+        if part.upper() in ("C1", "INTACT"):
+            continue
+        out.append(_parse_model_one(part, robot))
+    return tuple(out)
+
+
+def _leg_names(robot: ImportedRobot) -> list[str]:
+    return [leg.name for leg in robot.legs] or ["BODY"]
+
+
+def _parse_model_one(part: str, robot: ImportedRobot) -> Damage:
+    kind, sep, rest = part.partition(":")
+    kind = kind.strip().lower()
+    if kind not in _MODEL_KINDS or not sep or not rest.strip():
+        raise DamageError(f"unknown damage {part!r}", f"the {robot.kind}'s conditions: {_CONDITIONS[MODEL]}")
+    name, eq, value_text = (x.strip() for x in rest.partition("="))
+    value = None
+    if eq:
+        try:
+            value = float(value_text)
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            raise DamageError(f"{part}: expected a number after '=', got {value_text!r}", f"e.g. {kind}:{name}=0.5")
+    if kind == "remove":
+        return _removal(part, name, robot)
+    if kind == "friction":
+        if value is None or value < 0:
+            raise DamageError(f"{part}: friction needs a scale >= 0", "e.g. friction:FOOT=0.3")
+        leg, geoms = _foot(part, name, robot)
+        return Friction(target=name, hits=leg, geoms=geoms, scale=value)
+    joint = _joint(part, name, robot)
+    hits = tuple(i for i, leg in enumerate(robot.legs) if name in leg.joints)
+    if kind == "lock":
+        shown = float(np.mean(joint.limits)) if value is None else value
+        return Lock(target=name, hits=hits, angle=float(joint.to_servo(shown)), shown=shown)
+    if value is None:
+        raise DamageError(f"{part}: {kind} needs a value", f"e.g. {kind}:{name}=" + ("0.3" if kind == "weak" else "0.2"))
+    if kind == "weak":
+        if not 0 <= value <= 1:
+            raise DamageError(f"{part}: the fraction of the servo left must lie in 0..1, got {value:g}",
+                              f"e.g. weak:{name}=0.3 (0: unpowered)")
+        return Weak(target=name, hits=hits, fraction=value)
+    return JointOffset(target=name, hits=hits, angle=joint.sign * value, shown=value)
+
+
+def _joint(part: str, name: str, robot: ImportedRobot):
+    for joint in robot.description.joints:
+        if joint.name == name:
+            return joint
+    raise DamageError(f"{part}: the {robot.kind} has no joint {name!r}",
+                      f"its joints: {', '.join(robot.joint_names)}")
+
+
+def _leg_index(name: str, robot: ImportedRobot) -> int | None:
+    """A leg by name or number."""
+    names = [leg.name for leg in robot.legs]
+    if name in names:
+        return names.index(name)
+    if name.isdigit() and int(name) < len(names):
+        return int(name)
+    return None
+
+
+def _removal(part: str, name: str, robot: ImportedRobot) -> Remove:
+    leg = _leg_index(name, robot)
+    body = robot.leg_bodies[leg] if leg is not None else name
+    if body == robot.torso:
+        raise DamageError(f"{part}: the torso carries the whole robot", "remove a limb: " + ", ".join(_leg_names(robot)))
+    if body not in robot.bodies:
+        raise DamageError(f"{part}: the {robot.kind} has no leg or body {name!r}",
+                          f"its legs: {', '.join(_leg_names(robot))} (or a body of its model)")
+    return Remove(target=body, hits=robot.legs_carried_by(body), label=name)
+
+
+def _foot(part: str, name: str, robot: ImportedRobot) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    """The geoms of a foot named by its leg (name or number) or by a geom of the model, and the legs hit."""
+    leg = _leg_index(name, robot)
+    if leg is not None:
+        return (leg,), robot.feet[leg]
+    if name not in robot.geoms:
+        raise DamageError(f"{part}: the {robot.kind} has no leg or geom {name!r}",
+                          f"its legs: {', '.join(_leg_names(robot))} (or a geom of its model)")
+    return tuple(i for i, geoms in enumerate(robot.feet) if name in geoms), (name,)

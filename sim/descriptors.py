@@ -53,8 +53,8 @@ def planar_displacement(p0: np.ndarray, yaw0: np.ndarray, p: np.ndarray) -> np.n
 
 
 def duty_factor(contacts: np.ndarray, present: np.ndarray | None = None) -> np.ndarray:
-    """Fraction of samples each foot touches the ground, rounded to 0.01; (N, 6, T) -> (N, 6).
-    Missing legs (``present`` False) give 0."""
+    """Fraction of samples each foot touches the ground, rounded to 0.01; (N, legs, T) -> (N, legs), any
+    number of legs. Missing legs (``present`` False) give 0."""
     df = np.round(np.asarray(contacts, dtype=float).mean(axis=-1), 2)
     if present is not None:
         df = df * np.asarray(present, dtype=bool)
@@ -76,12 +76,13 @@ def endpoint_index(times: np.ndarray, at: float = ENDPOINT_TIME) -> int:
 
 
 def alive(torso_touched: np.ndarray, legs_touched: np.ndarray, heights: np.ndarray, uprights: np.ndarray,
-          speeds: np.ndarray, finite: np.ndarray) -> np.ndarray:
+          speeds: np.ndarray, finite: np.ndarray, fly_away_height: float = FLY_AWAY_HEIGHT) -> np.ndarray:
     """The negation of spec 3.1's "dead": the body touched the ground, two legs touched each other, the
-    robot turned over or flew away, or the simulation diverged (non-finite state or absurd speed).
+    robot turned over or flew away (its body above ``fly_away_height``, m: the hexapod's 0.5, a taller
+    robot's its resting height plus 0.5), or the simulation diverged (non-finite state or absurd speed).
     Contacts and finiteness per episode (N,), as the contact sensors saw them at any physics step;
     heights, uprightness (``upright``) and speeds over samples (N, T)."""
     return (~np.asarray(torso_touched, dtype=bool) & ~np.asarray(legs_touched, dtype=bool)
-            & np.all(np.asarray(heights) < FLY_AWAY_HEIGHT, axis=-1)
+            & np.all(np.asarray(heights) < fly_away_height, axis=-1)
             & np.all(np.asarray(uprights) > FLIPPED, axis=-1)
             & np.all(np.asarray(speeds) < MAX_SPEED, axis=-1) & np.asarray(finite, dtype=bool))

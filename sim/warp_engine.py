@@ -63,7 +63,7 @@ class Samples:
 
     pose: np.ndarray  # (N, T, 7) the free joint: position, quaternion
     speed: np.ndarray  # (N, T) largest |generalised velocity|, inf where not finite
-    feet: np.ndarray  # (N, T, 6) foot contact sensors (0 for a missing leg)
+    feet: np.ndarray  # (N, T, legs) foot contact sensors (0 for a missing leg)
     finite: np.ndarray  # (N,) bool: the state stayed finite at every sample
     torso_touched: np.ndarray  # (N,) bool: the body touched the floor at some step
     legs_touched: np.ndarray  # (N,) bool: two legs touched at some step
@@ -138,7 +138,7 @@ class WarpEngine:
 
     def _sample_bytes(self) -> int:
         """Device bytes per world of the commands and samples."""
-        return 4 * (self.n_samples * (self._host_model.nu + 7 + 1 + 6) + 4)
+        return 4 * (self.n_samples * (self._host_model.nu + 7 + 1 + len(self.sim.foot_sensor_adr)) + 4)
 
     @property
     def bytes_per_world(self) -> float:
@@ -153,7 +153,7 @@ class WarpEngine:
             self._commands = wp.zeros((w, t, self._host_model.nu), dtype=wp.float32)
             self._pose = wp.zeros((w, t, 7), dtype=wp.float32)
             self._speed = wp.zeros((w, t), dtype=wp.float32)
-            self._feet = wp.zeros((w, t, 6), dtype=wp.float32)
+            self._feet = wp.zeros((w, t, len(self.sim.foot_sensor_adr)), dtype=wp.float32)
             self._finite = wp.zeros(w, dtype=wp.int32)
             self._torso = wp.zeros(w, dtype=wp.float32)
             self._legs = wp.zeros(w, dtype=wp.float32)
@@ -169,7 +169,8 @@ class WarpEngine:
                   inputs=[self._step, self._held, self._commands, d.ctrl])
         self.mjw.step(self._model, d)
         wp.launch(self._record, dim=self.worlds,
-                  inputs=[self._step, self._sample_of_step, d.qpos, d.qvel, d.sensordata, self._feet_adr,
+                  inputs=[self._step, self._sample_of_step, int(self.sim.root_qpos_adr), d.qpos, d.qvel,
+                          d.sensordata, self._feet_adr,
                           int(self.sim.torso_sensor_adr), self._legs_adr, self._pose, self._speed, self._feet,
                           self._finite, self._torso, self._legs])
         wp.launch(self._advance, dim=1, inputs=[self._step])

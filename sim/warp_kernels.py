@@ -17,7 +17,7 @@ def hold(step: wp.array(dtype=wp.int32), held: wp.array(dtype=wp.int32),
 
 
 @wp.kernel
-def record(step: wp.array(dtype=wp.int32), sample_of_step: wp.array(dtype=wp.int32),
+def record(step: wp.array(dtype=wp.int32), sample_of_step: wp.array(dtype=wp.int32), root: int,
            qpos: wp.array2d(dtype=wp.float32), qvel: wp.array2d(dtype=wp.float32),
            sensordata: wp.array2d(dtype=wp.float32), feet_adr: wp.array(dtype=wp.int32), torso_adr: int,
            legs_adr: wp.array(dtype=wp.int32), pose: wp.array3d(dtype=wp.float32),
@@ -25,7 +25,8 @@ def record(step: wp.array(dtype=wp.int32), sample_of_step: wp.array(dtype=wp.int
            finite: wp.array(dtype=wp.int32), torso: wp.array(dtype=wp.float32),
            legs: wp.array(dtype=wp.float32)):
     """Per world, after a physics step: the body contacts that make an episode invalid, at every step; the
-    pose, the largest speed, finiteness and the foot contacts where the step ends a tick."""
+    pose (the free joint's, at qpos address ``root``), the largest speed, finiteness and the foot contacts
+    where the step ends a tick."""
     w = wp.tid()
     s = step[0]
     torso[w] = wp.max(torso[w], sensordata[w, torso_adr])
@@ -38,8 +39,8 @@ def record(step: wp.array(dtype=wp.int32), sample_of_step: wp.array(dtype=wp.int
             x = qpos[w, i]
             if not wp.isfinite(x):
                 ok = 0
-            if i < 7:
-                pose[w, k, i] = x
+            if i >= root and i < root + 7:
+                pose[w, k, i - root] = x
         fastest = wp.float32(0.0)
         for i in range(qvel.shape[1]):
             v = qvel[w, i]

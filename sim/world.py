@@ -1,9 +1,11 @@
 """``SimWorld``: one simulated robot that the MuJoCo HAL (bus, clock, odometry, camera) and any
-emulated servo chain share. Joints are addressed by the robot's layout names (``hal.layouts``).
+emulated servo chain share. Joints are addressed by the robot's layout names (``hal.layouts``), or an
+imported robot's description.
 
 The world keeps time as a whole number of physics steps (``time = steps * dt``), applies servo
 targets when the reality gap's bus delivers them, and reads servos as their encoders would (backlash
-included, damaged-joint offsets subtracted). Joints of a removed leg read 0 and ignore targets.
+included, damaged-joint offsets subtracted, an imported robot's calibration applied). Joints of a
+removed leg read 0 and ignore targets.
 """
 
 from __future__ import annotations
@@ -31,7 +33,8 @@ class SimWorld:
         # A private copy: torque off edits the actuator gains of this world only.
         self.model: mujoco.MjModel = copy.copy(sim.model)
         self.data = mujoco.MjData(self.model)
-        self._leg_sensors = hexapod.leg_contact_sensors(self.model) if sim.robot == "hexapod" else np.zeros(0, int)
+        self._leg_sensors = sim.leg_sensor_adr
+        self._root = sim.root_qpos_adr
         self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
         self.reset()
 
@@ -85,8 +88,9 @@ class SimWorld:
         self._delays = self.sim.command_delays()
         self._torso_touched = False
         self._legs_touched = False
-        self._start_pos = self.data.qpos[:3].copy() if self.robot == "hexapod" else np.zeros(3)
-        self._start_quat = self.data.qpos[3:7].copy() if self.robot == "hexapod" else np.array([1.0, 0, 0, 0])
+        root = self._root
+        self._start_pos = self.data.qpos[root: root + 3].copy() if root >= 0 else np.zeros(3)
+        self._start_quat = self.data.qpos[root + 3: root + 7].copy() if root >= 0 else np.array([1.0, 0, 0, 0])
 
     def close(self) -> None:
         for renderer in self._renderers.values():
@@ -106,7 +110,7 @@ class SimWorld:
             value = self.data.qpos[adr]
             if self.sim.backlash_qpos_adr[i] >= 0:
                 value += self.data.qpos[self.sim.backlash_qpos_adr[i]]
-            out[k] = value - self.sim.reading_offset[i]
+            out[k] = self.sim.reading_sign[i] * (value - self.sim.reading_offset[i])
         return out
 
     def velocities(self, names: Sequence[str] | None = None) -> np.ndarray:
@@ -119,7 +123,7 @@ class SimWorld:
             value = self.data.qvel[adr]
             if self.sim.backlash_dof_adr[i] >= 0:
                 value += self.data.qvel[self.sim.backlash_dof_adr[i]]
-            out[k] = value
+            out[k] = self.sim.reading_sign[i] * value
         return out
 
     def efforts(self, names: Sequence[str] | None = None) -> np.ndarray:
@@ -128,7 +132,7 @@ class SimWorld:
         act = self.sim.actuator_id[idx]
         out = np.zeros(idx.size)
         out[act >= 0] = self.data.actuator_force[act[act >= 0]]
-        return out
+        return self.sim.reading_sign[idx] * out
 
     def targets(self) -> np.ndarray:
         """The targets the servos act on now (after latency), in joint order; 0 for missing joints."""
@@ -187,21 +191,22 @@ class SimWorld:
     # --- ground truth ----------------------------------------------------------------------------
 
     def body_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """Hexapod body position (3,) and quaternion (4, w x y z) in the world frame."""
-        return self.data.qpos[:3].copy(), self.data.qpos[3:7].copy()
+        """Body position (3,) and quaternion (4, w x y z) in the world frame (the free-floating body's)."""
+        root = self._root
+        return self.data.qpos[root: root + 3].copy(), self.data.qpos[root + 3: root + 7].copy()
 
     def planar_pose(self) -> np.ndarray:
         """(x, y, yaw) of the body relative to its start, x along the start heading."""
         yaw0 = quat_to_rpy(self._start_quat)[2]
-        xy = planar_displacement(self._start_pos, yaw0, self.data.qpos[None, :3])[0]
+        xy = planar_displacement(self._start_pos, yaw0, self.body_pose()[0][None])[0]
         return np.array([xy[0], xy[1], self.attitude()[2]])
 
     def attitude(self) -> np.ndarray:
         """Roll, pitch, yaw of the body relative to its start attitude."""
-        return quat_to_rpy(quat_relative(self._start_quat, self.data.qpos[3:7][None])[0])
+        return quat_to_rpy(quat_relative(self._start_quat, self.body_pose()[1][None])[0])
 
     def foot_contacts(self) -> np.ndarray:
-        """(6,) bool: which feet touch the floor (False for missing legs)."""
+        """(legs,) bool: which feet touch the floor (False for missing legs)."""
         adr = self.sim.foot_sensor_adr
         out = np.zeros(adr.size, dtype=bool)
         out[adr >= 0] = self.data.sensordata[adr[adr >= 0]] > 0
@@ -215,18 +220,20 @@ class SimWorld:
         """What a simulated robot can report beyond the HAL: foot contacts, body attitude, height, and what
         decides whether the episode is still valid (spec 3.1, ``sim.descriptors.alive``): whether the body
         touched the ground or two legs touched (at any physics step since the last reset), how upright the
-        body is now, its speed and whether the state is finite."""
-        if self.robot != "hexapod":
-            return {"end_effector": self.end_effector()}
+        body is now, its speed and whether the state is finite. The arm reports its end effector; a robot
+        imported without legs, nothing."""
+        if not self.sim.legged:
+            return {"end_effector": self.end_effector()} if self.robot == "arm" else {}
         finite = bool(np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+        position, quat = self.body_pose()
         return {
             "contacts": self.foot_contacts(),
             "attitude": self.attitude(),
-            "height": float(self.data.qpos[2]),
+            "height": float(position[2]),
             "speed": float(np.max(np.abs(self.data.qvel))) if finite else math.inf,
             "torso_touched": self._torso_touched,
             "legs_touched": self._legs_touched,
-            "upright": float(upright(self.data.qpos[3:7])),
+            "upright": float(upright(quat)),
             "finite": finite,
         }
 

@@ -10,7 +10,9 @@ runs in the calling process (--workers 1), in K local processes, or on Dask (--d
 a scheduler, --dask local:N starts a local cluster of N workers). The hexapod's episodes run on the cpu
 engine (mujoco.rollout) or on MuJoCo Warp (--engine warp: a GPU, with --batch in the thousands, e.g.
 16384; in one process unless --workers says otherwise). A map records its engine, and resumes on it only:
-the two engines' physics agree closely but not bit for bit.
+the two engines' physics agree closely but not bit for bit. A legged robot of your own is mapped from its
+MuJoCo model and description (``--model FILE --config ROBOT.toml --task duty``: the duty-factor map of its
+feet; orientation and endpoint maps too).
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from hal.errors import AdaptError, ConfigurationError
 from learning import mapfile
 from learning.archive import Archive, CVTArchive, GridArchive
 from learning.evaluation import make_evaluator
+from learning.legged import TASKS as LEGGED_TASKS
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
 from learning.tasks import Task
@@ -39,9 +42,11 @@ from tools.common import (
     add_dask_arguments,
     add_engine_arguments,
     add_group,
+    add_model_arguments,
     dask_options,
     engine_options,
     integer,
+    own_robot,
     table,
     to_jsonable,
 )
@@ -56,7 +61,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = add_command(group, "new", "build a map with MAP-Elites (checkpointed, resumable)", cmd_new,
                     description=__doc__)
-    p.add_argument("--task", choices=scenarios.map_task_names(), required=True)
+    p.add_argument("--task", choices=scenarios.map_task_names() + list(LEGGED_TASKS), required=True,
+                   help="the map; duty, orientation and endpoint are those of the robot of --model")
     p.add_argument("--evals", type=integer(1), required=True, metavar="N", help="total evaluations of the run")
     p.add_argument("--out", required=True, metavar="FILE", help="map file (.npz), also the checkpoint")
     where = p.add_mutually_exclusive_group()
@@ -74,6 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off when stderr is not a tty)")
     p.add_argument("--metrics", metavar="FILE", help="append the map's measures as JSON lines at every checkpoint")
     add_engine_arguments(p)
+    add_model_arguments(p)
 
     p = add_command(group, "info", "summarise a map file", cmd_info)
     p.add_argument("file")
@@ -97,6 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_new(args: argparse.Namespace) -> Result:
+    args.task = _task_name(args)
     out = Path(args.out)
     with mapfile.writing(out):  # for the whole run: a second run on this file is refused, not lost
         return _new(args, out)
@@ -135,6 +143,20 @@ def _new(args: argparse.Namespace, out: Path) -> Result:
     doc["timing"] = {"total_s": driver.timing.total, "simulate_s": driver.timing.simulate,
                      "overhead_fraction": driver.timing.overhead_fraction(evaluator.workers)}
     return Result(doc, _summary_text(doc))
+
+
+def _task_name(args: argparse.Namespace) -> str:
+    """``--task`` as the registry names it: ``duty`` of a robot of ``--model`` is ``KIND-duty``."""
+    own = own_robot(args, args.model)
+    if own is not None:
+        if args.task not in LEGGED_TASKS:
+            raise AdaptError(f"--task {args.task} is a shipped robot's map, and --model names your {own.kind}",
+                             f"use --task {' or '.join(LEGGED_TASKS)}")
+        return f"{own.kind}-{args.task}"
+    if args.task in LEGGED_TASKS:
+        raise AdaptError(f"--task {args.task} maps a robot of your own",
+                         f"give its --model FILE --config ROBOT.toml, or use the hexapod's hexapod-{args.task}")
+    return args.task
 
 
 def _archive(task: Task, cvt_cells: int | None, seed: int) -> Archive:

@@ -2,6 +2,8 @@
 
 Each run loads the map, builds the robot of the chosen backend and runs M-BOA, one trial per line of a live
 table (the map's grid cell of the elite tried, predicted, measured, elapsed robot seconds); a summary follows.
+A robot of your own is simulated from its MuJoCo model (``--model FILE --config ROBOT.toml``), damaged as
+its description names it (``--damage remove:LEG+weak:JOINT=0.3``; see ``sim.damage``).
 With ``--json`` the output is one document with a list ``runs``, each with ``trials`` (the count), ``best``
 (the measured performance of the returned behaviour), ``best_map_cell`` (its grid cell) and ``stopped`` (why
 the search ended), plus the per-trial ``log``, whose ``map_cell`` is the grid cell and ``cell`` the elite's
@@ -31,6 +33,7 @@ from tools.common import (
     damage_of,
     damage_text,
     integer,
+    own_robot,
     real,
     robot_factory_of,
     table,
@@ -49,12 +52,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--map", required=True, help="behaviour-performance map file (.npz)")
     p.add_argument("--backend", choices=scenarios.BACKENDS, default="sim",
                    help="sim: MuJoCo; emulated: servo emulator on a pty backed by MuJoCo; hardware: --config")
-    p.add_argument("--config", help="robot description (TOML) for --backend hardware")
+    p.add_argument("--config", help="robot description (TOML): the real robot's for --backend hardware, or that of "
+                                    "the robot of --model FILE")
     p.add_argument("--port", help="serial port overriding the description's (hardware)")
     p.add_argument("--runs", type=integer(1, 10_000), default=1, help="independent runs (run r uses seed S + r)")
     p.add_argument("--plot", help="save a plot of the runs to this PNG file")
-    p.add_argument("--model", choices=("score", "state"), default="score",
-                   help="what the GP learns: the score (spec 4), or the arm's end-effector position (spec 7.1)")
+    p.add_argument("--model", default="score", metavar="score|state|FILE",
+                   help="what the GP learns: the score (spec 4), or the arm's end-effector position (state, spec "
+                        "7.1); or a robot of your own: its MuJoCo model FILE (MJCF .xml or .urdf), described by "
+                        "--config, whose trials learn the score")
     p.add_argument("--learn-prior", action="store_true",
                    help="learn an affine correction of the map's prior after each trial (spec 7.3)")
     add_log_argument(p)
@@ -64,8 +70,10 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     """Robot, damage, reality gap and M-BOA options shared by ``recover`` and ``demo``."""
     p.add_argument("--robot", choices=tuple(scenarios.SCENARIOS), default="hexapod")
     p.add_argument("--damage", default=None,
-                   help="simulated damage: C1..C6 (hexapod, legs from --leg or C4:2), or an arm condition "
-                        "(stuck3, offset2+stuck5); ignored on hardware")
+                   help="simulated damage: C1..C6 (hexapod, legs from --leg or C4:2), an arm condition "
+                        "(stuck3, offset2+stuck5), or on a robot of --model remove:LEG, lock:JOINT[=RAD], "
+                        "offset:JOINT=RAD, weak:JOINT=FRACTION, friction:FOOT=SCALE joined with +; ignored on "
+                        "hardware")
     p.add_argument("--leg", type=LEG, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
     p.add_argument("--target", type=real(), nargs=2, default=DEFAULT_TARGET, metavar=("X", "Y"),
                    help=f"arm target (m); default {DEFAULT_TARGET}")
@@ -97,7 +105,15 @@ def _require_measurements(results: list[Recovery]) -> None:
                          "check that the robot's odometry sees it (the marker in the camera's view)")
 
 
+GP_MODELS = ("score", "state")
+
+
 def run(args: argparse.Namespace) -> Result:
+    if args.model not in GP_MODELS:  # a model file: the robot's, and the GP learns the score
+        own_robot(args, args.model)
+        args.model = "score"
+    else:
+        own_robot(args, None)
     elites = mapfile.load(args.map)
     task = scenarios.trial_task(args.robot, elites.metadata, args.target, str(args.map))
     task.check_map(elites, str(args.map))

@@ -4,8 +4,9 @@
 prints the displacement, yaw, duty factors and validity of the episode; ``--video`` records it from a
 tracking camera (H.264 where OpenCV has the encoder, else MPEG-4 part 2, as the output says) and ``--log``
 records the trial. ``--gait`` is ``tripod``, ``random`` (``--seed``), or a file of 36 or 24 numbers
-(hexapod) or 8 (arm): ``.npy``, JSON (a list, or an object with ``params``, as ``adapt map export``
-writes), or plain text.
+(hexapod) or 8 (arm), or as many as the periodic gait of a robot of your own takes (``--model FILE
+--config ROBOT.toml``: 3 per leg joint): ``.npy``, JSON (a list, or an object with ``params``, as ``adapt map
+export`` writes), or plain text.
 """
 
 from __future__ import annotations
@@ -30,10 +31,12 @@ from tools.common import (
     add_command,
     add_engine_arguments,
     add_group,
+    add_model_arguments,
     damage_of,
     damage_text,
     engine_options,
     integer,
+    own_robot,
     real,
     table,
 )
@@ -47,7 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gait", default="tripod", help="tripod, random, or a parameter FILE (default tripod)")
     p.add_argument("--seed", type=SEED, default=0, help="seed of --gait random and of odometry noise")
     p.add_argument("--damage", default=None,
-                   help="C1..C6 (hexapod; legs from --leg or C4:2), or arm faults: stuck3, offset2+stuck5")
+                   help="C1..C6 (hexapod; legs from --leg or C4:2), arm faults (stuck3, offset2+stuck5), or on a "
+                        "robot of --model remove:LEG, lock:JOINT[=RAD], offset:JOINT=RAD, weak:JOINT=FRACTION, "
+                        "friction:FOOT=SCALE joined with +")
     p.add_argument("--leg", type=LEG, action="append", default=[], help="damaged leg 0-5 (twice for C5)")
     p.add_argument("--reality-gap", type=REALITY_GAP, default=None, metavar="SEED[:SEVERITY]",
                    help="run on the perturbed 'real robot' drawn from SEED, SEVERITY times the default "
@@ -59,6 +64,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="video frame rate (default 30); frames are rendered on control ticks, so above 1/period "
                         "a frame repeats until the next tick")
     add_log_argument(p)
+    add_model_arguments(p)
 
     p = add_command(group, "bench", "batched 5-s hexapod episodes per second and the physics step rate",
                     cmd_bench)
@@ -68,19 +74,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_engine_arguments(p)
 
 
-def load_params(gait: str, robot: str, seed: int) -> np.ndarray:
-    """Controller parameters named by ``--gait``."""
+def load_params(gait: str, robot: str, seed: int, sizes: tuple[int, ...] | None = None) -> np.ndarray:
+    """Controller parameters named by ``--gait``; ``sizes``, the counts the robot's controllers take (default
+    the hexapod's 36 or 24, the arm's 8), the first the one ``random`` draws."""
     from controllers import TRIPOD_PARAMS
 
+    sizes = sizes or ((36, 24) if robot == "hexapod" else (8,))
     if gait == "tripod":
         if robot != "hexapod":
-            raise ConfigurationError("--gait", "gait", gait, "random or a FILE for the arm")
+            raise ConfigurationError("--gait", "gait", gait, f"random or a FILE for the {robot}")
         return TRIPOD_PARAMS.copy()
     if gait == "random":
-        return np.random.default_rng(seed).random(36 if robot == "hexapod" else 8)
+        return np.random.default_rng(seed).random(sizes[0])
     path = Path(gait)
     if not path.exists():
         raise ConfigurationError("--gait", "gait", gait, "tripod, random, or an existing parameter file")
+    expected = f"{' or '.join(map(str, sizes))} numbers in [0, 1]"
     try:
         if path.suffix == ".npy":
             values = np.load(path)
@@ -91,17 +100,17 @@ def load_params(gait: str, robot: str, seed: int) -> np.ndarray:
             values = path.read_text().replace(",", " ").split()
         params = np.asarray(values, dtype=float).reshape(-1)
     except (ValueError, KeyError, TypeError) as exc:
-        raise ConfigurationError(str(path), "params", str(exc), "36, 24 or 8 numbers in [0, 1]") from None
-    sizes = (36, 24) if robot == "hexapod" else (8,)
+        raise ConfigurationError(str(path), "params", str(exc), expected) from None
     if params.size not in sizes or not np.all((params >= 0) & (params <= 1)):
-        raise ConfigurationError(str(path), "params", f"{params.size} values",
-                                 f"{' or '.join(map(str, sizes))} numbers in [0, 1]")
+        raise ConfigurationError(str(path), "params", f"{params.size} values", expected)
     return params
 
 
-def _controller(params: np.ndarray, robot: str, missing_legs: tuple[int, ...]) -> Any:
+def _controller(params: np.ndarray, robot: Any, missing_legs: tuple[int, ...]) -> Any:
     from controllers import ArmPosture, Hexapod24, Hexapod36
 
+    if not isinstance(robot, str):  # imported: its periodic gait
+        return robot.gait(params, missing_legs)
     if robot == "arm":
         return ArmPosture(params)
     cls = Hexapod36 if params.size == 36 else Hexapod24
@@ -111,11 +120,13 @@ def _controller(params: np.ndarray, robot: str, missing_legs: tuple[int, ...]) -
 def cmd_run(args: argparse.Namespace) -> Result:
     import sim
     from controllers.episode import run_episode, run_trial
+    own = own_robot(args, args.model)
+    which = own.imported if own is not None else args.robot
     damage = damage_of(args)
-    params = load_params(args.gait, args.robot, args.seed)
+    params = load_params(args.gait, args.robot, args.seed, (own.imported.gait.n_params,) if own else None)
     with trial_log(args, "sim run") as log:
-        robot = sim.make_robot(args.robot, damage=damage, reality_gap=args.reality_gap, seed=args.seed)
-        controller = _controller(params, args.robot, robot.world.sim.missing_legs)
+        robot = sim.make_robot(which, damage=damage, reality_gap=args.reality_gap, seed=args.seed)
+        controller = _controller(params, which, robot.world.sim.missing_legs)
         recorder = _VideoRecorder(robot.world, args.video, args.fps) if args.video else None
         episode = partial(run_episode, on_tick=recorder.tick if recorder else None)
         with robot:  # a trial that starts at once: nothing to settle from
@@ -128,7 +139,8 @@ def cmd_run(args: argparse.Namespace) -> Result:
             end = trajectory.sensed["end_effector"][-1]
             doc.update(end_effector=end[:2], expected=sim.ArmKinematics(damage).evaluate(params[None]).endpoints[0])
         else:
-            ep = sim.EpisodeBatch.from_trajectory(trajectory, robot.world.sim.missing_legs)
+            ep = sim.EpisodeBatch.from_trajectory(trajectory, robot.world.sim.missing_legs,
+                                                  robot.world.sim.fly_away_height)
             doc.update(displacement=ep.displacement[0], yaw=float(ep.yaw[0]), duty_factor=ep.duty_factor[0],
                        valid=bool(ep.valid[0]), forward=float(ep.forward[0]))
         if log is not None:
@@ -138,12 +150,13 @@ def cmd_run(args: argparse.Namespace) -> Result:
     if args.robot == "arm":
         text = f"end effector at x={doc['end_effector'][0]:.4f} m, y={doc['end_effector'][1]:.4f} m"
     else:
+        legs = [leg.name for leg in own.imported.legs] if own else [f"leg {i}" for i in range(6)]
         text = "\n".join([
             f"robot {args.robot}, gait {args.gait}, damage {damage_text(doc['damage'])}, "
             f"reality gap {args.reality_gap if args.reality_gap is not None else 'none'}, {args.duration:g} s",
             f"displacement  dx={ep.displacement[0, 0]:.3f} m  dy={ep.displacement[0, 1]:.3f} m",
             f"yaw           {np.degrees(ep.yaw[0]):.1f} deg",
-            "duty factor   " + table([f"leg {i}" for i in range(6)], [list(ep.duty_factor[0])]).replace("\n", "\n              "),
+            "duty factor   " + table(legs, [list(ep.duty_factor[0])]).replace("\n", "\n              "),
             "valid         " + ("yes" if ep.valid[0] else
                                   "no (body touched the ground, legs collided, turned over, flew away or diverged)"),
         ])
@@ -207,7 +220,7 @@ class _VideoRecorder:
         self.fps = fps
         self.writer, self.codec = video_writer(path, fps, (width, height))
         self.size = (width, height)
-        self.camera = "track" if world.robot == "hexapod" else "overhead"
+        self.camera = "track" if world.sim.legged else "overhead"
         self.frames = 0
 
     def tick(self, k: int, t: float) -> None:

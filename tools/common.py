@@ -92,6 +92,48 @@ SETTLE = real(0.0, 60.0)
 # --- what several commands share -------------------------------------------------------------------
 
 
+def add_model_arguments(parser: argparse.ArgumentParser, config: bool = True) -> None:
+    """``--model`` (and ``--config``, unless the command has its own): a robot of your own, simulated from its
+    MuJoCo model and described by its robot description."""
+    parser.add_argument("--model", metavar="FILE",
+                        help="your robot's MuJoCo model (MJCF .xml or .urdf), simulated behind the HAL as --config "
+                             "describes it (its joints, [servo] and [[legs]]; e.g. hal/descriptions/ant.toml)")
+    if config:
+        parser.add_argument("--config", metavar="FILE",
+                            help="the robot description of --model (a file, or a shipped name such as ant); alone "
+                                 "when its [model] file names the model")
+
+
+def own_robot(args: argparse.Namespace, model: str | None) -> Any:
+    """The scenario of the robot of the model file ``model`` (``--model``) and ``--config`` (a description
+    whose ``[model]`` names its model needs no model file), registered so that ``--robot`` is its kind from
+    here on; None when they name none. What the import adapted goes to stderr, one note a line."""
+    from hal.description import resolve_description
+    from tools import scenarios
+
+    config = getattr(args, "config", None)
+    if getattr(args, "backend", "sim") == "hardware":
+        if model is not None:
+            raise AdaptError("--model simulates a robot, and --backend hardware drives the real one", "drop --model")
+        return None
+    if model is None:
+        if config is None:
+            return None
+        description = resolve_description(config)
+        if description.model is None or description.model.file is None:
+            return None
+    elif config is None:
+        raise AdaptError("--model needs the robot's description",
+                         "add --config ROBOT.toml with its [[joints]], [servo] and [[legs]] (e.g. hal/descriptions/ant.toml)")
+    scenario = scenarios.import_scenario(model, config)
+    if getattr(args, "robot", None) not in (None, "hexapod", scenario.kind):
+        raise AdaptError(f"--robot {args.robot} and --model name two robots", "drop --robot")
+    for note in scenario.imported.notes:
+        print(f"note: {scenario.kind}: {note}", file=sys.stderr)
+    args.robot = scenario.kind
+    return scenario
+
+
 def damage_of(args: argparse.Namespace) -> Any:
     """The damage conditions ``--damage`` and ``--leg`` name for ``--robot`` (None: intact)."""
     from tools import scenarios

@@ -4,7 +4,9 @@ A ``Scenario`` names, for a robot kind, the task of an IT&E trial (its controlle
 settings), the map tasks built on its simulator, its damage vocabulary, and how to get the robot:
 simulated, emulated behind a serial port, or real from a description file. The commands and the bench
 scripts ask the scenarios; the learning code below never knows which robot it is working for. A new
-robot is one ``register(Scenario(...))``.
+robot is one ``register(Scenario(...))``; a legged robot of a MuJoCo model and description of its own is
+registered by ``import_scenario`` (its kind the description's, its maps ``KIND-duty``, ``KIND-orientation``,
+``KIND-endpoint``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from hal.errors import AdaptError, ConfigurationError
 from hal.robot import Robot
 from learning.archive import Elites
 from learning.ite import Oracle
+from learning.legged import TASKS as LEGGED_TASKS
+from learning.legged import legged_task
 from learning.mboa import ARM, HEXAPOD, DistanceToTarget
 from learning.tasks import (
     ENDPOINT_SECONDS,
@@ -74,6 +78,19 @@ class Walk(Task):
 
     def prior(self, elites: Elites) -> np.ndarray:
         return elites.performance
+
+
+class LeggedWalk(Walk):
+    """A legged robot of its own model: the walk of ``Walk``, with the robot's periodic gait
+    (``controllers.legged``) as the elites' controller."""
+
+    def __init__(self, gait: Any, name: str, duration: float = 5.0, period: float | None = None):
+        super().__init__(duration, period)
+        self.gait = gait
+        self.name = name
+
+    def controller(self, params: np.ndarray) -> Controller:
+        return self.gait(params)
 
 
 class Reach(Task):
@@ -163,6 +180,8 @@ class Scenario:
     """Legs a damage condition hits when none are named (the conditions the thesis' figures show)."""
     legs_of: Callable[[Any], Sequence[int]] = lambda damage: ()
     """The legs parsed damage hits (whether the legs were named apart or in the condition's string)."""
+    imported: Any = None
+    """The ``sim.ImportedRobot`` of a robot registered from its own model (``import_scenario``)."""
 
     def needs(self, what: str) -> Any:
         """The scenario's ``what`` (e.g. ``"batch"``), or a one-line error when this robot has none."""
@@ -334,13 +353,18 @@ def _hexapod_batch(controller: str, nthread: int | None = None) -> Callable[...,
     return make
 
 
+def _engine(engine: str, device: str | None, worlds: int | None) -> dict[str, Any]:
+    """``sim.BatchSimulator``'s keywords of ``engine``."""
+    if engine == "cpu":
+        return {"engine": engine}
+    return {"engine": engine, "device": device, "worlds": worlds}
+
+
 def _hexapod_map_task(name: str) -> Callable[..., Task]:
     """On the cpu engine each simulator runs one thread: parallelism comes from the evaluator's workers,
     so that K workers use K cores and no more."""
     def build(engine: str = "cpu", device: str | None = None, worlds: int | None = None) -> Task:
-        options: dict[str, Any] = {"engine": engine}
-        if engine != "cpu":
-            options.update(device=device, worlds=worlds)
+        options = _engine(engine, device, worlds)
         if name == "hexapod-endpoint":
             from controllers.episode import tick_schedule
 
@@ -400,3 +424,56 @@ register(Scenario(
     damage=_damage("arm"),
     default_target=ARM_TARGET,
 ))
+
+
+# --- a robot of its own model ----------------------------------------------------------------------
+
+
+SHIPPED_KINDS = ("hexapod", "arm")
+
+
+def import_scenario(model: str | Path | None, config: str | Path) -> Scenario:
+    """Register the legged robot of a MuJoCo model (``model``: MJCF or URDF; None: the description's
+    ``[model] file``) and its description ``config`` as the scenario of the description's kind: simulated
+    robot, damage (``sim.damage.parse_model``), the three legged maps, batched oracles and the walk trials.
+    ``ImportedRobot.notes`` says what the import adapted."""
+    import sim
+
+    robot = sim.import_robot(model, config)
+    kind = robot.kind
+    if kind in SHIPPED_KINDS:
+        raise ConfigurationError(robot.description.source, "robot.kind", kind, "a kind of your robot's own",
+                                 f"{kind} is the shipped robot's: write e.g. kind = \"quadruped\"")
+    gait = robot.gait  # a robot without [[legs]] is refused here
+
+    def simulated(damage: Any, reality_gap: Gap, seed: int) -> Robot:
+        return sim.make_robot(robot, damage=damage, reality_gap=reality_gap, seed=seed)
+
+    def batch(damage: Any, reality_gap: Gap, duration: float) -> Any:
+        return sim.BatchSimulator(robot, duration=duration, damage=damage, reality_gap=reality_gap)
+
+    return register(Scenario(
+        kind=kind,
+        trial_task=lambda metadata, target: LeggedWalk(gait, kind, duration=float(metadata.get("duration") or 5.0)),
+        map_tasks={f"{kind}-{task}": _legged_map_task(robot, task) for task in LEGGED_TASKS},
+        simulated=simulated,
+        damage=lambda text, legs: sim.damage.parse_model(text, robot, legs),
+        batch=batch,
+        legs_of=_hexapod_legs,
+        imported=robot,
+    ))
+
+
+def _legged_map_task(robot: Any, kind: str) -> Callable[..., Task]:
+    """As the hexapod's: one thread per simulator on the cpu engine."""
+    def build(engine: str = "cpu", device: str | None = None, worlds: int | None = None) -> Task:
+        import sim
+        from controllers.episode import tick_schedule
+
+        duration = ENDPOINT_SECONDS if kind == "endpoint" else 5.0
+        simulator = sim.BatchSimulator(robot, duration=duration, nthread=1 if engine == "cpu" else None,
+                                       **_engine(engine, device, worlds))
+        steps = len(tick_schedule(duration, simulator.period)[1]) if kind == "endpoint" else None
+        return legged_task(kind, simulator, robot.kind, steps)
+
+    return build
