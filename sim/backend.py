@@ -18,7 +18,7 @@ from hal.types import CameraIntrinsics, Frame, JointState, Pose2D
 from sim import arm, hexapod
 from sim.damage import DamageLike
 from sim.descriptors import planar_displacement
-from sim.imported import ImportedRobot, ModelError, import_robot
+from sim.imported import ImportedRobot, import_robot
 from sim.model import RobotLike, build
 from sim.physics import PhysicsSettings
 from sim.reality_gap import GapLike
@@ -177,8 +177,6 @@ def make_robot(robot: RobotLike = "hexapod", damage: DamageLike = None, reality_
     sees the hexapod's marker), on an imported robot to the tracking one.
     """
     if model is not None or description is not None:
-        if description is None:
-            raise ModelError("a model needs its robot description", "pass description=ROBOT.toml with model=")
         robot = import_robot(model, description)
     world = SimWorld(build(robot, damage, reality_gap, physics))
     odometry, noise = sensors(world, seed)

@@ -484,7 +484,7 @@ def parse_model(text: str, robot: ImportedRobot, legs: Iterable[int] = ()) -> tu
     """Conditions of an imported robot from a string (see the module docstring); ``C1`` or ``intact`` is none.
     Raises ``DamageError`` naming what is wrong and what the robot has."""
     if list(legs):
-        raise DamageError(f"{text}: --leg numbers the hexapod's legs",
+        raise DamageError("--leg numbers the hexapod's legs",
                           f"name the leg in the condition instead, e.g. remove:{_leg_names(robot)[0]}")
     out: list[Damage] = []
     for part in (p.strip() for p in text.split("+") if p.strip()):

@@ -35,15 +35,18 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
-from hal.description import RobotDescription, ServoConfig, resolve_description
+from hal.description import LegConfig, RobotDescription, ServoConfig, resolve_description
 from hal.errors import AdaptError
 from sim.hexapod import FLOOR, OVERHEAD_CAMERA, TRACKING_CAMERA, _contact_sensor
 from sim.servo import P_GAIN_UNIT, PWM_FULL, TICKS_PER_TURN, Servo, backlash_joint
+
+if TYPE_CHECKING:
+    from controllers.legged import PeriodicGait
 
 SUFFIXES = (".xml", ".mjcf", ".urdf")
 TORSO_SENSOR = "contact_torso"
@@ -73,7 +76,7 @@ class ImportedRobot:
     torso: str
     free_body: str | None  # the base to give a free joint (None: the model has one)
     lift: float  # m the torso is raised so that the robot starts above the floor
-    extent: float  # m, the model's size (camera placement)
+    extent: float  # m, the robot's size at rest (camera placement, an added floor's size)
     bodies: tuple[str, ...]  # every body but the world, in the intact model's order (reality gap draws)
     leg_bodies: tuple[str, ...]  # each leg's limb root
     body_legs: tuple[tuple[str, tuple[int, ...]], ...]  # body -> the legs whose foot it carries
@@ -90,7 +93,7 @@ class ImportedRobot:
         return self.description.joint_names
 
     @property
-    def legs(self) -> tuple[Any, ...]:
+    def legs(self) -> tuple[LegConfig, ...]:
         return self.description.legs
 
     @property
@@ -98,7 +101,7 @@ class ImportedRobot:
         return self.description.model.settle if self.description.model else 1.0
 
     @property
-    def gait(self) -> Any:
+    def gait(self) -> PeriodicGait:
         """The legged robot's periodic controller family (``controllers.legged.PeriodicGait``)."""
         from controllers.legged import PeriodicGait
 
@@ -166,10 +169,14 @@ class ImportedRobot:
 # --- loading ------------------------------------------------------------------------------------
 
 
-def import_robot(model: str | Path | None = None, description: str | Path | RobotDescription = "") -> ImportedRobot:
+def import_robot(model: str | Path | None = None,
+                 description: str | Path | RobotDescription | None = None) -> ImportedRobot:
     """A robot from a MuJoCo model file (``model``, else the description's ``[model] file``) and its
     description (a file, a shipped description's name, or a parsed one); checked, with ``notes`` on what
     was adapted (see the module docstring)."""
+    if description is None:
+        raise ModelError("a robot's model needs its robot description",
+                         "give the description: its [[joints]], [servo] and [[legs]] (e.g. hal/descriptions/ant.toml)")
     desc = description if isinstance(description, RobotDescription) else resolve_description(description)
     path = model_path(model, desc)
     spec = load_spec(path)
@@ -185,15 +192,16 @@ def import_robot(model: str | Path | None = None, description: str | Path | Robo
         if not _foot_geoms(spec, leg.foot):
             raise ModelError(f"leg {leg.name}'s foot {leg.foot!r} is neither a geom nor a body with geoms in {path}",
                              "name the geom (or body) of that leg that touches the floor in [[legs]] foot")
-    raw_extent = float(_compile(spec, path).stat.extent)
-    notes += _adapt(spec, desc, torso, free_body, 0.0, raw_extent, None)
+    notes += _adapt(spec, desc, torso, free_body, 0.0, 1.0, None)
     compiled = _compile(spec, path)
-    lift = _lift(compiled, spec)
+    low, high = _robot_box(compiled)
+    lift = max(0.0, _CLEARANCE - (low[2] - _floor_height(compiled)))
     if lift > 0:
         notes.append(f"raised the robot {lift:.3f} m: the model starts below its floor")
+    size = float(np.max(high - low))
     body_legs = _body_legs(compiled, spec, desc)
     return ImportedRobot(path=str(path), description=desc, torso=torso, free_body=free_body, lift=lift,
-                         extent=raw_extent, bodies=bodies, leg_bodies=leg_bodies, body_legs=body_legs,
+                         extent=size, bodies=bodies, leg_bodies=leg_bodies, body_legs=body_legs,
                          feet=tuple(tuple(g.name for g in _foot_geoms(spec, leg.foot)) for leg in desc.legs),
                          geoms=tuple(g.name for g in spec.geoms), notes=tuple(notes))
 
@@ -326,7 +334,7 @@ def _limited(spec: mujoco.MjSpec, joint: mujoco.MjsJoint) -> bool:
     return joint.limited == mujoco.mjtLimited.mjLIMITED_TRUE
 
 
-def _leg_body(spec: mujoco.MjSpec, leg: Any, path: Path) -> str:
+def _leg_body(spec: mujoco.MjSpec, leg: LegConfig, path: Path) -> str:
     """The limb's root: ``[[legs]] body``, else the body of the leg's first joint."""
     if leg.body is None:
         return spec.joint(leg.joints[0]).parent.name
@@ -446,19 +454,21 @@ def _cameras(spec: mujoco.MjSpec, extent: float) -> None:
         spec.worldbody.add_camera(name=OVERHEAD_CAMERA, pos=[0, 0, 3 * scale], xyaxes=[0, -1, 0, 1, 0, 0], fovy=60)
 
 
-def _lift(model: mujoco.MjModel, spec: mujoco.MjSpec) -> float:
-    """How far the robot must rise for its lowest point (geoms' bounding boxes) to clear the floor."""
+def _robot_box(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """The world-aligned box (low, high corners) around the robot's geoms (their bounding boxes) at qpos0."""
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
     robot = np.flatnonzero(model.geom_bodyid > 0)
     if robot.size == 0:
-        return 0.0
+        return np.zeros(3), np.zeros(3)
     rot = data.geom_xmat[robot].reshape(-1, 3, 3)
     centre = data.geom_xpos[robot] + np.einsum("nij,nj->ni", rot, model.geom_aabb[robot, :3])
-    lowest = float(np.min(centre[:, 2] - np.einsum("nj,nj->n", np.abs(rot[:, 2, :]), model.geom_aabb[robot, 3:])))
-    gap = lowest - float(data.geom_xpos[floor, 2])
-    return _CLEARANCE - gap if gap < 0 else 0.0
+    half = np.einsum("nij,nj->ni", np.abs(rot), model.geom_aabb[robot, 3:])
+    return (centre - half).min(axis=0), (centre + half).max(axis=0)
+
+
+def _floor_height(model: mujoco.MjModel) -> float:
+    return float(model.geom_pos[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR), 2])
 
 
 def _body_legs(model: mujoco.MjModel, spec: mujoco.MjSpec, desc: RobotDescription) -> tuple[tuple[str, tuple[int, ...]], ...]:

@@ -214,7 +214,7 @@ def _index(robot: str, model: mujoco.MjModel, conditions: tuple[Damage, ...], ga
         present=qpos_adr >= 0, qpos_adr=qpos_adr, dof_adr=dof_adr, actuator_id=act_id, backlash_qpos_adr=bq,
         backlash_dof_adr=bd, reading_offset=offsets, latency_steps=latency, foot_sensor_adr=foot,
         torso_sensor_adr=torso, init_state=state, init_warmstart=warm,
-        model_hash=_hash(model, robot if source is None else f"{robot}|{source.path}", conditions, gap),
+        model_hash=_hash(model, robot, conditions, gap),
         leg_sensor_adr=np.asarray(sensors.legs, dtype=int), root_qpos_adr=sensors.root, reading_sign=signs,
         source=source,
     )
@@ -251,3 +251,16 @@ def reset_data(sim: SimModel, data: mujoco.MjData) -> None:
     mujoco.mj_resetData(sim.model, data)
     mujoco.mj_setState(sim.model, data, sim.init_state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
     data.qacc_warmstart[:] = sim.init_warmstart
+
+
+def resting_contacts(sim: SimModel) -> list[str]:
+    """What already touches in the settled start state and makes every episode invalid (spec 3.1): a model,
+    description or damage whose robot cannot stand."""
+    data = new_data(sim)
+    mujoco.mj_forward(sim.model, data)
+    found = []
+    if sim.torso_sensor_adr >= 0 and data.sensordata[sim.torso_sensor_adr] > 0:
+        found.append("the torso touches the floor")
+    if sim.leg_sensor_adr.size and (data.sensordata[sim.leg_sensor_adr] > 0).any():
+        found.append("two legs touch each other")
+    return found

@@ -128,8 +128,13 @@ def own_robot(args: argparse.Namespace, model: str | None) -> Any:
     scenario = scenarios.import_scenario(model, config)
     if getattr(args, "robot", None) not in (None, "hexapod", scenario.kind):
         raise AdaptError(f"--robot {args.robot} and --model name two robots", "drop --robot")
+    from sim.model import build, resting_contacts
+
     for note in scenario.imported.notes:
         print(f"note: {scenario.kind}: {note}", file=sys.stderr)
+    for problem in resting_contacts(build(scenario.imported)):
+        print(f"note: {scenario.kind}: at rest {problem}, so every episode is invalid (spec 3.1): check the model's "
+              "start pose and the joints' offsets (0 is the neutral pose)", file=sys.stderr)
     args.robot = scenario.kind
     return scenario
 

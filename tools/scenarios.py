@@ -231,8 +231,10 @@ def trial_task(kind: str, metadata: Mapping[str, Any] | None = None, target: Seq
     metadata = metadata or {}
     built_for = metadata.get("robot")
     if built_for is not None and built_for != kind:
-        raise ConfigurationError(source, "metadata.robot", built_for, f"a map of the {kind}",
-                                 "recover the robot the map was built for")
+        hint = "recover the robot the map was built for"
+        if built_for not in SCENARIOS:
+            hint = f"the {built_for} of this map is a robot of its own model: give its --model FILE and --config ROBOT.toml"
+        raise ConfigurationError(source, "metadata.robot", built_for, f"a map of the {kind}", hint)
     return scenario(kind).trial_task(metadata, target)
 
 

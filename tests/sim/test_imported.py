@@ -94,6 +94,12 @@ def test_hal_path_and_batched_path_agree_on_the_ant(ant, damage, gap):
     np.testing.assert_array_equal(got.valid, expected.valid)
 
 
+def test_a_robot_that_cannot_stand_is_told_so(ant):
+    assert sim.model.resting_contacts(sim.build(ant)) == []
+    legless = "+".join(f"remove:{leg.name}" for leg in ant.legs)
+    assert sim.model.resting_contacts(sim.build(ant, damage=legless)) == ["the torso touches the floor"]
+
+
 def test_damage_by_the_description_s_names(ant):
     intact = sim.build(ant)
     conditions = parse_model("remove:front_left+lock:hip_2+offset:ankle_2=0.1+weak:hip_3=0+friction:back=0.25", ant)
