@@ -77,7 +77,7 @@ def test_the_fixtures_share_one_virtual_clock_and_reach_shipped_robots(pytester)
             fault_injector.drop(count=2)
             robot.read_positions()
             assert virtual_clock.now() - before > 2 * 0.015  # two timeouts of the port's 15 ms margin
-            assert time.perf_counter() - wall < 0.01
+            assert time.perf_counter() - wall < 2 * 0.015  # waited for real, the timeouts alone would take this
 
         def test_a_removed_servo_is_missing(robot, fault_injector):
             fault_injector.remove("joint3")
