@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import mannwhitneyu
 
 import sim
 from controllers import Hexapod24
@@ -492,8 +493,11 @@ def findings_b(b: dict[str, Any]) -> list[str]:
                 f"measured error, from {w['transfers']} transfers; the odometry noise alone is "
                 f"{100 * sim.reality_gap.ODOMETRY_POSITION_SIGMA:g} cm and {sim.reality_gap.ODOMETRY_YAW_SIGMA:g} rad "
                 "per reading). ")
-    text += (f"With transferability the repertoire is {'more' if closer else 'not more'} accurate"
-             + (f" and pays in {_names(costs)}" if costs else "") + ".")
+    p = mannwhitneyu(w["errors_cm"], wo["errors_cm"], alternative="less").pvalue
+    verdict = ("more accurate" if closer and p < 0.05 else
+               f"{'closer in the median' if closer else 'not closer'}, but not significantly more accurate")
+    text += (f"With transferability the repertoire is {verdict} (one-sided Mann-Whitney U on the tested "
+             f"controllers' errors, p = {p:.3g})" + (f", and pays in {_names(costs)}" if costs else "") + ".")
     return lines + [text]
 
 
