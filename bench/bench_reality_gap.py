@@ -44,9 +44,10 @@ def _batch(params: np.ndarray, threads: int, reality_gap: object = None) -> sim.
 
 
 def loss_table(params: np.ndarray, stored: np.ndarray, robots: list[int], severities: list[float],
-               threads: int) -> None:
+               threads: int, map_model: str | None) -> None:
     simulated = _batch(params, threads)
-    print(f"{len(params)} best gaits of the map: {np.median(stored):.3f} m in the map (built on an older model), "
+    built = "on today's model" if map_model == sim.BatchSimulator().model_hash else "on another model"
+    print(f"{len(params)} best gaits of the map: {np.median(stored):.3f} m in the map (built {built}), "
           f"{np.median(simulated.forward):.3f} m in today's learning simulator (medians)")
     print(f"{'severity':>8s} {'median loss':>12s} {'quartiles':>14s} {'vs the map':>11s} {'valid':>6s}  "
           "median loss per robot")
@@ -131,11 +132,12 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--skip-ite", action="store_true")
     args = parser.parse_args()
-    elites = Elites.of(load(args.map))
+    saved = load(args.map)
+    elites = Elites.of(saved)
     best = np.argsort(elites.performance)[::-1][: args.elites]
     robots = list(range(args.first_seed, args.first_seed + args.robots))
     loss_table(elites.params[best], elites.performance[best], robots,
-               [float(s) for s in args.severities.split(",")], args.threads)
+               [float(s) for s in args.severities.split(",")], args.threads, saved.metadata.get("model_hash"))
     if not args.skip_ite:
         ite_trials(elites, robots)
     trial_spread(elites.params[best[0]], robots, args.trials)
