@@ -96,15 +96,21 @@ def test_ite_findings_follow_the_rows() -> None:
 
 
 def test_transferability_findings_follow_the_results() -> None:
+    """The findings are computed from the stored numbers: the B claim needs its rank test, the C winners
+    are the conditions whose recovered distances say so."""
     data = _load("transferability-results.json")
-    w = data["B"]["with_transferability"]
-    text = _tbr(data)
-    assert f"land {w['median_error_cm']:.1f} cm" in text and "the repertoire is more accurate" in text
-    assert "IT&E's beats T-Resilience's on C3 and C6" in text
+    w, wo = data["B"]["with_transferability"], data["B"]["without_transferability"]
+    assert f"land {w['median_error_cm']:.1f} cm" in _tbr(data)
 
-    worse = copy.deepcopy(data)
-    worse["B"]["with_transferability"]["median_error_cm"] = 9.25
-    worse["C"]["conditions"]["C5"]["ite"]["best_5s_m"] = 0.9
-    text = _tbr(worse)
-    assert "land 9.2 cm" in text and "the repertoire is not more accurate" in text
-    assert "IT&E's beats T-Resilience's on C3, C5 and C6" in text
+    clear = copy.deepcopy(data)  # every tested controller of the repertoire 10x closer: significant
+    clear["B"]["with_transferability"]["errors_cm"] = [e / 10 for e in wo["errors_cm"]]
+    clear["B"]["with_transferability"]["median_error_cm"] = wo["median_error_cm"] / 10
+    assert "the repertoire is more accurate (one-sided Mann-Whitney" in _tbr(clear)
+    same = copy.deepcopy(data)  # the same errors: no claim
+    same["B"]["with_transferability"].update(errors_cm=list(wo["errors_cm"]), median_error_cm=wo["median_error_cm"])
+    assert "the repertoire is not closer, but not significantly more accurate" in _tbr(same)
+
+    rows = copy.deepcopy(data)
+    for k, row in rows["C"]["conditions"].items():
+        row["ite"]["best_5s_m"] = row["t_resilience"]["best_5s_m"] + (0.5 if k in ("C3", "C5") else -0.5)
+    assert "IT&E's beats T-Resilience's on C3 and C5" in _tbr(rows)
