@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.stats import wilcoxon
 
 import sim
 from learning.archive import Elites
@@ -298,6 +299,15 @@ def _median(rows: list[dict[str, Any]], key: str) -> float:
     return spread([r[key] for r in rows])[0]
 
 
+def _paired_test(rows: list[dict[str, Any]]) -> str:
+    """IT&E against each baseline on the same scenarios: one-sided Wilcoxon signed-rank tests."""
+    ite = np.array([r["ite_ratio"] for r in rows])
+    ps = [wilcoxon(ite, [r[key] for r in rows], alternative="greater").pvalue
+          if np.any(ite != np.array([r[key] for r in rows])) else 1.0 for key in ("random_ratio", "zero_prior_ratio")]
+    return (f"IT&E above each, one-sided Wilcoxon signed-rank over the {len(rows)} scenarios: p = {ps[0]:.2g} and "
+            f"{ps[1]:.2g}")
+
+
 def hexapod_findings(info: dict[str, Any], hexa: list[dict[str, Any]]) -> list[str]:
     """The hexapod's findings: every figure, and the direction of every comparison, from the rows."""
     damaged = [r for r in hexa if r["condition"] in DAMAGED]
@@ -323,7 +333,7 @@ def hexapod_findings(info: dict[str, Any], hexa: list[dict[str, Any]]) -> list[s
         f"{alpha} stopped by the alpha rule and {capped} at the {HEXAPOD.max_trials}-trial cap. {target} "
         f"IT&E beats random search over the elites and BO with a zero prior at the same budget in {where}; over "
         f"C2-C5 they reach {100 * _median(damaged, 'random_ratio'):.0f}% and "
-        f"{100 * _median(damaged, 'zero_prior_ratio'):.0f}% of the oracle"
+        f"{100 * _median(damaged, 'zero_prior_ratio'):.0f}% of the oracle ({_paired_test(damaged)})"
         + (": the map's prior is what makes a handful of trials enough." if not behind else "."),
     ]
     thesis = THESIS_DAMAGED["trials"]
