@@ -545,8 +545,8 @@ def findings_c(c: dict[str, Any]) -> list[str]:
                 f"({_span([refs[k] for k in beaten], 2)} m): there the best intact gait still walks, and "
                 "the tests T-Resilience spends on early, slow populations and its transferability objective hold its "
                 "own search back")
-        text += (f"; where the damage breaks that gait ({_names(rescued)}), learning the sim-to-real gap is what "
-                 "recovers the robot." if rescued else ".")
+        text += (f"; where that gait falls short of T-Resilience's ({_names(rescued)}), the tests on the robot are what "
+                 "the difference is learned from." if rescued else ".")
         lines.append(text)
     evaluations = [t["self_model_evaluations"] for t in tres.values() if "self_model_evaluations" in t]
     lines.append(
