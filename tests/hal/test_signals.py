@@ -50,6 +50,12 @@ def _env() -> dict[str, str]:
     return {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl"}
 
 
+def _default_signals() -> None:
+    """The child starts with SIGHUP at its default, whatever this run inherited (nohup ignores it, and an
+    ignored signal is left ignored on purpose)."""
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
+
 def _wait_for_torque(chain: ServoChain, proc: subprocess.Popen[str], timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -81,7 +87,8 @@ def test_cli_recover_on_the_serial_robot_turns_torque_off_on_termination(signum:
             [sys.executable, "-m", "tools.cli", "recover", "--map", str(HEXAPOD_MAP), "--robot", "hexapod",
              "--backend", "hardware", "--config", str(blind_hexapod(tmp_path)), "--port", server.path,
              "--max-trials", "5"],
-            cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            preexec_fn=_default_signals)
         code, err = _terminate(chain, proc, signum)
         assert code == 128 + signum, err
         assert signal.Signals(signum).name in err
