@@ -174,7 +174,7 @@ def _bench_warp(doc: dict[str, Any]) -> Result:
              "yes" if c["agrees"] else "NO"] for name, c in doc["conditions"].items()]
     text = "\n".join([
         f"warp engine on {doc['device']} ({doc['worlds']} worlds) against the cpu engine on {doc['cpu_threads']} "
-        f"threads, {doc['episodes']} random 5-s gaits:",
+        f"thread{'s' * (doc['cpu_threads'] != 1)}, {doc['episodes']} random 5-s gaits:",
         table(["damage", "warp eps/s", "cpu eps/s", "rank corr", "endpoint cm", "duty", "valid", "agrees"], rows),
         f"memory: {next(iter(doc['conditions'].values()))['memory_mb_per_1000_worlds']:.0f} MB per 1000 worlds",
     ])
@@ -254,7 +254,8 @@ def cmd_bench(args: argparse.Namespace) -> Result:
     doc = bench_batch(episodes=args.episodes, repeats=args.repeats, nthread=args.threads)
     doc.update(bench_arm(n=100_000, repeats=args.repeats))
     text = "\n".join([
-        f"batched 5-s hexapod episodes: {doc['episodes_per_s']:.1f} per s on {doc['threads']} threads "
+        f"batched 5-s hexapod episodes: {doc['episodes_per_s']:.1f} per s on {doc['threads']} "
+        f"thread{'s' * (doc['threads'] != 1)} "
         f"(plain rollout {doc['baseline_episodes_per_s']:.1f} per s, overhead {100 * doc['overhead']:.1f}% end to end, "
         f"{100 * doc['overhead_parts']:.1f}% for controls and descriptors)",
         f"physics: {doc['steps_per_s']:.0f} steps per s, {doc['us_per_step_per_core']:.1f} us per step per core "
