@@ -100,7 +100,7 @@ class WarpEngine:
             try:
                 self._model = self.mjw.put_model(model)
             except NotImplementedError as e:
-                raise ValueError(f"the warp engine cannot model this robot: {e}") from e
+                raise AdaptError(f"the warp engine cannot model this robot: {e}", "use the cpu engine") from e
             self._model.opt.warn_overflow = 0  # overflows are checked after each chunk, and the chunk rerun
             # Bit-identical reruns on a GPU too (contacts are gathered with atomics): same seed, same map.
             self._model.opt.deterministic = int(self.mjw.DeterminismType.ALL)
