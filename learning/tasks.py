@@ -189,9 +189,9 @@ def endpoint_quality(endpoints: np.ndarray, yaw: np.ndarray) -> np.ndarray:
 
 
 class EpisodeSimulator(Protocol):
-    """The batched hexapod simulator (``sim.BatchSimulator``): its ``evaluate`` returns arrays
-    ``forward (N,)``, ``duty_factor (N, 6)``, ``orientation (N, 6)``, ``endpoint (N, 2)`` (3 s),
-    ``endpoint_yaw (N,)``, ``contacts (N, 6, T)``, ``valid (N,)``. ``controller`` names the controller it
+    """The batched simulator of a legged robot (``sim.BatchSimulator``): its ``evaluate`` returns arrays
+    ``forward (N,)``, ``duty_factor (N, legs)`` (6 for the hexapod), ``orientation (N, 6)``, ``endpoint (N, 2)``
+    (3 s), ``endpoint_yaw (N,)``, ``contacts (N, legs, T)``, ``valid (N,)``. ``controller`` names the controller it
     runs, ``model_hash`` the compiled model (maps record it, and refuse to resume on another),
     ``engine_info`` which engine runs the episodes and where (``{"engine": "cpu", ...}``; maps record it)."""
 
