@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from learning.evaluation import Evaluator, dask_cluster
-from learning.map_elites import MapElites
+from learning.map_elites import MapElites, Timing
 from sim.bench import bench_batch, bench_warp
 from tools import scenarios
 from tools.common import markdown_table, provenance_text, run_provenance
@@ -42,7 +42,7 @@ def bench_map(evals: int, device: str | None, worlds: int | None, seed: int = 0)
     started = time.perf_counter()
     driver.run(min(evals, worlds), Evaluator(task), progress=False)  # compiles and warms up
     warmup = time.perf_counter() - started
-    driver.timing.total = driver.timing.simulate = driver.timing.evaluate = 0.0
+    driver.timing = Timing()
     done = driver.evaluations
     driver.run(done + evals, Evaluator(task), progress=False)
     return {"evaluations": evals, "batch": worlds, "first_batch_s": warmup,
@@ -61,7 +61,7 @@ def bench_dask(evals: int, workers: tuple[int, ...] = (1, 2), seed: int = 0) -> 
                            initial=task.initial_batch)
         with dask_cluster(task, f"local:{n}") as evaluator:
             driver.run(task.initial_batch, evaluator, progress=False)
-            driver.timing.total = driver.timing.simulate = driver.timing.evaluate = 0.0
+            driver.timing = Timing()
             driver.run(task.initial_batch + evals, evaluator, progress=False)
         rate = evals / driver.timing.total
         out[str(n)] = {"evaluations_per_s": rate, "per_worker": rate / n,

@@ -215,13 +215,14 @@ def map_task_names() -> list[str]:
     return [name for s in SCENARIOS.values() for name in s.map_tasks]
 
 
-def map_task(name: str, engine: str = "cpu", device: str | None = None, worlds: int | None = None) -> Task:
-    """The map task ``name`` on its robot's simulator, run by ``engine`` (``sim.BatchSimulator``'s)."""
+def map_task(name: str, **engine: Any) -> Task:
+    """The map task ``name`` on its robot's simulator; ``engine``: ``sim.BatchSimulator``'s engine keywords
+    (``engine``, ``device``, ``worlds``; ``tools.common.engine_options`` gives them from the command line)."""
     for s in SCENARIOS.values():
         if name in s.map_tasks:
-            if engine == "cpu":
+            if engine.get("engine", "cpu") == "cpu":
                 return s.map_tasks[name]()
-            return s.map_tasks[name](engine=engine, device=device, worlds=worlds)
+            return s.map_tasks[name](**engine)
     raise AdaptError(f"no map task {name!r}", f"known tasks: {', '.join(map_task_names())}")
 
 
@@ -347,33 +348,23 @@ def _hexapod_batch(controller: str, nthread: int | None = None) -> Callable[...,
              threads: int | None = nthread, **engine: Any) -> Any:
         import sim
 
-        if engine.get("engine", "cpu") != "cpu":
-            threads = None  # the warp engine's parallelism is its worlds
         return sim.BatchSimulator(robot="hexapod", controller=controller, duration=duration, damage=damage,
                                   reality_gap=reality_gap, nthread=threads, **engine)
 
     return make
 
 
-def _engine(engine: str, device: str | None, worlds: int | None) -> dict[str, Any]:
-    """``sim.BatchSimulator``'s keywords of ``engine``."""
-    if engine == "cpu":
-        return {"engine": engine}
-    return {"engine": engine, "device": device, "worlds": worlds}
-
-
 def _hexapod_map_task(name: str) -> Callable[..., Task]:
     """On the cpu engine each simulator runs one thread: parallelism comes from the evaluator's workers,
     so that K workers use K cores and no more."""
-    def build(engine: str = "cpu", device: str | None = None, worlds: int | None = None) -> Task:
-        options = _engine(engine, device, worlds)
+    def build(**engine: Any) -> Task:  # nthread applies to the cpu engine only
         if name == "hexapod-endpoint":
             from controllers.episode import tick_schedule
 
-            simulator = _hexapod_batch("24", 1)(duration=ENDPOINT_SECONDS, **options)
+            simulator = _hexapod_batch("24", 1)(duration=ENDPOINT_SECONDS, **engine)
             steps = len(tick_schedule(simulator.duration, simulator.period)[1])
             return HexapodEndpointTask(simulator, contact_steps=steps)
-        simulator = _hexapod_batch("36", 1)(duration=5.0, **options)
+        simulator = _hexapod_batch("36", 1)(duration=5.0, **engine)
         return HexapodDutyTask(simulator) if name == "hexapod-duty" else HexapodOrientationTask(simulator)
 
     return build
@@ -468,13 +459,12 @@ def import_scenario(model: str | Path | None, config: str | Path) -> Scenario:
 
 def _legged_map_task(robot: Any, kind: str) -> Callable[..., Task]:
     """As the hexapod's: one thread per simulator on the cpu engine."""
-    def build(engine: str = "cpu", device: str | None = None, worlds: int | None = None) -> Task:
+    def build(**engine: Any) -> Task:
         import sim
         from controllers.episode import tick_schedule
 
         duration = ENDPOINT_SECONDS if kind == "endpoint" else 5.0
-        simulator = sim.BatchSimulator(robot, duration=duration, nthread=1 if engine == "cpu" else None,
-                                       **_engine(engine, device, worlds))
+        simulator = sim.BatchSimulator(robot, duration=duration, nthread=1, **engine)
         steps = len(tick_schedule(duration, simulator.period)[1]) if kind == "endpoint" else None
         return legged_task(kind, simulator, robot.kind, steps)
 
