@@ -151,8 +151,50 @@ class IsoLineDD(Variation):
         return np.clip(x + iso + line * (y - x), self.low, self.high)
 
 
-OPERATORS: dict[str, type[Variation]] = {cls.__name__: cls for cls in
-                                         (DiscreteResample, PolynomialMutation, GaussianMutation, IsoLineDD)}
+@dataclass
+class RandomSampling(Variation):
+    """No variation at all: every offspring is a fresh random individual, drawn from ``values`` when
+    given (the thesis' 21 values) or uniformly in ``[low, high]``. MAP-Elites with this operator is the
+    random-sampling control of spec 3.1: what the archive alone makes of random search."""
+
+    values: np.ndarray | None = None
+    low: float = 0.0
+    high: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.values is not None:
+            self.values = np.asarray(self.values, dtype=float)
+            self.low, self.high = float(self.values.min()), float(self.values.max())
+
+    def sample(self, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
+        if self.values is None:
+            return super().sample(rng, n, dim)
+        return self.values[rng.integers(len(self.values), size=(n, dim))]
+
+    def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
+        parents = np.asarray(parents)
+        return self.sample(rng, len(parents), parents.shape[1])
+
+
+OPERATORS: dict[str, type[Variation]] = {cls.__name__: cls for cls in (
+    DiscreteResample, PolynomialMutation, GaussianMutation, IsoLineDD, RandomSampling)}
+
+CHOICES = ("thesis", "isoline", "random")
+"""The operators a map run can name: the task's own (the thesis' operator for the thesis' maps),
+Iso+LineDD over the same range, and the random-sampling control."""
+
+
+def named(name: str, task_operator: Variation) -> Variation:
+    """The operator of :data:`CHOICES` called ``name``, over ``task_operator``'s range (and its discrete
+    values, for random sampling)."""
+    if name == "thesis":
+        return task_operator
+    low, high = float(task_operator.low), float(task_operator.high)
+    if name == "isoline":
+        return IsoLineDD(low=low, high=high)
+    if name == "random":
+        return RandomSampling(values=getattr(task_operator, "values", None), low=low, high=high)
+    raise ValueError(f"unknown operator {name!r}; choose one of {', '.join(CHOICES)}")
 
 
 def from_config(config: dict[str, Any]) -> Variation:
@@ -160,7 +202,7 @@ def from_config(config: dict[str, Any]) -> Variation:
     try:
         kwargs = dict(config)
         cls = OPERATORS[kwargs.pop("operator")]
-        if cls is DiscreteResample:
+        if cls is DiscreteResample or (cls is RandomSampling and kwargs.get("values") is not None):
             kwargs.pop("low", None)
             kwargs.pop("high", None)
         return cls(**kwargs)

@@ -34,6 +34,7 @@ from learning.legged import TASKS as LEGGED_TASKS
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
 from learning.tasks import Task
+from learning.variation import CHOICES, named
 from tools import scenarios
 from tools.common import (
     SEED,
@@ -73,6 +74,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=SEED, default=None, metavar="S", help="random seed (default 0)")
     p.add_argument("--cvt", type=integer(2, mapfile.MAX_CELLS), default=None, metavar="CELLS",
                    help="a CVT archive of CELLS cells over the task's descriptor ranges instead of its grid")
+    p.add_argument("--variation", choices=CHOICES, default=None,
+                   help="how offspring are made: thesis (the task's own operator, the default), isoline "
+                        "(Iso+LineDD, Vassiliades & Mouret 2018) or random (every offspring a fresh random "
+                        "individual: the random-sampling control)")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
     p.add_argument("--checkpoint-every", type=integer(1), default=10_000, metavar="K",
@@ -117,11 +122,11 @@ def _new(args: argparse.Namespace, out: Path) -> Result:
     engine = engine_options(args)
     task = build_task(args.task, **engine)
     if resumed is not None:
-        driver = _check_resumed(out, *resumed, task)
+        driver = _check_resumed(out, *resumed, task, args.variation)
     else:
         seed = 0 if args.seed is None else args.seed
-        driver = MapElites(_archive(task, args.cvt, seed), task.variation(), seed=seed,
-                           batch_size=args.batch or task.batch_size, initial=task.initial_batch)
+        operator = named(args.variation or "thesis", task.variation())
+        driver = MapElites(_archive(task, args.cvt, seed), operator, seed=seed, batch_size=args.batch or task.batch_size, initial=task.initial_batch)
     default_workers = 1 if engine["engine"] == "warp" else (os.cpu_count() or 1)  # the device is the parallelism
     workers = args.workers if args.workers is not None else default_workers
     checkpoint = Checkpoint(out, args.checkpoint_every, lambda d: run_metadata(task, d, args.evals))
@@ -186,7 +191,8 @@ def _resume(out: Path, args: argparse.Namespace) -> tuple[mapfile.Map, MapElites
     return saved, driver
 
 
-def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task) -> MapElites:
+def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
+                   args_variation: str | None = None) -> MapElites:
     """``driver``, unless the task's robot model, grid or parameter range is not the saved run's."""
     current = task.metadata().get("model_hash")
     if saved.metadata.get("model_hash") and current and saved.metadata["model_hash"] != current:
@@ -206,6 +212,9 @@ def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task)
                                      f"(the {task.name} task's)", "the task changed since this map was started: "
                                      "start a new map")
     operator = task.variation()
+    if args_variation is not None and named(args_variation, operator).config() != driver.variation.config():
+        raise ConfigurationError(str(out), "state.variation", driver.variation.config()["operator"],
+                                 f"--variation {args_variation}", "drop --variation to resume")
     if driver.variation.low < operator.low or driver.variation.high > operator.high:
         raise ConfigurationError(str(out), "state.variation", f"parameters in [{driver.variation.low:g}, "
                                  f"{driver.variation.high:g}]", f"the {task.name} task's [{operator.low:g}, "
@@ -224,7 +233,7 @@ def _summary(m: mapfile.Map) -> dict[str, Any]:
                controller=meta.get("controller"), model_hash=meta.get("model_hash"),
                performance_name=meta.get("performance"), grid=_grid_doc(m.grid), param_dim=int(m.params.shape[1]),
                package_version=meta.get("package_version"), resumable=m.state is not None,
-               engine=meta.get("engine"))
+               engine=meta.get("engine"), variation=(meta.get("variation") or {}).get("operator"))
     if _is_endpoint_map(m):
         doc["sparseness_cm"] = 100.0 * sparseness(m.descriptors)
         doc["orientation_error_deg"] = mean_orientation_error(m.descriptors, m.extras["yaw"])
@@ -251,7 +260,7 @@ def _grid_text(grid: dict[str, Any]) -> str:
 
 def _summary_text(doc: dict[str, Any]) -> str:
     keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
-            "sparseness_cm", "orientation_error_deg", "grid", "controller", "engine", "seed", "complete",
+            "sparseness_cm", "orientation_error_deg", "grid", "controller", "variation", "engine", "seed", "complete",
             "evaluated_on"]
     shown = {"grid": _grid_text, "engine": _engine_text}
     rows = [[k, shown.get(k, _fmt)(doc[k])] for k in keys if k in doc]
