@@ -19,22 +19,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hal.errors import AdaptError, ConfigurationError
+from hal.errors import AdaptError
 from learning import mapfile
-from learning.archive import Archive, CVTArchive, GridArchive
-from learning.evaluation import make_evaluator
 from learning.legged import TASKS as LEGGED_TASKS
-from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.metrics import mean_orientation_error, sparseness, summary
-from learning.tasks import Task
-from learning.variation import CHOICES, named
+from learning.variation import CHOICES
 from tools import scenarios
 from tools.common import (
     SEED,
@@ -51,6 +45,7 @@ from tools.common import (
     table,
     to_jsonable,
 )
+from tools.mapbuild import MapRun, build_map, grid_text
 
 build_task = scenarios.map_task
 """The map task of ``--task`` on its robot's simulator (a name, so that tests can swap the simulator)."""
@@ -111,42 +106,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_new(args: argparse.Namespace) -> Result:
     args.task = _task_name(args)
     out = Path(args.out)
-    with mapfile.writing(out):  # for the whole run: a second run on this file is refused, not lost
-        return _new(args, out)
-
-
-def _new(args: argparse.Namespace, out: Path) -> Result:
-    resumed = _resume(out, args) if args.resume and out.exists() else None
-    if resumed is None and out.exists() and not args.force:
-        raise AdaptError(f"{out} exists", "pass --resume to continue its run, or --force to start over")
     engine = engine_options(args)
-    task = build_task(args.task, **engine)
-    if resumed is not None:
-        driver = _check_resumed(out, *resumed, task, args.variation)
-    else:
-        seed = 0 if args.seed is None else args.seed
-        operator = named(args.variation or "thesis", task.variation())
-        driver = MapElites(_archive(task, args.cvt, seed), operator, seed=seed, batch_size=args.batch or task.batch_size, initial=task.initial_batch)
-    default_workers = 1 if engine["engine"] == "warp" else (os.cpu_count() or 1)  # the device is the parallelism
-    workers = args.workers if args.workers is not None else default_workers
-    checkpoint = Checkpoint(out, args.checkpoint_every, lambda d: run_metadata(task, d, args.evals))
-    callbacks: list[Any] = [checkpoint]
-    if args.metrics:
-        callbacks.insert(0, MetricsLog(args.checkpoint_every, task.qd_offset, args.metrics))
-    with make_evaluator(task, workers=workers, dask=dask_options(args)) as evaluator:
-        try:
-            driver.run(args.evals, evaluator, callbacks=callbacks,
-                       progress=False if args.no_progress else None, desc=args.task)
-        except KeyboardInterrupt:
-            if driver.consistent:
-                checkpoint.save(driver)
-                print(f"saved {driver.evaluations} evaluations to {out}; --resume continues", file=sys.stderr)
-            raise
-        where = evaluator.describe()
-    checkpoint.save(driver)
-    doc = {"file": str(out), "task": task.name, "evaluated_on": where, **_summary(mapfile.load(out))}
-    doc["timing"] = {"total_s": driver.timing.total, "simulate_s": driver.timing.simulate,
-                     "overhead_fraction": driver.timing.overhead_fraction(evaluator.workers)}
+    run = MapRun(args.task, args.evals, seed=args.seed, batch=args.batch, cvt=args.cvt, variation=args.variation,
+                 resume=args.resume, force=args.force, checkpoint_every=args.checkpoint_every, metrics=args.metrics,
+                 workers=args.workers, dask=dask_options(args), progress=False if args.no_progress else None,
+                 engine=engine["engine"])
+    built = build_map(out, run, lambda: build_task(args.task, **engine))
+    doc = {"file": str(out), "task": built.task.name, "evaluated_on": built.evaluated_on,
+           **_summary(mapfile.load(out))}
+    timing = built.driver.timing
+    doc["timing"] = {"total_s": timing.total, "simulate_s": timing.simulate,
+                     "overhead_fraction": timing.overhead_fraction(built.workers)}
     return Result(doc, _summary_text(doc))
 
 
@@ -162,64 +132,6 @@ def _task_name(args: argparse.Namespace) -> str:
         raise AdaptError(f"--task {args.task} maps a robot of your own",
                          f"give its --model FILE --config ROBOT.toml, or use the hexapod's hexapod-{args.task}")
     return args.task
-
-
-def _archive(task: Task, cvt_cells: int | None, seed: int) -> Archive:
-    """The task's grid, or a CVT with as many cells over the same ranges and the same rule and extras."""
-    grid = task.archive()
-    if not cvt_cells:
-        return grid
-    if not isinstance(grid, GridArchive):
-        raise AdaptError(f"task {task.name} has no descriptor ranges to cover with a CVT")
-    return CVTArchive.build(cvt_cells, grid.low, grid.high, task.param_dim, seed=seed,
-                            extra_fields=grid.extra_fields, replacement=grid.replacement)
-
-
-def _resume(out: Path, args: argparse.Namespace) -> tuple[mapfile.Map, MapElites]:
-    """The run saved in ``out``, checked against the command line before the task's simulator is built."""
-    saved = mapfile.load(out)
-    if saved.metadata.get("task") != args.task:
-        raise ConfigurationError(str(out), "task", saved.metadata.get("task"), args.task, "choose the map's --task")
-    driver = MapElites.from_map(saved)
-    if args.seed is not None and args.seed != driver.seed:
-        raise ConfigurationError(str(out), "seed", args.seed, str(driver.seed), "drop --seed to resume")
-    if args.batch is not None and args.batch != driver.batch_size:
-        raise ConfigurationError(str(out), "batch_size", args.batch, str(driver.batch_size), "drop --batch to resume")
-    if args.cvt is not None and (saved.grid["kind"] != "cvt" or saved.cell_count != args.cvt):
-        raise ConfigurationError(str(out), "grid", _grid_text(saved.grid), f"cvt {args.cvt} cells (--cvt)",
-                                 "drop --cvt to resume")
-    return saved, driver
-
-
-def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
-                   args_variation: str | None = None) -> MapElites:
-    """``driver``, unless the task's robot model, grid or parameter range is not the saved run's."""
-    current = task.metadata().get("model_hash")
-    if saved.metadata.get("model_hash") and current and saved.metadata["model_hash"] != current:
-        raise ConfigurationError(str(out), "model_hash", saved.metadata["model_hash"], current,
-                                 "the robot model changed since this map was started: start a new map")
-    saved_engine = (saved.metadata.get("engine") or {}).get("engine", "cpu")
-    current_engine = (task.metadata().get("engine") or {}).get("engine", "cpu")
-    if saved_engine != current_engine:
-        raise ConfigurationError(str(out), "engine", saved_engine, current_engine,
-                                 f"resume with --engine {saved_engine}: a run's map is reproducible on one engine")
-    expected, _ = task.archive().definition()
-    keys = ["kind", "bins", "low", "high"] if saved.grid["kind"] == "grid" else []  # a CVT has its own cells
-    keys += ["descriptor_dim", "param_dim", "extra_fields", "replacement"]
-    for key in keys:
-        if saved.grid.get(key) != expected.get(key):
-            raise ConfigurationError(str(out), f"grid.{key}", saved.grid.get(key), f"{expected.get(key)!r} "
-                                     f"(the {task.name} task's)", "the task changed since this map was started: "
-                                     "start a new map")
-    operator = task.variation()
-    if args_variation is not None and named(args_variation, operator).config() != driver.variation.config():
-        raise ConfigurationError(str(out), "state.variation", driver.variation.config()["operator"],
-                                 f"--variation {args_variation}", "drop --variation to resume")
-    if driver.variation.low < operator.low or driver.variation.high > operator.high:
-        raise ConfigurationError(str(out), "state.variation", f"parameters in [{driver.variation.low:g}, "
-                                 f"{driver.variation.high:g}]", f"the {task.name} task's [{operator.low:g}, "
-                                 f"{operator.high:g}]", "start a new map")
-    return driver
 
 
 # --- info -----------------------------------------------------------------------------------------
@@ -252,17 +164,11 @@ def _grid_doc(grid: dict[str, Any]) -> dict[str, Any]:
     return doc
 
 
-def _grid_text(grid: dict[str, Any]) -> str:
-    if grid["kind"] == "grid":
-        return " x ".join(str(b) for b in grid["bins"])
-    return f"{grid['kind']} {grid['cells']} cells"
-
-
 def _summary_text(doc: dict[str, Any]) -> str:
     keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
             "sparseness_cm", "orientation_error_deg", "grid", "controller", "variation", "engine", "seed", "complete",
             "evaluated_on"]
-    shown = {"grid": _grid_text, "engine": _engine_text}
+    shown = {"grid": grid_text, "engine": _engine_text}
     rows = [[k, shown.get(k, _fmt)(doc[k])] for k in keys if k in doc]
     if "timing" in doc:
         rows.append(["overhead", f"{100 * doc['timing']['overhead_fraction']:.1f}% of {doc['timing']['total_s']:.1f} s"])
@@ -331,8 +237,8 @@ def cmd_export(args: argparse.Namespace) -> Result:
 def cmd_compare(args: argparse.Namespace) -> Result:
     a, b = mapfile.load(args.a), mapfile.load(args.b)
     if not _same_grid(a, b):
-        raise AdaptError(f"{args.a} and {args.b} have different grids ({_grid_text(a.grid)} vs "
-                         f"{_grid_text(b.grid)})", "compare maps of the same task")
+        raise AdaptError(f"{args.a} and {args.b} have different grids ({grid_text(a.grid)} vs "
+                         f"{grid_text(b.grid)})", "compare maps of the same task")
     common, ia, ib = np.intersect1d(a.cells, b.cells, return_indices=True)
     diff = b.performance[ib] - a.performance[ia]
     sa, sb = _summary(a), _summary(b)
