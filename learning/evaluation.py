@@ -266,10 +266,10 @@ def _join(options: DaskOptions) -> Any:
                          "certificate; a slow network may need a larger --dask-timeout") from exc
 
 
-def dask_cluster(task: Task, options: str | DaskOptions) -> ExecutorEvaluator:
-    """Evaluate on Dask: ``tls://HOST:PORT`` or ``tcp://HOST:PORT`` joins a running scheduler, ``local:N``
-    starts a secured cluster of N single-threaded worker processes here. The task is sent to every
-    worker once."""
+def dask_client(options: str | DaskOptions) -> tuple[Any, tuple[Any, ...]]:
+    """A client of the Dask cluster ``options`` names, once a worker has joined, and what to close when done
+    (the client, and the cluster it started for ``local:N``): ``tls://HOST:PORT`` or ``tcp://HOST:PORT``
+    joins a running scheduler, ``local:N`` starts a secured cluster of N single-threaded worker processes."""
     options = DaskOptions(options) if isinstance(options, str) else options
     address = options.address
     try:
@@ -293,10 +293,23 @@ def dask_cluster(task: Task, options: str | DaskOptions) -> ExecutorEvaluator:
             resource.close()
         raise AdaptError(f"no Dask worker joined {address} within {WORKER_WAIT_S:.0f} s",
                          "check that the workers started and can reach the scheduler") from exc
+    return client, tuple(owned)
+
+
+def dask_cluster(task: Task, options: str | DaskOptions) -> ExecutorEvaluator:
+    """Evaluate on the Dask cluster of :func:`dask_client`; the task is sent to every worker once."""
+    options = DaskOptions(options) if isinstance(options, str) else options
+    client, owned = dask_client(options)
     remote_task = client.scatter(task, broadcast=True)
     return ExecutorEvaluator(task, client.get_executor(), lambda: sum(client.nthreads().values()),
                              submit=lambda ex, chunk: ex.submit(evaluate_timed, remote_task, chunk),
-                             owned=tuple(owned), label=f"dask {address}")
+                             owned=owned, label=f"dask {options.address}")
+
+
+def process_pool(workers: int) -> ProcessPoolExecutor:
+    """``workers`` spawned processes for any picklable work, each ending with this process."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_die_with, initargs=(_Spawner(),))
 
 
 def make_evaluator(task: Task, workers: int = 1, dask: str | DaskOptions | None = None) -> Evaluator:

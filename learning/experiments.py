@@ -27,15 +27,8 @@ from learning.ite import (
     recover,
 )
 from learning.mboa import MBOAConfig
+from learning.stats import spread
 from learning.tasks import Task
-
-
-def spread(values: Sequence[float]) -> tuple[float, float, float]:
-    """Median, 5th and 95th percentiles (linear interpolation), NaN for no values."""
-    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
-    if v.size == 0:
-        return math.nan, math.nan, math.nan
-    return float(np.median(v)), float(np.percentile(v, 5)), float(np.percentile(v, 95))
 
 
 def format_spread(values: Sequence[float], digits: int = 1) -> str:

@@ -238,8 +238,16 @@ def random_search(evaluate: Evaluate, elites: Elites, budget: int, seed: int = 0
                   on_trial: OnTrial | None = None, episode_seconds: float | None = None) -> Recovery:
     """Baseline: ``budget`` elites drawn uniformly without replacement; returns the best measured one."""
     rng = np.random.default_rng(seed)
-    result = Recovery("random")
-    for cell in rng.choice(len(elites), size=min(budget, len(elites)), replace=False):
+    cells = rng.choice(len(elites), size=min(budget, len(elites)), replace=False)
+    return try_cells(evaluate, cells, "random", on_trial, episode_seconds)
+
+
+def try_cells(evaluate: Evaluate, cells: Sequence[int], method: str, on_trial: OnTrial | None = None,
+              episode_seconds: float | None = None) -> Recovery:
+    """Trials of the given elites in order, no learning: the best measured one (the baselines' loop; one
+    cell, the map's best, is the "no adaptation" baseline)."""
+    result = Recovery(method)
+    for cell in cells:
         trial = measure(evaluate, int(cell), episode_seconds)
         measured = trial.score if math.isfinite(trial.score) else None
         _log(result, Step(int(cell), math.nan, math.nan, math.nan, measured), trial, on_trial)

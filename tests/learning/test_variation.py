@@ -11,7 +11,9 @@ from learning.variation import (
     GaussianMutation,
     IsoLineDD,
     PolynomialMutation,
+    RandomSampling,
     from_config,
+    named,
     polynomial_delta,
 )
 
@@ -78,3 +80,27 @@ def test_operators_round_trip_their_config_and_use_only_the_given_rng(op):
     a = op(np.random.default_rng(9), parents)
     b = clone(np.random.default_rng(9), parents)
     assert np.array_equal(a, b)
+
+
+def test_random_sampling_ignores_its_parents_and_draws_the_thesis_values():
+    op = named("random", DiscreteResample())
+    assert isinstance(op, RandomSampling)
+    parents = np.zeros((500, 36))
+    children = op(np.random.default_rng(0), parents)
+    assert children.shape == (500, 36) and np.isin(children, THESIS_VALUES).all()
+    assert (children != 0).mean() > 0.9  # about 20 of 21 values differ from the parent's
+    op.check(36)
+    assert from_config(op.config()).config() == op.config()
+
+
+def test_named_operators_keep_the_tasks_range():
+    task_op = PolynomialMutation(low=-1.0, high=2.0)
+    assert named("thesis", task_op) is task_op
+    iso = named("isoline", task_op)
+    assert isinstance(iso, IsoLineDD) and (iso.low, iso.high) == (-1.0, 2.0)
+    rnd = named("random", task_op)
+    assert isinstance(rnd, RandomSampling) and rnd.values is None
+    samples = rnd(np.random.default_rng(1), np.zeros((300, 4)))
+    assert samples.min() >= -1.0 and samples.max() <= 2.0 and samples.min() < 0.0 and samples.max() > 1.0
+    with pytest.raises(ValueError, match="unknown operator"):
+        named("cma", task_op)

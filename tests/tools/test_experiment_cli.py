@@ -1,0 +1,179 @@
+"""`adapt experiment`: the protocol file, a small protocol end to end on the simulated hexapod (its maps, its
+units on real robots, resuming after a crash, the report), and the report's statistics on made-up runs."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import pytest
+
+from tools import cli
+from tools import protocol as protocols
+from tools.protocol_report import DAMAGED, _adaptation_section, discussion
+
+SMOKE = Path(__file__).resolve().parents[2] / "bench" / "protocol" / "smoke.toml"
+SHIPPED = SMOKE.with_name("hexapod.toml")
+
+
+def _run(capsys, *argv: str) -> tuple[int, dict, str]:
+    code = cli.main([*argv, "--json"])
+    out, err = capsys.readouterr()
+    return code, json.loads(out) if out.strip() else {}, err
+
+
+def _config(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    return path
+
+
+# --- the file -------------------------------------------------------------------------------------
+
+
+def test_the_shipped_protocol_is_the_thesis_design():
+    p = protocols.load(SHIPPED)
+    assert p.out == SHIPPED.parent / "../../docs/protocol"
+    assert p.adaptation.conditions == ("C1", "C2", "C3", "C4", "C5", "C6")
+    assert p.adaptation.runs == 5 and len(p.maps.seeds) >= 3  # thesis: 5 runs per map; at least 3 maps here
+    assert p.adaptation.baseline_trials == 20
+    assert [protocols.condition_name("hexapod", c) for c in p.adaptation.conditions] == [
+        "C1", "C2:0", "C3:0", "C4:0", "C5:0,3", "C6:0"]
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[maps]\nseed = [1]\n", "maps.seed: expected one of .*did you mean 'seeds'"),
+    ("[adaptation]\nruns = 'five'\n", "adaptation.runs: expected a whole number, found 'five'"),
+    ("[adaptation]\nruns = 0\n", "adaptation.runs: expected a whole number >= 1"),
+    ("[adaptation]\nvariation = 'isoline'\n", "adaptation.variation: expected one of the maps' variations"),
+    ("[maps]\nvariations = ['cma']\n", "expected one of thesis, isoline, random"),
+    ("[adaptation]\nconditions = ['C9']\n", "adaptation.conditions: expected a damage condition"),
+    ("[maps]\ntask = 'quadruped'\n", "maps.task: expected one of"),
+    ("colour = 1\n", "colour: expected one of name, seed, out"),
+    ("[maps\n", "is not valid TOML"),
+])
+def test_a_wrong_protocol_file_is_one_line_that_names_the_key(tmp_path, capsys, text, message):
+    code, _, err = _run(capsys, "experiment", "run", str(_config(tmp_path, text)))
+    assert code == 2
+    assert len(err.strip().splitlines()) <= 2
+    assert re.search(message, err), err
+
+
+def test_a_missing_protocol_file_says_so(tmp_path, capsys):
+    code, _, err = _run(capsys, "experiment", "status", str(tmp_path / "nope.toml"))
+    assert code == 2 and "cannot read the protocol" in err
+
+
+# --- a small protocol end to end ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """The smoke protocol run once (two 60-evaluation maps, 2 conditions x 2 runs, in two processes)."""
+    out = tmp_path_factory.mktemp("smoke")
+    code = cli.main(["experiment", "run", str(SMOKE), "--out", str(out), "--workers", "2", "--no-progress"])
+    assert code == 0
+    return out
+
+
+def _lines(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "runs.jsonl").read_text().splitlines()]
+
+
+def test_every_unit_runs_each_method_with_its_own_budget(smoke):
+    runs = _lines(smoke)
+    assert sorted((r["condition"], r["run"]) for r in runs) == [("C1", 0), ("C1", 1), ("C4:2", 0), ("C4:2", 1)]
+    for r in runs:
+        m = r["methods"]
+        assert m["best"]["trials"] == 1 and m["random"]["trials"] == 2 and m["zero_prior"]["trials"] == 2
+        assert 1 <= m["ite"]["trials"] <= 3
+        assert m["ite"]["log"][0][0] == m["best"]["log"][0][0]  # IT&E starts from the map's best elite
+        assert r["oracle"]["measured"] == 3
+        assert r["gap"].endswith(":1")
+    # one real robot per map and run, whatever the condition; the conditions differ only in the damage
+    robots = {(r["run"], r["condition"]): r["robot"] for r in runs}
+    assert robots[(0, "C1")] == robots[(0, "C4:2")] != robots[(1, "C1")]
+
+
+def test_a_rerun_does_nothing_and_a_crash_loses_only_the_unit_being_written(smoke, tmp_path, capsys):
+    out = tmp_path / "copy"
+    shutil.copytree(smoke, out)
+    code, doc, _ = _run(capsys, "experiment", "run", str(SMOKE), "--out", str(out), "--workers", "1")
+    assert code == 0 and doc["ran"] == 0 and doc["already"] == 4
+    assert all(not m["ran"] for m in doc["maps"])
+    lines = (out / "runs.jsonl").read_text().splitlines()
+    lost = json.loads(lines[-1])
+    (out / "runs.jsonl").write_text("\n".join(lines[:-1]) + "\n" + lines[-1][: len(lines[-1]) // 2])  # torn line
+    code, doc, _ = _run(capsys, "experiment", "run", str(SMOKE), "--out", str(out), "--workers", "1")
+    assert code == 0 and doc["ran"] == 1
+    again = [r for r in protocols.results(protocols.load(SMOKE, out)) if r["key"] == lost["key"]]
+    assert len(again) == 1
+    for field in ("methods", "oracle", "robot", "seed"):  # the same seed gives the same unit
+        assert again[0][field] == lost[field]
+
+
+def test_status_counts_the_units_and_a_changed_setting_makes_them_new(smoke, tmp_path, capsys):
+    code, doc, _ = _run(capsys, "experiment", "status", str(SMOKE), "--out", str(smoke))
+    assert code == 0 and doc["done"] == doc["units"] == 4 and doc["eta_s"] == 0
+    changed = _config(tmp_path, SMOKE.read_text().replace("oracle_top = 3", "oracle_top = 4"))
+    plan = protocols.load(changed, smoke)
+    assert protocols.results(plan) == [] and len(protocols.units(plan)) == 4
+
+
+def test_the_report_is_written_from_the_data_and_regenerates_identically(smoke, capsys):
+    code, doc, _ = _run(capsys, "experiment", "report", str(SMOKE), "--out", str(smoke))
+    assert code == 0
+    names = {Path(f).name for f in doc["report"]}
+    assert {"report.json", "report.md", "maps-curves.png", "trials.png", "performance.png"} <= names
+    first = (smoke / "report.md").read_text()
+    report = json.loads((smoke / "report.json").read_text())
+    assert report["adaptation"]["runs"] == 4 and report["adaptation"]["order"] == ["C1", "C4:2", DAMAGED]
+    assert report["thesis"]["trials"]["C1"] == [3.0, 2.0, 5.0]
+    assert "| C1 |" in first and "3 [2; 5]" in first and "## Discussion" in first
+    _run(capsys, "experiment", "report", str(SMOKE), "--out", str(smoke))
+    assert (smoke / "report.md").read_text() == first
+
+
+def test_maps_stage_resumes_a_map_to_a_larger_budget(smoke, tmp_path, capsys):
+    out = tmp_path / "grow"
+    shutil.copytree(smoke, out)
+    bigger = _config(tmp_path, SMOKE.read_text().replace("evaluations = 60", "evaluations = 80"))
+    code, doc, err = _run(capsys, "experiment", "run", str(bigger), "--out", str(out), "--workers", "1",
+                          "--only", "maps")
+    assert code == 0, err
+    assert [m["evaluations"] for m in doc["maps"]] == [80, 80]
+    assert protocols.results(protocols.load(bigger, out)) == []  # the units of the old maps are stale
+
+
+# --- the report's statistics on made-up runs ------------------------------------------------------
+
+
+def _unit(condition: str, run: int, ite: float, others: float, oracle: float = 1.0) -> dict:
+    method = {"trials": 2, "robot_seconds": 12.0, "best": others, "log": []}
+    return {"map": "m.npz", "run": run, "condition": condition, "oracle": {"best": oracle},
+            "methods": {"ite": {**method, "best": ite, "trials": 4}, "best": method, "random": method,
+                        "zero_prior": method}}
+
+
+def test_a_baseline_is_beaten_only_with_a_significant_test():
+    clear = [_unit("C1", r, 1.0, 0.5) for r in range(8)] + [_unit("C4:0", r, 0.8 + 0.01 * r, 0.3) for r in range(8)]
+    section = _adaptation_section(clear, ["C1", "C4:0"])
+    damaged = section["conditions"][DAMAGED]
+    assert all(t["significant"] for t in damaged["tests"].values())
+    assert damaged["ite"]["vs_intact"]["median"] == pytest.approx(0.835)
+    doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"adaptation": {"variation": "thesis"}},
+           "adaptation": section}
+    assert any(line.startswith(f"{DAMAGED}: IT&E beats best elite") for line in discussion(_json(doc)))
+
+    tied = [_unit("C4:0", r, 0.5 + 0.01 * (-1) ** r, 0.5) for r in range(8)]
+    doc["adaptation"] = _adaptation_section(tied, ["C4:0"])
+    lines = discussion(_json(doc))
+    assert any("beats no baseline" in line for line in lines)
+
+
+def _json(doc: dict) -> dict:
+    from tools.protocol_report import _clean
+
+    return json.loads(json.dumps(_clean(doc)))

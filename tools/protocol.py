@@ -1,0 +1,543 @@
+"""The thesis' damage-recovery protocol as one resumable experiment (``adapt experiment run CONFIG``).
+
+A protocol (a TOML file, see ``bench/protocol/hexapod.toml``) has two stages:
+
+* **maps**: one MAP-Elites run per operator and seed (``[maps]``), each checkpointed into
+  ``OUT/maps/TASK-VARIATION-seedS.npz`` with its curve in ``.metrics.jsonl`` beside it: the operator
+  comparison and the independent maps the robot adapts from;
+* **adaptation**: for every map of one operator, every damage condition and every run, a fresh "real robot"
+  (the seeded reality gap at ``severity``, the same robot for all conditions of a map's run) on which IT&E and
+  its baselines run through the HAL, each with its own fixed budget: the map's best elite without adaptation
+  (1 trial), random search over the map and BO with a zero prior (``baseline_trials`` each). The oracle is
+  estimated: the ``oracle_top`` elites the damaged simulator ranks highest (the learning simulator with the
+  damage, swept once per map and condition, ``OUT/sweeps/``) measured on the run's real robot.
+
+Finished units are appended to ``OUT/runs.jsonl`` as they end, so an interrupted protocol continues where it
+stopped; a unit whose map, settings or seed changed is run again. Units run in this process, in local worker
+processes or on Dask.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import difflib
+import hashlib
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hal.errors import AdaptError, ConfigurationError
+from learning import mapfile
+from learning.archive import Elites
+from learning.evaluation import DaskOptions, dask_client, process_pool
+from learning.ite import Recovery, RobotTrials, random_search, recover, try_cells
+from learning.progress import progress_bar
+from learning.variation import CHOICES
+from tools import scenarios
+from tools.common import provenance_text, run_provenance
+from tools.mapbuild import MapRun, build_map
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+METHODS = ("ite", "best", "random", "zero_prior")
+"""IT&E and its baselines, in the order the reports show them."""
+
+
+# --- the protocol file ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MapsPlan:
+    """``[maps]``: one MAP-Elites run per operator and seed, all of ``evaluations`` evaluations."""
+
+    task: str = "hexapod-duty"
+    variations: tuple[str, ...] = ("thesis",)
+    seeds: tuple[int, ...] = (1, 2, 3)
+    evaluations: int = 15_000
+    checkpoint_every: int = 1_000
+    batch: int | None = None
+
+
+@dataclass(frozen=True)
+class AdaptationPlan:
+    """``[adaptation]``: which maps the robot adapts from, the conditions, runs and budgets."""
+
+    variation: str = "thesis"
+    conditions: tuple[str, ...] = ("C1", "C2", "C3", "C4", "C5", "C6")
+    runs: int = 5
+    severity: float = 1.0
+    baseline_trials: int = 20
+    oracle_top: int = 20
+    max_trials: int | None = None  # None: the task's M-BOA setting (thesis)
+    settle: float = 1.0
+
+
+@dataclass(frozen=True)
+class Protocol:
+    name: str
+    seed: int
+    out: Path
+    source: Path
+    maps: MapsPlan = field(default_factory=MapsPlan)
+    adaptation: AdaptationPlan = field(default_factory=AdaptationPlan)
+
+    def map_path(self, variation: str, seed: int) -> Path:
+        return self.out / "maps" / f"{self.maps.task}-{variation}-seed{seed}.npz"
+
+    def metrics_path(self, variation: str, seed: int) -> Path:
+        return self.map_path(variation, seed).with_suffix(".metrics.jsonl")
+
+    @property
+    def runs_path(self) -> Path:
+        return self.out / "runs.jsonl"
+
+    def sweep_path(self, map_path: Path, condition: str) -> Path:
+        return self.out / "sweeps" / f"{map_path.stem}-{condition.replace(':', '-').replace(',', '-')}.npz"
+
+
+def load(path: str | Path, out: str | Path | None = None) -> Protocol:
+    """The protocol in ``path``: unknown keys, wrong types and impossible values are one-line errors that
+    name the key. ``out`` (else the file's ``out``, relative to the file, else a folder named after it
+    beside it) is where everything it makes goes."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise AdaptError(f"cannot read the protocol {path}: {exc.strerror}", "give a protocol file, e.g. "
+                         "bench/protocol/hexapod.toml") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise AdaptError(f"{path} is not valid TOML ({exc})", "fix the file") from exc
+    source = str(path)
+    _known(source, "", data, ["name", "seed", "out", "maps", "adaptation"])
+    maps = _section(source, "maps", data.get("maps", {}), MapsPlan)
+    adaptation = _section(source, "adaptation", data.get("adaptation", {}), AdaptationPlan)
+    _check(source, maps, adaptation)
+    seed = data.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigurationError(source, "seed", seed, "a whole number >= 0")
+    where = out if out is not None else data.get("out")
+    folder = Path(where) if where is not None else path.with_suffix("")
+    if where is not None and out is None and not folder.is_absolute():
+        folder = path.parent / folder
+    return Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation)
+
+
+def _known(source: str, prefix: str, data: Mapping[str, Any], allowed: Sequence[str]) -> None:
+    for key in data:
+        if key not in allowed:
+            close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+            raise ConfigurationError(source, prefix + key, key, f"one of {', '.join(allowed)}",
+                                     f"did you mean {close[0]!r}?" if close else "remove it")
+
+
+_KINDS = {int: "whole number", float: "number", str: "string", bool: "boolean"}
+
+
+def _section(source: str, name: str, data: Any, plan: type) -> Any:
+    if not isinstance(data, dict):
+        raise ConfigurationError(source, name, data, "a table")
+    defaults = plan()
+    fields = list(asdict(defaults))
+    _known(source, f"{name}.", data, fields)
+    values = {}
+    for key in fields:
+        default = getattr(defaults, key)
+        if key not in data:
+            continue
+        value = data[key]
+        if isinstance(default, tuple):
+            if not isinstance(value, list) or not value:
+                raise ConfigurationError(source, f"{name}.{key}", value, "a non-empty list")
+            value = tuple(value)
+            kind = type(default[0])
+            if not all(isinstance(v, kind) and not isinstance(v, bool) for v in value):
+                raise ConfigurationError(source, f"{name}.{key}", list(value), f"a list of {_KINDS[kind]}s")
+        elif isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        elif default is None:
+            if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
+                raise ConfigurationError(source, f"{name}.{key}", value, "a whole number >= 1")
+        elif not isinstance(value, type(default)) or isinstance(value, bool) != isinstance(default, bool):
+            raise ConfigurationError(source, f"{name}.{key}", value, f"a {_KINDS[type(default)]}")
+        values[key] = value
+    return plan(**values)
+
+
+def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
+    for key, value, low in (("maps.evaluations", maps.evaluations, 1), ("maps.checkpoint_every", maps.checkpoint_every, 1),
+                            ("adaptation.runs", adaptation.runs, 1), ("adaptation.baseline_trials",
+                                                                      adaptation.baseline_trials, 1),
+                            ("adaptation.oracle_top", adaptation.oracle_top, 1)):
+        if value < low:
+            raise ConfigurationError(source, key, value, f"a whole number >= {low}")
+    if adaptation.runs > 100:
+        raise ConfigurationError(source, "adaptation.runs", adaptation.runs, "at most 100 runs per map and condition")
+    if not (math.isfinite(adaptation.severity) and adaptation.severity >= 0):
+        raise ConfigurationError(source, "adaptation.severity", adaptation.severity, "a number >= 0")
+    if not (math.isfinite(adaptation.settle) and adaptation.settle >= 0):
+        raise ConfigurationError(source, "adaptation.settle", adaptation.settle, "seconds >= 0")
+    for variation in (*maps.variations, adaptation.variation):
+        if variation not in CHOICES:
+            raise ConfigurationError(source, "maps.variations", variation, f"one of {', '.join(CHOICES)}")
+    if adaptation.variation not in maps.variations:
+        raise ConfigurationError(source, "adaptation.variation", adaptation.variation,
+                                 f"one of the maps' variations ({', '.join(maps.variations)})")
+    if maps.task not in scenarios.map_task_names():
+        raise ConfigurationError(source, "maps.task", maps.task, f"one of {', '.join(scenarios.map_task_names())}")
+    if len(set(maps.seeds)) != len(maps.seeds) or len(set(maps.variations)) != len(maps.variations):
+        raise ConfigurationError(source, "maps", "a repeated seed or variation", "each once")
+    kind = _kind_of_task(maps.task)
+    for condition in adaptation.conditions:
+        try:
+            condition_name(kind, condition)
+        except (AdaptError, ValueError) as exc:
+            raise ConfigurationError(source, "adaptation.conditions", condition, f"a damage condition of the {kind} "
+                                     f"({exc})") from None
+
+
+def _kind_of_task(task: str) -> str:
+    return next(s.kind for s in scenarios.SCENARIOS.values() if task in s.map_tasks)
+
+
+def condition_name(kind: str, text: str) -> str:
+    """The condition with its legs: ``C4`` is the scenario's default leg (``C4:0``), ``C4:2`` stays."""
+    if text == "C1":
+        return "C1"
+    s = scenarios.scenario(kind)
+    legs = () if ":" in text else s.default_legs.get(text, ())
+    damage = scenarios.parse_damage(kind, text, legs)
+    parts = damage if isinstance(damage, (list, tuple)) else [damage]
+    return "+".join(str(getattr(part, "name", part)) for part in parts)
+
+
+# --- the units of work ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One adaptation run: one map, one condition, one real robot."""
+
+    map: str  # the map file
+    map_evaluations: int
+    condition: str  # with its legs, e.g. C4:0
+    run: int
+    robot: int  # the real robot's seed (its reality gap)
+    seed: int  # the methods' and the trials' randomness
+    settings: dict[str, Any]
+
+    @property
+    def key(self) -> str:
+        """What identifies a finished unit in ``runs.jsonl``: a changed map, setting or seed is a new unit."""
+        digest = hashlib.sha1(json.dumps(self.settings, sort_keys=True).encode()).hexdigest()[:10]
+        return f"{Path(self.map).name}@{self.map_evaluations}/{self.condition}/run{self.run}/s{self.seed}/{digest}"
+
+
+def adaptation_maps(protocol: Protocol) -> list[Path]:
+    return [protocol.map_path(protocol.adaptation.variation, seed) for seed in protocol.maps.seeds]
+
+
+def units(protocol: Protocol) -> list[Unit]:
+    """Every adaptation run, for the maps as they are on disk (a missing map has none yet)."""
+    a = protocol.adaptation
+    kind = _kind_of_task(protocol.maps.task)
+    settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
+                "max_trials": a.max_trials, "settle": a.settle}
+    out = []
+    for m, path in enumerate(adaptation_maps(protocol)):
+        if not path.exists():
+            continue
+        evaluations = mapfile.load(path).evaluations
+        for c, text in enumerate(a.conditions):
+            for r in range(a.runs):
+                robot = protocol.seed * 100_000 + 1_000 * m + r  # one robot per map and run, for every condition
+                out.append(Unit(str(path), evaluations, condition_name(kind, text), r, robot, robot * 10 + c,
+                                settings))
+    return out
+
+
+def finished(protocol: Protocol) -> dict[str, dict[str, Any]]:
+    """The units already in ``runs.jsonl`` by key (a torn last line, from a crash, is ignored)."""
+    done: dict[str, dict[str, Any]] = {}
+    if not protocol.runs_path.exists():
+        return done
+    for line in protocol.runs_path.read_text().splitlines():
+        try:
+            doc = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if isinstance(doc, dict) and "key" in doc:
+            done[doc["key"]] = doc
+    return done
+
+
+@lru_cache(maxsize=8)
+def _map(path: str, evaluations: int) -> mapfile.Map:
+    m = mapfile.load(path)
+    if m.evaluations != evaluations:
+        raise AdaptError(f"{path} changed while the protocol ran ({m.evaluations} evaluations, "
+                         f"{evaluations} expected)", "run the protocol again")
+    return m
+
+
+def _damage(kind: str, condition: str) -> Any:
+    return None if condition == "C1" else scenarios.parse_damage(kind, condition)
+
+
+def sweep(map_file: str, evaluations: int, condition: str) -> np.ndarray:
+    """Every elite of the map on the damaged learning simulator (forward displacement, NaN if invalid)."""
+    m = _map(map_file, evaluations)
+    kind = str(m.metadata.get("robot"))
+    task = scenarios.trial_task(kind, m.metadata)
+    return scenarios.batched_oracle(kind, Elites.of(m), _damage(kind, condition), None, task.duration).scores
+
+
+def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
+    """IT&E and the baselines on the unit's real robot, each from a fresh robot of the same seed, and the
+    estimated oracle (the ``oracle_top`` elites ``ranking`` puts first, measured on that robot)."""
+    start = time.perf_counter()
+    s = unit.settings
+    m = _map(unit.map, unit.map_evaluations)
+    elites = Elites.of(m)
+    kind = str(m.metadata.get("robot"))
+    task = scenarios.trial_task(kind, m.metadata)
+    config = task.config if s["max_trials"] is None else task.config.with_(max_trials=s["max_trials"])
+    damage = _damage(kind, unit.condition)
+    gap = f"{unit.robot}:{s['severity']:g}"
+    make = scenarios.robot_factory(kind, "sim", damage, gap)
+
+    def on_robot(method: Callable[[RobotTrials], Recovery]) -> dict[str, Any]:
+        with make(unit.seed) as robot:
+            robot.enable()
+            result = method(RobotTrials(robot, elites, task, settle=s["settle"]))
+        return _recovery_doc(result)
+
+    budget = s["baseline_trials"]
+    best_cell = int(np.argmax(elites.performance))
+    methods = {
+        "ite": on_robot(lambda t: recover(t, elites, task, config=config, seed=unit.seed)),
+        "best": on_robot(lambda t: try_cells(t, [best_cell], "best")),
+        "random": on_robot(lambda t: random_search(t, elites, budget, seed=unit.seed)),
+        "zero_prior": on_robot(lambda t: recover(t, elites, task, prior="zero", seed=unit.seed, config=config.with_(
+            alpha=None, threshold=None, max_trials=budget))),
+    }
+    ranked = np.argsort(-np.nan_to_num(np.asarray(ranking, dtype=float), nan=-np.inf), kind="stable")
+    top = np.sort(ranked[: s["oracle_top"]])
+    measured = scenarios.batched_oracle(kind, elites.subset(top), damage, gap, task.duration).scores
+    oracle_best = float(np.nanmax(measured)) if np.isfinite(measured).any() else math.nan
+    oracle_cell = int(top[int(np.nanargmax(measured))]) if np.isfinite(measured).any() else None
+    return {"key": unit.key, **asdict(unit), "kind": kind, "gap": gap, "damage": unit.condition,
+            "elites": len(elites), "methods": methods,
+            "oracle": {"best": oracle_best, "cell": oracle_cell, "measured": len(top),
+                       "simulated_best": float(np.nanmax(ranking))},
+            "wall_s": time.perf_counter() - start}
+
+
+def _recovery_doc(result: Recovery) -> dict[str, Any]:
+    """A method's run as the report needs it: its result and its trials (cell, measured, robot seconds)."""
+    return {"trials": result.count, "best": result.best if math.isfinite(result.best) else None,
+            "best_cell": result.best_cell, "robot_seconds": result.robot_seconds, "stopped": result.stopped,
+            "log": [[t.cell, t.measured, t.elapsed] for t in result.trials]}
+
+
+# --- running --------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def executor(workers: int, dask: DaskOptions | str | None) -> Iterator[cf.Executor | None]:
+    """Where units run: None (this process), ``workers`` local processes, or a Dask cluster."""
+    if dask:
+        client, owned = dask_client(dask)
+        try:
+            yield client.get_executor()
+        finally:
+            for resource in owned:
+                resource.close()
+    elif workers > 1:
+        pool = process_pool(workers)
+        try:
+            yield pool
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+    else:
+        yield None
+
+
+def _run_all(pool: cf.Executor | None, jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
+             done: Callable[[int, Any], None], desc: str, show: bool | None) -> None:
+    """Run ``jobs`` (function, arguments), calling ``done(index, result)`` in this process as each ends."""
+    bar = progress_bar(len(jobs), desc, "run", 0, show)
+    try:
+        if pool is None:
+            for i, (fn, args) in enumerate(jobs):
+                done(i, fn(*args))
+                bar.update(1)
+            return
+        futures = {pool.submit(fn, *args): i for i, (fn, args) in enumerate(jobs)}
+        try:
+            for future in cf.as_completed(futures):
+                done(futures[future], future.result())
+                bar.update(1)
+        finally:
+            for future in futures:
+                future.cancel()
+    finally:
+        bar.close()
+
+
+def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None, progress: bool | None,
+               log: Callable[[str], None]) -> list[dict[str, Any]]:
+    """Every map of ``[maps]`` to its evaluations (resuming what exists); what each holds afterwards."""
+    plan = protocol.maps
+    built = []
+    for variation in plan.variations:
+        for seed in plan.seeds:
+            path = protocol.map_path(variation, seed)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if path.exists() and mapfile.load(path).evaluations >= plan.evaluations:
+                built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations, "ran": False})
+                continue
+            log(f"map {path.name}: building to {plan.evaluations} evaluations")
+            run = MapRun(plan.task, plan.evaluations, seed=seed, batch=plan.batch, variation=variation,
+                         resume=path.exists(), checkpoint_every=plan.checkpoint_every,
+                         metrics=protocol.metrics_path(variation, seed), workers=workers, dask=dask,
+                         progress=progress)
+            build_map(path, run, lambda: scenarios.map_task(plan.task))
+            built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations, "ran": True})
+    return built
+
+
+def sweep_all(protocol: Protocol, todo: Sequence[Unit], pool: cf.Executor | None, progress: bool | None) -> dict:
+    """The damaged simulator's score of every elite, per map and condition the pending units need (C1: the
+    map's own performance), computed once and kept in ``OUT/sweeps``."""
+    needed = sorted({(u.map, u.map_evaluations, u.condition) for u in todo})
+    tables: dict[tuple[str, str], np.ndarray] = {}
+    jobs, targets = [], []
+    for map_file, evaluations, condition in needed:
+        if condition == "C1":
+            tables[(map_file, condition)] = _map(map_file, evaluations).performance
+            continue
+        path = protocol.sweep_path(Path(map_file), condition)
+        if path.exists():
+            with np.load(path) as saved:
+                if int(saved["map_evaluations"]) == evaluations:
+                    tables[(map_file, condition)] = saved["scores"]
+                    continue
+        jobs.append((sweep, (map_file, evaluations, condition)))
+        targets.append((map_file, evaluations, condition, path))
+
+    def keep(i: int, scores: np.ndarray) -> None:
+        map_file, evaluations, condition, path = targets[i]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as f:
+            np.savez(f, scores=scores, map_evaluations=evaluations, condition=condition)
+        os.replace(tmp, path)
+        tables[(map_file, condition)] = scores
+
+    _run_all(pool, jobs, keep, "damaged simulator", progress)
+    return tables
+
+
+def run(protocol: Protocol, workers: int = 1, dask: DaskOptions | str | None = None, progress: bool | None = None,
+        stages: Sequence[str] = ("maps", "adaptation"), log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Run what is left of the protocol; what it did. Ctrl-C keeps every finished unit."""
+    log = log or (lambda text: print(text, file=sys.stderr))
+    start = time.perf_counter()
+    doc: dict[str, Any] = {"protocol": protocol.name, "out": str(protocol.out)}
+    _record_provenance(protocol, stages)
+    if "maps" in stages:
+        doc["maps"] = build_maps(protocol, workers, dask, progress, log)
+    if "adaptation" not in stages:
+        return {**doc, "wall_s": time.perf_counter() - start}
+    every = units(protocol)
+    done = finished(protocol)
+    todo = [u for u in every if u.key not in done]
+    doc.update(units=len(every), already=len(every) - len(todo), ran=0)
+    if not every:
+        raise AdaptError(f"no map of {protocol.adaptation.variation!r} in {protocol.out / 'maps'} to adapt from",
+                         "run the maps stage first (adapt experiment run CONFIG)")
+    log(f"adaptation: {len(todo)} of {len(every)} runs to do")
+    with executor(workers, dask) as pool:
+        tables = sweep_all(protocol, todo, pool, progress)
+        protocol.out.mkdir(parents=True, exist_ok=True)
+        _drop_torn_tail(protocol.runs_path)
+        with open(protocol.runs_path, "a") as out:
+            def keep(i: int, result: dict[str, Any]) -> None:
+                out.write(json.dumps(result, allow_nan=False, default=_plain) + "\n")
+                out.flush()
+                os.fsync(out.fileno())
+                doc["ran"] += 1
+
+            jobs = [(run_unit, (u, tables[(u.map, u.condition)])) for u in todo]
+            try:
+                _run_all(pool, jobs, keep, "adaptation", progress)
+            except KeyboardInterrupt:
+                log(f"kept {doc['ran']} finished runs in {protocol.runs_path}; run again to continue")
+                raise
+    return {**doc, "wall_s": time.perf_counter() - start}
+
+
+def _drop_torn_tail(path: Path) -> None:
+    """Cut a last line a crash left half-written, so that the next unit starts a line of its own."""
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        with open(path, "r+b") as f:
+            f.truncate(data.rfind(b"\n") + 1)
+
+
+def _record_provenance(protocol: Protocol, stages: Sequence[str]) -> None:
+    """One line per invocation in ``OUT/provenance.jsonl``: what code and physics each part of the data saw."""
+    found = run_provenance()
+    entry = {"stage": "+".join(stages), "time": time.strftime("%Y-%m-%dT%H:%M:%S"), **found,
+             "text": provenance_text(found)}
+    protocol.out.mkdir(parents=True, exist_ok=True)
+    with open(protocol.out / "provenance.jsonl", "a") as f:
+        f.write(json.dumps(entry, default=str) + "\n")
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON: {type(value).__name__}")
+
+
+def status(protocol: Protocol) -> dict[str, Any]:
+    """How far the protocol is: each map's evaluations and the adaptation runs done, with an ETA from the
+    wall time the finished runs took."""
+    maps = []
+    for variation in protocol.maps.variations:
+        for seed in protocol.maps.seeds:
+            path = protocol.map_path(variation, seed)
+            maps.append({"map": path.name, "evaluations": mapfile.load(path).evaluations if path.exists() else 0,
+                         "target": protocol.maps.evaluations})
+    every = units(protocol)
+    done = finished(protocol)
+    finished_units = [done[u.key] for u in every if u.key in done]
+    per_unit = float(np.mean([d["wall_s"] for d in finished_units])) if finished_units else math.nan
+    expected = len(protocol.adaptation.conditions) * protocol.adaptation.runs * len(protocol.maps.seeds)
+    return {"protocol": protocol.name, "maps": maps, "units": expected, "done": len(finished_units),
+            "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(finished_units))}
+
+
+def results(protocol: Protocol) -> list[dict[str, Any]]:
+    """The finished units of the protocol's current maps and settings, in protocol order."""
+    done = finished(protocol)
+    return [done[u.key] for u in units(protocol) if u.key in done]
+

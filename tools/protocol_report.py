@@ -1,0 +1,435 @@
+"""The protocol's report, computed from its data alone: ``OUT/report.json`` (every figure the page shows),
+``OUT/report.md`` and its plots, with the thesis' numbers side by side.
+
+Statistics follow the thesis (median [5th; 95th percentile] over runs and maps) and add, for every comparison
+the page makes, a bootstrap 95% interval of the median and a one-sided rank test (``learning.stats``). The
+discussion is written from the same numbers: a "beats" needs its test, a "matches" means the thesis' median
+lies inside this project's interval.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from learning import mapfile
+from learning.metrics import summary
+from learning.stats import SIGNIFICANCE, compare, describe, finite
+from tools.common import markdown_table
+from tools.protocol import METHODS, Protocol, results
+
+# The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
+# and robot seconds of the physical hexapod as median [5th; 95th percentile] over 8 maps x 5 runs, and the
+# duty-factor maps it adapted from.
+THESIS_SOURCE = "Cully, Creative Adaptation through Learning, ch. 4 (Fig. 4.9c and text); spec 3.1"
+THESIS_TRIALS = {"C1": (3.0, 2.0, 5.0), "C6": (3.5, 2.0, 10.0), "C2-C6": (8.0, 3.0, 16.0)}
+THESIS_SECONDS = {"C1": (24.0, 16.0, 41.0), "C6": (29.0, 16.0, 82.0), "C2-C6": (66.0, 24.0, 134.0)}
+THESIS_MAPS = {"maps": 8, "evaluations": 40_000_000, "coverage": 0.84, "elites": (13_122, 13_239),
+               "best_m": (2.09, 2.30)}
+METHOD_NAMES = {"ite": "IT&E", "best": "best elite, no adaptation", "random": "random search",
+                "zero_prior": "BO, zero prior"}
+DAMAGED = "C2-C6"  # the thesis' "five damage conditions"
+CURVES_FIGURE, TRIALS_FIGURE, PERFORMANCE_FIGURE = "maps-curves.png", "trials.png", "performance.png"
+
+
+# --- data -----------------------------------------------------------------------------------------
+
+
+def map_curves(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
+    """Per operator, each seed's curve (evaluations, coverage, QD-score, best), one point per checkpoint."""
+    curves: dict[str, list[dict[str, Any]]] = {}
+    for variation in protocol.maps.variations:
+        for seed in protocol.maps.seeds:
+            path = protocol.metrics_path(variation, seed)
+            if not path.exists():
+                continue
+            points: dict[int, dict[str, Any]] = {}
+            for line in path.read_text().splitlines():
+                try:
+                    doc = json.loads(line)
+                except json.JSONDecodeError:
+                    continue
+                if doc.get("evaluations", 0) <= protocol.maps.evaluations:
+                    points[int(doc["evaluations"])] = doc  # a resumed run may log a checkpoint twice
+            curve = [points[e] for e in sorted(points)]
+            curves.setdefault(variation, []).append({
+                "seed": seed, "evaluations": [p["evaluations"] for p in curve],
+                "coverage": [p["coverage"] for p in curve], "qd_score": [p["qd_score"] for p in curve],
+                "best": [p["best"] for p in curve]})
+    return curves
+
+
+def map_finals(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
+    """Per operator, what each seed's map holds now."""
+    finals: dict[str, list[dict[str, Any]]] = {}
+    for variation in protocol.maps.variations:
+        for seed in protocol.maps.seeds:
+            path = protocol.map_path(variation, seed)
+            if not path.exists():
+                continue
+            m = mapfile.load(path)
+            doc = summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
+            finals.setdefault(variation, []).append({"seed": seed, "evaluations": m.evaluations, **doc})
+    return finals
+
+
+def analyse(protocol: Protocol) -> dict[str, Any]:
+    """Everything the page shows, from the maps and ``runs.jsonl``."""
+    finals = map_finals(protocol)
+    runs = results(protocol)
+    return {"protocol": {"name": protocol.name, "source": str(protocol.source), "maps": vars(protocol.maps),
+                         "adaptation": vars(protocol.adaptation)},
+            "maps": _maps_section(finals, protocol.adaptation.variation),
+            "curves": map_curves(protocol),
+            "adaptation": _adaptation_section(runs, protocol.adaptation.conditions),
+            "provenance": _provenance(protocol),
+            "thesis": {"source": THESIS_SOURCE, "trials": THESIS_TRIALS, "seconds": THESIS_SECONDS,
+                       "maps": THESIS_MAPS}}
+
+
+def _provenance(protocol: Protocol) -> list[dict[str, Any]]:
+    path = protocol.out / "provenance.jsonl"
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _maps_section(finals: dict[str, list[dict[str, Any]]], reference: str) -> dict[str, Any]:
+    """Per operator the final maps' spread, and each operator against the reference one (Mann-Whitney over
+    seeds, one-sided in both directions)."""
+    out: dict[str, Any] = {"operators": {}, "tests": {}}
+    for variation, maps in finals.items():
+        out["operators"][variation] = {key: describe([m[key] for m in maps]) for key in
+                                       ("coverage", "qd_score", "best", "mean", "filled", "evaluations")}
+    base = finals.get(reference, [])
+    for variation, maps in finals.items():
+        if variation == reference or not base:
+            continue
+        out["tests"][variation] = {
+            key: {"greater": compare([m[key] for m in maps], [m[key] for m in base], paired=False).to_json(),
+                  "less": compare([m[key] for m in maps], [m[key] for m in base], paired=False,
+                                  alternative="less").to_json()}
+            for key in ("coverage", "qd_score", "best")}
+    return out
+
+
+def _value(run: dict[str, Any], method: str) -> float | None:
+    best = run["methods"][method]["best"]
+    return None if best is None else float(best)
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return a / b if a is not None and b is not None and b > 0 and math.isfinite(b) else None
+
+
+def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -> dict[str, Any]:
+    """Per condition (and for the damaged ones together): IT&E's trials, robot seconds and performance, each
+    method's performance against the oracle and the intact robot, and IT&E against each baseline (paired
+    Wilcoxon: the same map, condition and real robot)."""
+    intact = {(r["map"], r["run"]): _value(r, "ite") for r in runs if r["condition"] == "C1"}
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in runs:
+        groups.setdefault(r["condition"], []).append(r)
+    names = list(groups)
+    damaged = [c for c in names if c.split(":")[0] in ("C2", "C3", "C4", "C5", "C6")]
+    if damaged:
+        groups[DAMAGED] = [r for c in damaged for r in groups[c]]
+    rows = {}
+    for name, group in groups.items():
+        row: dict[str, Any] = {"runs": len(group), "maps": len({r["map"] for r in group})}
+        row["trials"] = describe([r["methods"]["ite"]["trials"] for r in group])
+        row["robot_seconds"] = describe([r["methods"]["ite"]["robot_seconds"] for r in group])
+        row["oracle"] = describe([r["oracle"]["best"] for r in group])
+        for method in METHODS:
+            values = [_value(r, method) for r in group]
+            row[method] = {"best": describe(values),
+                           "vs_oracle": describe([_ratio(v, r["oracle"]["best"]) for v, r in zip(values, group,
+                                                                                                   strict=True)]),
+                           "vs_intact": describe([_ratio(v, intact.get((r["map"], r["run"]))) for v, r in
+                                                  zip(values, group, strict=True)]),
+                           "trials": describe([r["methods"][method]["trials"] for r in group])}
+        ite = [_value(r, "ite") for r in group]
+        row["tests"] = {method: compare(ite, [_value(r, method) for r in group], paired=True).to_json()
+                        for method in METHODS if method != "ite"}
+        rows[name] = row
+    order = [c for c in names] + ([DAMAGED] if damaged else [])
+    return {"order": order, "conditions": rows, "runs": len(runs)}
+
+
+def _clean(value: Any) -> Any:
+    """NaN (a statistic of no data) as null, tuples as lists: strict JSON."""
+    if isinstance(value, dict):
+        return {str(k): _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+# --- the page -------------------------------------------------------------------------------------
+
+
+def _cell(d: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
+    if d["n"] == 0 or d["median"] is None:
+        return "-"
+    return (f"{scale * d['median']:.{digits}f} [{scale * d['p5']:.{digits}f}; {scale * d['p95']:.{digits}f}]")
+
+
+def _ci(d: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
+    if d["n"] < 2 or d["ci_low"] is None:
+        return "-"
+    return f"{scale * d['ci_low']:.{digits}f}-{scale * d['ci_high']:.{digits}f}"
+
+
+def _thesis(table: dict[str, tuple[float, float, float]], name: str) -> str:
+    key = name.split(":")[0] if name != DAMAGED else DAMAGED
+    if key not in table:
+        return "-"
+    med, lo, hi = table[key]
+    return f"{med:g} [{lo:g}; {hi:g}]"
+
+
+def _p(test: dict[str, Any]) -> str:
+    if test["n"] == 0 or test["p"] is None:
+        return "-"
+    return f"{test['p']:.2g}{' *' if test['significant'] else ''}"
+
+
+def render(doc: dict[str, Any]) -> str:
+    """The page, from :func:`analyse`'s document only."""
+    p = doc["protocol"]
+    lines = [f"# Protocol {p['name']}: damage recovery on the hexapod, with statistics", "",
+             f"Generated by `adapt experiment report {p['source']}` from the protocol's data (its maps and "
+             "`runs.jsonl`); every number below is in `report.json`. Medians with [5th; 95th percentile] over "
+             "runs and maps as the thesis reports them; `CI` is a bootstrap 95% interval of the median; `p` is "
+             f"a one-sided rank test, `*` below {SIGNIFICANCE:g}. Thesis: {THESIS_SOURCE}.", ""]
+    lines += _maps_part(doc)
+    lines += _adaptation_part(doc)
+    lines += ["## Discussion", ""] + [f"- {s}" for s in discussion(doc)] + [""]
+    lines += ["## Provenance", ""]
+    for entry in doc["provenance"]:
+        lines.append(f"- {entry.get('stage', 'run')}: {entry.get('text', '')}")
+    if not doc["provenance"]:
+        lines.append("- no provenance recorded")
+    return "\n".join(lines) + "\n"
+
+
+def _maps_part(doc: dict[str, Any]) -> list[str]:
+    maps, plan = doc["maps"], doc["protocol"]["maps"]
+    lines = ["## Maps", "",
+             f"{len(plan['seeds'])} independent {plan['task']} maps per operator, {plan['evaluations']:,} evaluations "
+             f"each (thesis: {THESIS_MAPS['maps']} maps of about {THESIS_MAPS['evaluations']:,}). Median [5th; 95th "
+             "percentile] over seeds; `p` tests each operator against the adapted-from one (Mann-Whitney, "
+             "one-sided: higher, then lower).", ""]
+    rows = []
+    for variation, d in maps["operators"].items():
+        tests = maps["tests"].get(variation)
+        rows.append([variation, str(d["evaluations"]["n"]), _cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0),
+                     _cell(d["best"], 2), _cell(d["mean"], 2),
+                     " / ".join(_p(tests[k]["greater"]) + ", " + _p(tests[k]["less"]) for k in
+                                ("coverage", "qd_score", "best")) if tests else "reference"])
+    lo, hi = THESIS_MAPS["best_m"]
+    rows.append(["thesis", str(THESIS_MAPS["maps"]), f"~{100 * THESIS_MAPS['coverage']:.0f}", "-", f"{lo:g}-{hi:g}", "-", "-"])
+    lines.append(markdown_table(["operator", "maps", "coverage %", "QD-score", "best (m)", "mean (m)",
+                                 "p coverage / QD / best (higher, lower)"], rows))
+    smallest = min((len(v) for v in doc["curves"].values()), default=0)
+    if smallest and smallest <= 3:
+        lines += ["", f"With {smallest} maps per operator a one-sided Mann-Whitney test cannot go below "
+                  f"p = {1 / math.comb(2 * smallest, smallest):.2g}: a difference between operators needs more seeds "
+                  "to be shown."]
+    lines += ["", f"![coverage, QD-score and best elite against evaluations]({CURVES_FIGURE})", ""]
+    return lines
+
+
+def _adaptation_part(doc: dict[str, Any]) -> list[str]:
+    a, plan = doc["adaptation"], doc["protocol"]["adaptation"]
+    rows_t, rows_p, rows_b = [], [], []
+    for name in a["order"]:
+        r = a["conditions"][name]
+        rows_t.append([name, f"{r['runs']} ({r['maps']} maps)", _cell(r["trials"]), _ci(r["trials"]),
+                       _thesis(THESIS_TRIALS, name), _cell(r["robot_seconds"], 0), _thesis(THESIS_SECONDS, name)])
+        rows_p.append([name, _cell(r["oracle"], 2),
+                       _cell(r["ite"]["best"], 2), _cell(r["ite"]["vs_oracle"], 0, 100), _ci(r["ite"]["vs_oracle"], 0, 100),
+                       _cell(r["ite"]["vs_intact"], 0, 100)])
+        rows_b.append([name] + [f"{_cell(r[m]['vs_oracle'], 0, 100)} ({_cell(r[m]['trials'], 0)})" for m in METHODS]
+                      + [_p(r["tests"][m]) for m in METHODS if m != "ite"])
+    lines = ["## Adaptation", "",
+             f"{a['runs']} runs: every map of the `{plan['variation']}` operator, {plan['runs']} runs per map and "
+             f"condition, each on its own real robot (reality gap severity {plan['severity']:g}; one robot per map "
+             "and run, damaged in each condition). Trials are 5-s episodes through the HAL after "
+             f"{plan['settle']:g} s at the neutral pose. The oracle is estimated: the {plan['oracle_top']} elites the "
+             "damaged learning simulator ranks first, measured on the run's real robot. "
+             f"{DAMAGED} pools the damaged conditions, the thesis' five.", "",
+             "### Trials and robot time (IT&E)", "",
+             markdown_table(["condition", "runs", "trials", "CI", "thesis trials", "robot s", "thesis robot s"], rows_t),
+             "", f"![IT&E trials per condition]({TRIALS_FIGURE})", "",
+             "### Performance after adaptation (IT&E)", "",
+             markdown_table(["condition", "oracle (m)", "IT&E (m)", "% of oracle", "CI", "% of intact"], rows_p),
+             "", "`% of intact`: against IT&E on the intact robot in the same map and run (C1).", "",
+             "### IT&E against the baselines, each with its own budget", "",
+             f"% of the oracle (trials). Budgets: the map's best elite 1 trial, random search and BO with a zero "
+             f"prior {plan['baseline_trials']} trials each; IT&E stops by its own rule. `p`: IT&E's performance "
+             "higher than the baseline's (Wilcoxon signed-rank, paired by map, condition and robot).", "",
+             markdown_table(["condition"] + [METHOD_NAMES[m] for m in METHODS]
+                            + [f"p vs {METHOD_NAMES[m]}" for m in METHODS if m != "ite"], rows_b),
+             "", f"![performance per condition and method]({PERFORMANCE_FIGURE})", ""]
+    return lines
+
+
+def discussion(doc: dict[str, Any]) -> list[str]:
+    """Where the project matches, beats or falls short of the thesis, from the numbers alone."""
+    out = []
+    maps = doc["maps"]["operators"]
+    reference = doc["protocol"]["adaptation"]["variation"]
+    if reference in maps:
+        cov = maps[reference]["coverage"]["median"]
+        best = maps[reference]["best"]["median"]
+        evaluations = maps[reference]["evaluations"]["median"]
+        out.append(f"Maps fall short of the thesis': {100 * cov:.0f}% coverage and a {best:.2f} m best elite after "
+                   f"{evaluations:,.0f} evaluations, against about {100 * THESIS_MAPS['coverage']:.0f}% and "
+                   f"{THESIS_MAPS['best_m'][0]:g}-{THESIS_MAPS['best_m'][1]:g} m after about "
+                   f"{THESIS_MAPS['evaluations']:,}: the budget is {THESIS_MAPS['evaluations'] / max(evaluations, 1):,.0f}x "
+                   "smaller.")
+    for variation, tests in doc["maps"]["tests"].items():
+        better = [k for k, t in tests.items() if t["greater"]["significant"]]
+        worse = [k for k, t in tests.items() if t["less"]["significant"]]
+        verdict = (f"beats `{reference}` on {', '.join(better)}" if better else
+                   f"is worse than `{reference}` on {', '.join(worse)}" if worse else
+                   f"shows no significant difference from `{reference}`")
+        out.append(f"Operator `{variation}` {verdict} (Mann-Whitney over seeds).")
+    conditions = doc["adaptation"]["conditions"]
+    for name in ("C1", DAMAGED):
+        key = next((c for c in doc["adaptation"]["order"] if c.split(":")[0] == name or c == name), None)
+        if key is None:
+            continue
+        r = conditions[key]
+        thesis = THESIS_TRIALS[name][0]
+        lo, hi = r["trials"]["ci_low"], r["trials"]["ci_high"]
+        if lo is None:
+            continue
+        where = "matches" if lo <= thesis <= hi else ("needs fewer trials than" if hi < thesis else
+                                                      "needs more trials than")
+        out.append(f"{key}: IT&E {where} the thesis' physical robot: median {r['trials']['median']:g} trials "
+                   f"(95% CI {lo:g}-{hi:g}) against {thesis:g}.")
+    for name in doc["adaptation"]["order"]:
+        tests = conditions[name]["tests"]
+        beaten = [METHOD_NAMES[m] for m, t in tests.items() if t["significant"]]
+        not_beaten = [METHOD_NAMES[m] for m, t in tests.items() if not t["significant"] and t["n"] > 0]
+        if name == DAMAGED or len(doc["adaptation"]["order"]) <= 2:
+            text = f"{name}: IT&E beats {', '.join(beaten) or 'no baseline'} significantly"
+            if not_beaten:
+                text += f"; no significant difference from {', '.join(not_beaten)}"
+            out.append(text + ".")
+    return out
+
+
+# --- figures --------------------------------------------------------------------------------------
+
+
+def _figure(ncols: int, width: float = 4.2, height: float = 3.6) -> tuple[Any, Any, Any]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, ncols, figsize=(width * ncols, height), squeeze=False)
+    return plt, fig, axes[0]
+
+
+def plot_curves(doc: dict[str, Any], path: Path) -> None:
+    """Coverage, QD-score and best elite against evaluations: the median over seeds and the range."""
+    plt, fig, axes = _figure(3)
+    for variation, curves in doc["curves"].items():
+        if not curves:
+            continue
+        length = min(len(c["evaluations"]) for c in curves)
+        x = np.asarray(curves[0]["evaluations"][:length])
+        for ax, key, scale in zip(axes, ("coverage", "qd_score", "best"), (100.0, 1.0, 1.0), strict=True):
+            y = scale * np.asarray([c[key][:length] for c in curves], dtype=float)
+            (line,) = ax.plot(x, np.median(y, axis=0), label=f"{variation} ({len(curves)} seeds)")
+            ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
+    for ax, title in zip(axes, ("coverage (%)", "QD-score", "best elite (m in 5 s)"), strict=True):
+        ax.set_xlabel("evaluations")
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    axes[2].axhspan(*THESIS_MAPS["best_m"], color="0.8", alpha=0.5, label="thesis (40 M evaluations)")
+    axes[0].legend(fontsize=8)
+    axes[2].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path) -> None:
+    """IT&E trials per condition as box plots (the thesis' Fig. 4.9c), the thesis' median as a star."""
+    plt, fig, axes = _figure(1, 6.5, 3.8)
+    ax = axes[0]
+    names = [c for c in order if c != DAMAGED]
+    data = [[r["methods"]["ite"]["trials"] for r in runs if r["condition"] == c] for c in names]
+    ax.boxplot(data)
+    ax.set_xticks(np.arange(1, len(names) + 1), names)
+    for i, name in enumerate(names, start=1):
+        key = name.split(":")[0]
+        thesis = THESIS_TRIALS.get(key, THESIS_TRIALS[DAMAGED] if key != "C1" else None)
+        if thesis:
+            ax.plot([i], [thesis[0]], marker="*", color="goldenrod", ms=11, ls="none",
+                    label="thesis median" if i == 1 else None)
+    ax.set_ylabel("IT&E trials")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Path) -> None:
+    """Each method's performance as % of the oracle, per condition, as grouped box plots."""
+    plt, fig, axes = _figure(1, 9.0, 4.0)
+    ax = axes[0]
+    names = [c for c in order if c != DAMAGED]
+    width = 0.8 / len(METHODS)
+    for k, method in enumerate(METHODS):
+        data = []
+        for c in names:
+            values = [_ratio(_value(r, method), r["oracle"]["best"]) for r in runs if r["condition"] == c]
+            data.append(100 * finite(values))
+        positions = np.arange(len(names)) + (k - (len(METHODS) - 1) / 2) * width
+        parts = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, manage_ticks=False)
+        for box in parts["boxes"]:
+            box.set_facecolor(f"C{k}")
+            box.set_alpha(0.6)
+        ax.plot([], [], color=f"C{k}", lw=6, alpha=0.6, label=METHOD_NAMES[method])
+    ax.set_xticks(np.arange(len(names)), names)
+    ax.set_ylabel("% of the oracle")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def write_report(protocol: Protocol) -> dict[str, Any]:
+    """``report.json``, ``report.md`` and the figures in the protocol's folder."""
+    text = json.dumps(_clean(analyse(protocol)), indent=1, allow_nan=False)
+    doc = json.loads(text)  # the page is written from the JSON alone
+    out = protocol.out
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(text + "\n")
+    (out / "report.md").write_text(render(doc))
+    runs = results(protocol)
+    files = [str(out / "report.json"), str(out / "report.md")]
+    if doc["curves"]:
+        plot_curves(doc, out / CURVES_FIGURE)
+        files.append(str(out / CURVES_FIGURE))
+    if runs:
+        plot_trials(runs, doc["adaptation"]["order"], out / TRIALS_FIGURE)
+        plot_performance(runs, doc["adaptation"]["order"], out / PERFORMANCE_FIGURE)
+        files += [str(out / TRIALS_FIGURE), str(out / PERFORMANCE_FIGURE)]
+    return {"files": files, "doc": doc}
+
