@@ -40,6 +40,7 @@ from learning.mapfile import load
 from learning.mboa import ARM, HEXAPOD
 from sim.damage import ARM_CONDITIONS
 from tools.common import provenance_text, run_provenance
+from tools.protocol_report import THESIS_MAPS, THESIS_SECONDS, THESIS_TRIALS
 from tools.scenarios import Reach, Walk
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,13 +51,10 @@ SETTLE = 1.0  # s at the neutral pose between trials, counted in the robot secon
 DAMAGED = ("C2", "C3", "C4", "C5")  # the conditions the targets and the thesis' damaged figures are about
 HEXAPOD_FIGURE, ARM_FIGURE = "ite-hexapod.png", "ite-arm.png"
 
-# The original's published results. Trials and robot seconds of the physical hexapod as median, 5th and 95th
-# percentile (spec 4; each condition 8 maps x 5 runs); the original duty-factor maps as the lowest and highest
-# of their elite counts and best gaits (m in 5 s), and the evaluations per map (spec 3.1).
-THESIS_UNDAMAGED = {"trials": (3, 2, 5), "seconds": (24, 16, 41)}
-THESIS_REPAIRED = {"trials": (3.5, 2, 10)}  # the makeshift repair (C6)
-THESIS_DAMAGED = {"trials": (8, 3, 16), "seconds": (66, 24, 134)}  # over the five damage conditions
-THESIS_MAPS = {"elites": (13_122, 13_239), "best_m": (2.09, 2.30), "evaluations": 40_000_000}
+# The original's published results (one source for every report: tools.protocol_report).
+THESIS_UNDAMAGED = {"trials": THESIS_TRIALS["C1"], "seconds": THESIS_SECONDS["C1"]}
+THESIS_REPAIRED = {"trials": THESIS_TRIALS["C6"]}  # the makeshift repair (C6)
+THESIS_DAMAGED = {"trials": THESIS_TRIALS["C2-C6"], "seconds": THESIS_SECONDS["C2-C6"]}  # the five damage conditions
 # What this report checks over C2-C5: at most the thesis' median trials, at least this share of the oracle.
 TARGET_TRIALS = THESIS_DAMAGED["trials"][0]
 TARGET_RATIO = 0.8

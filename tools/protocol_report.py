@@ -358,6 +358,7 @@ def plot_curves(doc: dict[str, Any], path: Path) -> None:
         ax.set_xlabel("evaluations")
         ax.set_title(title)
         ax.grid(alpha=0.3)
+    axes[0].axhline(100 * THESIS_MAPS["coverage"], color="0.5", ls="--", label="thesis (40 M evaluations)")
     axes[2].axhspan(*THESIS_MAPS["best_m"], color="0.8", alpha=0.5, label="thesis (40 M evaluations)")
     axes[0].legend(fontsize=8)
     axes[2].legend(fontsize=8)
