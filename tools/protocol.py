@@ -76,6 +76,7 @@ class AdaptationPlan:
     """``[adaptation]``: which maps the robot adapts from, the conditions, runs and budgets."""
 
     variation: str = "thesis"
+    seeds: tuple[int, ...] = ()  # the maps of these seeds (none given: every seed of [maps])
     conditions: tuple[str, ...] = ("C1", "C2", "C3", "C4", "C5", "C6")
     runs: int = 5
     severity: float = 1.0
@@ -162,7 +163,7 @@ def _section(source: str, name: str, data: Any, plan: type) -> Any:
             if not isinstance(value, list) or not value:
                 raise ConfigurationError(source, f"{name}.{key}", value, "a non-empty list")
             value = tuple(value)
-            kind = type(default[0])
+            kind = type(default[0]) if default else int
             if not all(isinstance(v, kind) and not isinstance(v, bool) for v in value):
                 raise ConfigurationError(source, f"{name}.{key}", list(value), f"a list of {_KINDS[kind]}s")
         elif isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
@@ -192,6 +193,9 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
     for variation in (*maps.variations, adaptation.variation):
         if variation not in CHOICES:
             raise ConfigurationError(source, "maps.variations", variation, f"one of {', '.join(CHOICES)}")
+    if not set(adaptation.seeds) <= set(maps.seeds):
+        raise ConfigurationError(source, "adaptation.seeds", list(adaptation.seeds),
+                                 f"seeds of the maps ({', '.join(map(str, maps.seeds))})")
     if adaptation.variation not in maps.variations:
         raise ConfigurationError(source, "adaptation.variation", adaptation.variation,
                                  f"one of the maps' variations ({', '.join(maps.variations)})")
@@ -245,8 +249,12 @@ class Unit:
         return f"{Path(self.map).name}@{self.map_evaluations}/{self.condition}/run{self.run}/s{self.seed}/{digest}"
 
 
+def adaptation_seeds(protocol: Protocol) -> tuple[int, ...]:
+    return protocol.adaptation.seeds or protocol.maps.seeds
+
+
 def adaptation_maps(protocol: Protocol) -> list[Path]:
-    return [protocol.map_path(protocol.adaptation.variation, seed) for seed in protocol.maps.seeds]
+    return [protocol.map_path(protocol.adaptation.variation, seed) for seed in adaptation_seeds(protocol)]
 
 
 def units(protocol: Protocol) -> list[Unit]:
@@ -256,13 +264,13 @@ def units(protocol: Protocol) -> list[Unit]:
     settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
                 "max_trials": a.max_trials, "settle": a.settle}
     out = []
-    for m, path in enumerate(adaptation_maps(protocol)):
+    for map_seed, path in zip(adaptation_seeds(protocol), adaptation_maps(protocol), strict=True):
         if not path.exists():
             continue
         evaluations = mapfile.load(path).evaluations
         for c, text in enumerate(a.conditions):
             for r in range(a.runs):
-                robot = protocol.seed * 100_000 + 1_000 * m + r  # one robot per map and run, for every condition
+                robot = (protocol.seed * 1_000 + map_seed) * 100 + r  # one robot per map and run, for every condition
                 out.append(Unit(str(path), evaluations, condition_name(kind, text), r, robot, robot * 10 + c,
                                 settings))
     return out
@@ -531,7 +539,7 @@ def status(protocol: Protocol) -> dict[str, Any]:
     done = finished(protocol)
     finished_units = [done[u.key] for u in every if u.key in done]
     per_unit = float(np.mean([d["wall_s"] for d in finished_units])) if finished_units else math.nan
-    expected = len(protocol.adaptation.conditions) * protocol.adaptation.runs * len(protocol.maps.seeds)
+    expected = len(protocol.adaptation.conditions) * protocol.adaptation.runs * len(adaptation_maps(protocol))
     return {"protocol": protocol.name, "maps": maps, "units": expected, "done": len(finished_units),
             "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(finished_units))}
 

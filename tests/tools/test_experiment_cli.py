@@ -37,7 +37,8 @@ def test_the_shipped_protocol_is_the_thesis_design():
     p = protocols.load(SHIPPED)
     assert p.out == SHIPPED.parent / "../../docs/protocol"
     assert p.adaptation.conditions == ("C1", "C2", "C3", "C4", "C5", "C6")
-    assert p.adaptation.runs == 5 and len(p.maps.seeds) >= 3  # thesis: 5 runs per map; at least 3 maps here
+    assert p.adaptation.runs == 5 and len(protocols.adaptation_maps(p)) >= 3  # thesis: 5 runs per map; 3 maps here
+    assert set(p.adaptation.seeds) <= set(p.maps.seeds) and len(p.maps.seeds) >= 3
     assert p.adaptation.baseline_trials == 20
     assert [protocols.condition_name("hexapod", c) for c in p.adaptation.conditions] == [
         "C1", "C2:0", "C3:0", "C4:0", "C5:0,3", "C6:0"]
@@ -51,6 +52,7 @@ def test_the_shipped_protocol_is_the_thesis_design():
     ("[maps]\nvariations = ['cma']\n", "expected one of thesis, isoline, random"),
     ("[adaptation]\nconditions = ['C9']\n", "adaptation.conditions: expected a damage condition"),
     ("[maps]\ntask = 'quadruped'\n", "maps.task: expected one of"),
+    ("[adaptation]\nseeds = [7]\n", "adaptation.seeds: expected seeds of the maps"),
     ("colour = 1\n", "colour: expected one of name, seed, out"),
     ("[maps\n", "is not valid TOML"),
 ])
