@@ -258,7 +258,7 @@ def adaptation_maps(protocol: Protocol) -> list[Path]:
 
 
 def units(protocol: Protocol) -> list[Unit]:
-    """Every adaptation run, for the maps as they are on disk (a missing map has none yet)."""
+    """Every adaptation run of the maps that have their evaluations (a map still being built has none yet)."""
     a = protocol.adaptation
     kind = _kind_of_task(protocol.maps.task)
     settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
@@ -268,6 +268,8 @@ def units(protocol: Protocol) -> list[Unit]:
         if not path.exists():
             continue
         evaluations = mapfile.load(path).evaluations
+        if evaluations < protocol.maps.evaluations:
+            continue
         for c, text in enumerate(a.conditions):
             for r in range(a.runs):
                 robot = (protocol.seed * 1_000 + map_seed) * 100 + r  # one robot per map and run, for every condition
@@ -475,7 +477,7 @@ def run(protocol: Protocol, workers: int = 1, dask: DaskOptions | str | None = N
     todo = [u for u in every if u.key not in done]
     doc.update(units=len(every), already=len(every) - len(todo), ran=0)
     if not every:
-        raise AdaptError(f"no map of {protocol.adaptation.variation!r} in {protocol.out / 'maps'} to adapt from",
+        raise AdaptError(f"no finished map of {protocol.adaptation.variation!r} in {protocol.out / 'maps'} to adapt from",
                          "run the maps stage first (adapt experiment run CONFIG)")
     log(f"adaptation: {len(todo)} of {len(every)} runs to do")
     with executor(workers, dask) as pool:
