@@ -387,19 +387,30 @@ def executor(workers: int, dask: DaskOptions | str | None) -> Iterator[cf.Execut
 
 def _run_all(pool: cf.Executor | None, jobs: Sequence[tuple[Callable[..., Any], tuple[Any, ...]]],
              done: Callable[[int, Any], None], desc: str, show: bool | None) -> None:
-    """Run ``jobs`` (function, arguments), calling ``done(index, result)`` in this process as each ends."""
+    """Run ``jobs`` (function, arguments), calling ``done(index, result)`` in this process as each ends. A
+    progress bar in a terminal; elsewhere (a log file) one line per job with the time left."""
     bar = progress_bar(len(jobs), desc, "run", 0, show)
+    start = time.perf_counter()
+    finished_jobs = [0]
+
+    def finish(i: int, result: Any) -> None:
+        done(i, result)
+        bar.update(1)
+        finished_jobs[0] += 1
+        if bar.disable:
+            count = finished_jobs[0]
+            left = (time.perf_counter() - start) / count * (len(jobs) - count)
+            print(f"{desc}: {count}/{len(jobs)} done, about {left / 60:.0f} min left", file=sys.stderr, flush=True)
+
     try:
         if pool is None:
             for i, (fn, args) in enumerate(jobs):
-                done(i, fn(*args))
-                bar.update(1)
+                finish(i, fn(*args))
             return
         futures = {pool.submit(fn, *args): i for i, (fn, args) in enumerate(jobs)}
         try:
             for future in cf.as_completed(futures):
-                done(futures[future], future.result())
-                bar.update(1)
+                finish(futures[future], future.result())
         finally:
             for future in futures:
                 future.cancel()
