@@ -342,6 +342,12 @@ def _figure(ncols: int, width: float = 4.2, height: float = 3.6) -> tuple[Any, A
     return plt, fig, axes[0]
 
 
+def _save(plt: Any, fig: Any, path: Path) -> None:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def plot_curves(doc: dict[str, Any], path: Path) -> None:
     """Coverage, QD-score and best elite against evaluations: the median over seeds and the range."""
     plt, fig, axes = _figure(3)
@@ -362,9 +368,7 @@ def plot_curves(doc: dict[str, Any], path: Path) -> None:
     axes[2].axhspan(*THESIS_MAPS["best_m"], color="0.8", alpha=0.5, label="thesis (40 M evaluations)")
     axes[0].legend(fontsize=8)
     axes[2].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path) -> None:
@@ -375,18 +379,16 @@ def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path) ->
     data = [[r["methods"]["ite"]["trials"] for r in runs if r["condition"] == c] for c in names]
     ax.boxplot(data)
     ax.set_xticks(np.arange(1, len(names) + 1), names)
+    label = "thesis' median (C2-C5: over the five damage conditions)"
     for i, name in enumerate(names, start=1):
         key = name.split(":")[0]
-        thesis = THESIS_TRIALS.get(key, THESIS_TRIALS[DAMAGED] if key != "C1" else None)
-        if thesis:
-            ax.plot([i], [thesis[0]], marker="*", color="goldenrod", ms=11, ls="none",
-                    label="thesis median" if i == 1 else None)
+        thesis = THESIS_TRIALS.get(key, THESIS_TRIALS[DAMAGED])
+        ax.plot([i], [thesis[0]], marker="*", color="goldenrod", ms=11, ls="none", label=label)
+        label = None
     ax.set_ylabel("IT&E trials")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Path) -> None:
@@ -410,9 +412,7 @@ def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Pat
     ax.set_ylabel("% of the oracle")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def write_report(protocol: Protocol) -> dict[str, Any]:
