@@ -38,6 +38,7 @@ from learning.experiments import compare_on_table, format_spread, recover_on_rob
 from learning.ite import TrialResult, recover
 from learning.mapfile import load
 from learning.mboa import ARM, HEXAPOD
+from learning.stats import compare_successes, proportion_ci
 from sim.damage import ARM_CONDITIONS
 from tools.common import provenance_text, run_provenance
 from tools.protocol_report import THESIS_MAPS, THESIS_SECONDS, THESIS_TRIALS
@@ -368,6 +369,21 @@ def hexapod_findings(info: dict[str, Any], hexa: list[dict[str, Any]]) -> list[s
     return lines
 
 
+def _rate_ci(successes: int, n: int) -> str:
+    lo, hi = proportion_ci(successes, n)
+    return f"95% CI {100 * lo:.0f}-{100 * hi:.0f}%"
+
+
+def _successes_verdict(arm: list[dict[str, Any]]) -> str:
+    """Whether IT&E succeeds more often than each baseline, by an exact McNemar test over the paired runs."""
+    parts = []
+    for key, name in (("random_success", "random search"), ("zero_prior_success", "BO with a zero prior")):
+        test = compare_successes([r["success"] for r in arm], [r[key] for r in arm])
+        verdict = "more often than" if test.significant else "not significantly more often than"
+        parts.append(f"IT&E succeeds {verdict} {name} (exact McNemar, p = {test.p:.2g})")
+    return "; ".join(parts) + "."
+
+
 def arm_findings(arm: list[dict[str, Any]]) -> list[str]:
     """The arm's findings, from the rows."""
     if not arm:
@@ -385,10 +401,10 @@ def arm_findings(arm: list[dict[str, Any]]) -> list[str]:
         f"- **Arm.** {n - len(feasible)} of the {n} targets cannot be reached within {radius:g} cm by any elite of "
         f"the map on the damaged arm (the oracle fails); IT&E succeeds in {reached} of the {len(feasible)} others "
         f"({100 * reached / max(1, len(feasible)):.0f}%), median {_n(_median(arm, 'trials'))} trials, {capped} of "
-        f"the {n} runs ending at the {ARM.max_trials}-trial cap. Random search ({random}/{n}) and BO with a zero "
-        f"prior ({zero}/{n}) at IT&E's budget "
-        + ("show how much of the speed comes from the map. " if max(random, zero) < ite else
-           f"do as well as IT&E ({ite}/{n}) or better. ")
+        f"the {n} runs ending at the {ARM.max_trials}-trial cap. IT&E succeeds in {ite}/{n} "
+        f"({_rate_ci(ite, n)}), random search in {random}/{n} ({_rate_ci(random, n)}) and BO with a zero prior "
+        f"in {zero}/{n} ({_rate_ci(zero, n)}) at IT&E's budget; "
+        + _successes_verdict(arm) + " "
         + f"The state-based variant (spec 7.1, modelling the end-effector position) succeeds in {state}/{n}, "
         f"IT&E in {ite}/{n}.")
     if hal:

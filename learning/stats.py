@@ -96,3 +96,24 @@ def describe(values: Sequence[float | None], seed: int = 0) -> dict[str, Any]:
     med, p5, p95 = spread(values)
     lo, hi = median_ci(values, seed=seed)
     return {"n": int(finite(values).size), "median": med, "p5": p5, "p95": p95, "ci_low": lo, "ci_high": hi}
+
+
+def proportion_ci(successes: int, n: int, level: float = 0.95) -> tuple[float, float]:
+    """The Clopper-Pearson (exact) interval of a success rate; NaN with no trials."""
+    if n == 0:
+        return math.nan, math.nan
+    interval = stats.binomtest(int(successes), int(n)).proportion_ci(confidence_level=level, method="exact")
+    return float(interval.low), float(interval.high)
+
+
+def compare_successes(a: Sequence[bool], b: Sequence[bool]) -> Test:
+    """Exact one-sided McNemar test of "``a`` succeeds more often than ``b``" on paired runs: of the runs
+    where only one succeeds, is ``a`` the one more often than chance?"""
+    if len(a) != len(b):
+        raise ValueError(f"paired samples of different lengths ({len(a)} and {len(b)})")
+    only_a = sum(bool(x) and not bool(y) for x, y in zip(a, b, strict=True))
+    only_b = sum(bool(y) and not bool(x) for x, y in zip(a, b, strict=True))
+    if only_a + only_b == 0:
+        return Test("mcnemar", "greater", len(a), 0.0, 1.0)
+    p = stats.binomtest(only_a, only_a + only_b, 0.5, alternative="greater").pvalue
+    return Test("mcnemar", "greater", len(a), float(only_a), float(p))

@@ -55,3 +55,23 @@ def test_bootstrap_interval_contains_the_median_and_narrows_with_more_data():
 def test_describe_counts_only_measured_values():
     d = describe([1.0, 2.0, None, 3.0])
     assert d["n"] == 3 and d["median"] == 2.0 and d["ci_low"] <= 2.0 <= d["ci_high"]
+
+
+def test_exact_mcnemar_counts_only_the_runs_where_one_method_alone_succeeds():
+    from learning.stats import compare_successes
+
+    a = [True] * 6 + [False] * 4
+    b = [False] * 6 + [False] * 4  # a alone succeeds in 6 runs, b alone in none: p = 1 / 2^6
+    assert compare_successes(a, b).p == pytest.approx(1 / 64)
+    assert compare_successes(a, a).p == 1.0
+    assert compare_successes(b, a).p == pytest.approx(1.0)
+
+
+def test_clopper_pearson_interval_matches_its_closed_form_at_the_edges():
+    from learning.stats import proportion_ci
+
+    lo, hi = proportion_ci(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 10))
+    lo, hi = proportion_ci(10, 10)
+    assert hi == 1.0 and lo == pytest.approx(0.025 ** (1 / 10))
+    assert all(math.isnan(x) for x in proportion_ci(0, 0))
