@@ -7,7 +7,8 @@ uninterrupted one gives; with a larger --evals it extends a finished map (a map 
 robot model, or with a damaged driver state, is refused). The run holds --out for its whole length: a
 second run on the same file is refused at its start, and only a regular file is ever written. Evaluation
 runs in the calling process (--workers 1), in K local processes, or on Dask (--dask tcp://HOST:PORT joins
-a scheduler, --dask local:N starts a local cluster of N workers). The hexapod's episodes run on the cpu
+a scheduler, --dask local:N starts a local cluster of N workers). Offspring come from the task's own
+operator (the thesis'), from Iso+LineDD, or, as the control, from random sampling (--variation). The hexapod's episodes run on the cpu
 engine (mujoco.rollout) or on MuJoCo Warp (--engine warp: a GPU, with --batch in the thousands, e.g.
 16384; in one process unless --workers says otherwise). A map records its engine, and resumes on it only:
 the two engines' physics agree closely but not bit for bit. A legged robot of your own is mapped from its

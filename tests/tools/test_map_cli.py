@@ -82,6 +82,23 @@ def test_an_existing_map_is_not_overwritten_and_resume_extends_it(fake_sim, caps
     assert code == 2 and "task" in err
 
 
+def test_the_operator_is_chosen_recorded_and_kept_on_resume(fake_sim, capsys, tmp_path):
+    path = tmp_path / "random.npz"
+    doc = _new(capsys, path, "hexapod-duty", 800, "--variation", "random", "--batch", "200")
+    assert doc["variation"] == "RandomSampling"
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "1000", "--out", str(path),
+                        "--resume", "--variation", "isoline")
+    assert code == 2 and "drop --variation to resume" in err and err.count("\n") == 1
+    _new(capsys, path, "hexapod-duty", 1000, "--resume", "--variation", "random")
+    iso = _new(capsys, tmp_path / "iso.npz", "hexapod-duty", 800, "--variation", "isoline", "--batch", "200")
+    thesis = _new(capsys, tmp_path / "thesis.npz", "hexapod-duty", 800, "--batch", "200")
+    assert (iso["variation"], thesis["variation"]) == ("IsoLineDD", "DiscreteResample")
+    # after the 200 random individuals, random sampling keeps drawing the thesis' values; Iso+LineDD does not
+    values = np.round(np.linspace(0, 1, 21), 2)
+    assert np.isin(np.round(mapfile.load(path).params, 2), values).all()
+    assert not np.isin(np.round(mapfile.load(tmp_path / "iso.npz").params, 2), values).all()
+
+
 def test_a_corrupt_map_gives_one_error_line(capsys, tmp_path):
     bad = tmp_path / "bad.npz"
     bad.write_bytes(b"PK\x03\x04 truncated")
