@@ -69,6 +69,15 @@ class MapsPlan:
     evaluations: int = 15_000
     checkpoint_every: int = 1_000
     batch: int | None = None
+    engine: str = "cpu"  # or "warp" (MuJoCo Warp: a GPU, with a batch in the thousands)
+    device: str = ""  # warp: cuda, cuda:N or cpu ("": a GPU if Warp sees one)
+    worlds: int | None = None  # warp: episodes stepped together (None: as many as fit)
+
+    def engine_options(self) -> dict[str, Any]:
+        """``sim.BatchSimulator``'s engine keywords."""
+        if self.engine == "cpu":
+            return {"engine": "cpu"}
+        return {"engine": self.engine, "device": self.device or None, "worlds": self.worlds}
 
 
 @dataclass(frozen=True)
@@ -186,6 +195,11 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
             raise ConfigurationError(source, key, value, f"a whole number >= {low}")
     if adaptation.runs > 100:
         raise ConfigurationError(source, "adaptation.runs", adaptation.runs, "at most 100 runs per map and condition")
+    if maps.engine not in ("cpu", "warp"):
+        raise ConfigurationError(source, "maps.engine", maps.engine, "cpu or warp")
+    if maps.engine == "cpu" and (maps.device or maps.worlds is not None):
+        raise ConfigurationError(source, "maps.device" if maps.device else "maps.worlds", maps.device or maps.worlds,
+                                 "nothing on the cpu engine", "set engine = \"warp\", or remove it")
     if not (math.isfinite(adaptation.severity) and adaptation.severity >= 0):
         raise ConfigurationError(source, "adaptation.severity", adaptation.severity, "a number >= 0")
     if not (math.isfinite(adaptation.settle) and adaptation.settle >= 0):
@@ -433,9 +447,9 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
             log(f"map {path.name}: building to {plan.evaluations} evaluations")
             run = MapRun(plan.task, plan.evaluations, seed=seed, batch=plan.batch, variation=variation,
                          resume=path.exists(), checkpoint_every=plan.checkpoint_every,
-                         metrics=protocol.metrics_path(variation, seed), workers=workers, dask=dask,
-                         progress=progress)
-            build_map(path, run, lambda: scenarios.map_task(plan.task))
+                         metrics=protocol.metrics_path(variation, seed), dask=dask, progress=progress,
+                         workers=1 if plan.engine == "warp" and not dask else workers, engine=plan.engine)
+            build_map(path, run, lambda: scenarios.map_task(plan.task, **plan.engine_options()))
             built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations, "ran": True})
     return built
 

@@ -44,6 +44,12 @@ def test_the_shipped_protocol_is_the_thesis_design():
         "C1", "C2:0", "C3:0", "C4:0", "C5:0,3", "C6:0"]
 
 
+def test_the_gpu_protocol_builds_its_maps_on_the_warp_engine():
+    p = protocols.load(SHIPPED.with_name("hexapod-gpu.toml"))
+    assert p.maps.engine_options() == {"engine": "warp", "device": None, "worlds": None}
+    assert p.maps.evaluations >= 1_000_000 and p.adaptation == protocols.load(SHIPPED).adaptation
+
+
 @pytest.mark.parametrize("text, message", [
     ("[maps]\nseed = [1]\n", "maps.seed: expected one of .*did you mean 'seeds'"),
     ("[adaptation]\nruns = 'five'\n", "adaptation.runs: expected a whole number, found 'five'"),
@@ -53,6 +59,8 @@ def test_the_shipped_protocol_is_the_thesis_design():
     ("[adaptation]\nconditions = ['C9']\n", "adaptation.conditions: expected a damage condition"),
     ("[maps]\ntask = 'quadruped'\n", "maps.task: expected one of"),
     ("[adaptation]\nseeds = [7]\n", "adaptation.seeds: expected seeds of the maps"),
+    ("[maps]\nengine = 'gpu'\n", "maps.engine: expected cpu or warp"),
+    ("[maps]\nworlds = 64\n", "maps.worlds: expected nothing on the cpu engine"),
     ("colour = 1\n", "colour: expected one of name, seed, out"),
     ("[maps\n", "is not valid TOML"),
 ])
