@@ -65,7 +65,8 @@ def map_curves(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
 
 
 def map_finals(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
-    """Per operator, what each seed's map holds now."""
+    """Per operator, what each seed's finished map holds (a map still being built is compared on the curves
+    only: the table compares equal budgets)."""
     finals: dict[str, list[dict[str, Any]]] = {}
     for variation in protocol.maps.variations:
         for seed in protocol.maps.seeds:
@@ -73,6 +74,8 @@ def map_finals(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
             if not path.exists():
                 continue
             m = mapfile.load(path)
+            if m.evaluations < protocol.maps.evaluations:
+                continue
             doc = summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
             finals.setdefault(variation, []).append({"seed": seed, "evaluations": m.evaluations, **doc})
     return finals
@@ -187,6 +190,10 @@ def _ci(d: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
     return f"{scale * d['ci_low']:.{digits}f}-{scale * d['ci_high']:.{digits}f}"
 
 
+def _count(n: float, noun: str) -> str:
+    return f"{n:g} {noun}{'' if n == 1 else 's'}"
+
+
 def _thesis(table: dict[str, tuple[float, float, float]], name: str) -> str:
     key = name.split(":")[0] if name != DAMAGED else DAMAGED
     if key not in table:
@@ -223,24 +230,24 @@ def render(doc: dict[str, Any]) -> str:
 def _maps_part(doc: dict[str, Any]) -> list[str]:
     maps, plan = doc["maps"], doc["protocol"]["maps"]
     lines = ["## Maps", "",
-             f"{len(plan['seeds'])} independent {plan['task']} maps per operator, {plan['evaluations']:,} evaluations "
+             f"{_count(len(plan['seeds']), 'independent map')} per operator of the {plan['task']} task, {plan['evaluations']:,} evaluations "
              f"each (thesis: {THESIS_MAPS['maps']} maps of about {THESIS_MAPS['evaluations']:,}). Median [5th; 95th "
              "percentile] over seeds; `p` tests each operator against the adapted-from one (Mann-Whitney, "
              "one-sided: higher, then lower).", ""]
     rows = []
     for variation, d in maps["operators"].items():
         tests = maps["tests"].get(variation)
-        rows.append([variation, str(d["evaluations"]["n"]), _cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0),
+        rows.append([f"`{variation}`", str(d["evaluations"]["n"]), _cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0),
                      _cell(d["best"], 2), _cell(d["mean"], 2),
                      " / ".join(_p(tests[k]["greater"]) + ", " + _p(tests[k]["less"]) for k in
                                 ("coverage", "qd_score", "best")) if tests else "reference"])
     lo, hi = THESIS_MAPS["best_m"]
-    rows.append(["thesis", str(THESIS_MAPS["maps"]), f"~{100 * THESIS_MAPS['coverage']:.0f}", "-", f"{lo:g}-{hi:g}", "-", "-"])
+    rows.append(["the thesis' maps", str(THESIS_MAPS["maps"]), f"~{100 * THESIS_MAPS['coverage']:.0f}", "-", f"{lo:g}-{hi:g}", "-", "-"])
     lines.append(markdown_table(["operator", "maps", "coverage %", "QD-score", "best (m)", "mean (m)",
                                  "p coverage / QD / best (higher, lower)"], rows))
-    smallest = min((len(v) for v in doc["curves"].values()), default=0)
+    smallest = min((d["evaluations"]["n"] for d in maps["operators"].values()), default=0)
     if smallest and smallest <= 3:
-        lines += ["", f"With {smallest} maps per operator a one-sided Mann-Whitney test cannot go below "
+        lines += ["", f"With {_count(smallest, 'finished map')} per operator a one-sided Mann-Whitney test cannot go below "
                   f"p = {1 / math.comb(2 * smallest, smallest):.2g}: a difference between operators needs more seeds "
                   "to be shown."]
     lines += ["", f"![coverage, QD-score and best elite against evaluations]({CURVES_FIGURE})", ""]
@@ -252,7 +259,7 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
     rows_t, rows_p, rows_b = [], [], []
     for name in a["order"]:
         r = a["conditions"][name]
-        rows_t.append([name, f"{r['runs']} ({r['maps']} maps)", _cell(r["trials"]), _ci(r["trials"]),
+        rows_t.append([name, f"{r['runs']} ({_count(r['maps'], 'map')})", _cell(r["trials"]), _ci(r["trials"]),
                        _thesis(THESIS_TRIALS, name), _cell(r["robot_seconds"], 0), _thesis(THESIS_SECONDS, name)])
         rows_p.append([name, _cell(r["oracle"], 2),
                        _cell(r["ite"]["best"], 2), _cell(r["ite"]["vs_oracle"], 0, 100), _ci(r["ite"]["vs_oracle"], 0, 100),
@@ -315,7 +322,7 @@ def discussion(doc: dict[str, Any]) -> list[str]:
             continue
         where = "matches" if lo <= thesis <= hi else ("needs fewer trials than" if hi < thesis else
                                                       "needs more trials than")
-        out.append(f"{key}: IT&E {where} the thesis' physical robot: median {r['trials']['median']:g} trials "
+        out.append(f"{key}: IT&E {where} the thesis' physical robot: median {_count(r['trials']['median'], 'trial')} "
                    f"(95% CI {lo:g}-{hi:g}) against {thesis:g}.")
     for name in doc["adaptation"]["order"]:
         tests = conditions[name]["tests"]
@@ -403,7 +410,8 @@ def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Pat
             values = [_ratio(_value(r, method), r["oracle"]["best"]) for r in runs if r["condition"] == c]
             data.append(100 * finite(values))
         positions = np.arange(len(names)) + (k - (len(METHODS) - 1) / 2) * width
-        parts = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, manage_ticks=False)
+        parts = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, manage_ticks=False,
+                           medianprops={"color": "black"})
         for box in parts["boxes"]:
             box.set_facecolor(f"C{k}")
             box.set_alpha(0.6)
