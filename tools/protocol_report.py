@@ -159,6 +159,8 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
         ite = [_value(r, "ite") for r in group]
         row["tests"] = {method: compare(ite, [_value(r, method) for r in group], paired=True).to_json()
                         for method in METHODS if method != "ite"}
+        row["tests_worse"] = {method: compare(ite, [_value(r, method) for r in group], paired=True,
+                                              alternative="less").to_json() for method in METHODS if method != "ite"}
         rows[name] = row
     order = [c for c in names] + ([DAMAGED] if damaged else [])
     return {"order": order, "conditions": rows, "runs": len(runs)}
@@ -325,6 +327,16 @@ def discussion(doc: dict[str, Any]) -> list[str]:
                                                       "needs more trials than")
         out.append(f"{key}: IT&E {where} the thesis' physical robot: median {_count(r['trials']['median'], 'trial')} "
                    f"(95% CI {lo:g}-{hi:g}) against {thesis:g}.")
+    if DAMAGED in conditions:
+        r = conditions[DAMAGED]["ite"]
+        out.append(f"{DAMAGED}: IT&E recovers {100 * r['vs_oracle']['median']:.0f}% of the estimated oracle (95% CI "
+                   f"{_ci(r['vs_oracle'], 0, 100)}%) and {100 * r['vs_intact']['median']:.0f}% of what it walked on the "
+                   "intact robot.")
+    for name in doc["adaptation"]["order"]:
+        worse = [f"{METHOD_NAMES[m]} (p = {t['p']:.2g})" for m, t in conditions[name].get("tests_worse", {}).items()
+                 if t["significant"]]
+        if worse:
+            out.append(f"{name}: IT&E does worse than {', '.join(worse)}.")
     for name in doc["adaptation"]["order"]:
         tests = conditions[name]["tests"]
         beaten = [METHOD_NAMES[m] for m, t in tests.items() if t["significant"]]

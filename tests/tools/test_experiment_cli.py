@@ -181,6 +181,11 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     doc["adaptation"] = _adaptation_section(tied, ["C4:0"])
     lines = discussion(_json(doc))
     assert any("beats no baseline" in line for line in lines)
+    assert not any("does worse" in line for line in lines)
+
+    beaten = [_unit("C4:0", r, 0.3 + 0.01 * r, 0.6) for r in range(8)]
+    doc["adaptation"] = _adaptation_section(beaten, ["C4:0"])
+    assert any(line.startswith("C4:0: IT&E does worse than best elite") for line in discussion(_json(doc)))
 
 
 def _json(doc: dict) -> dict:
