@@ -329,9 +329,14 @@ def discussion(doc: dict[str, Any]) -> list[str]:
                    f"(95% CI {lo:g}-{hi:g}) against {thesis:g}.")
     if DAMAGED in conditions:
         r = conditions[DAMAGED]["ite"]
-        out.append(f"{DAMAGED}: IT&E recovers {100 * r['vs_oracle']['median']:.0f}% of the estimated oracle (95% CI "
-                   f"{_ci(r['vs_oracle'], 0, 100)}%) and {100 * r['vs_intact']['median']:.0f}% of what it walked on the "
-                   "intact robot.")
+        parts = []
+        if r["vs_oracle"]["median"] is not None:
+            parts.append(f"{100 * r['vs_oracle']['median']:.0f}% of the estimated oracle (95% CI "
+                         f"{_ci(r['vs_oracle'], 0, 100)}%)")
+        if r["vs_intact"]["median"] is not None:
+            parts.append(f"{100 * r['vs_intact']['median']:.0f}% of what it walked on the intact robot")
+        if parts:
+            out.append(f"{DAMAGED}: IT&E recovers {' and '.join(parts)}.")
     for name in doc["adaptation"]["order"]:
         worse = [f"{METHOD_NAMES[m]} (p = {t['p']:.2g})" for m, t in conditions[name].get("tests_worse", {}).items()
                  if t["significant"]]
