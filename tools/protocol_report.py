@@ -222,8 +222,12 @@ def render(doc: dict[str, Any]) -> str:
     lines += _adaptation_part(doc)
     lines += ["## Discussion", ""] + [f"- {s}" for s in discussion(doc)] + [""]
     lines += ["## Provenance", ""]
+    seen: dict[tuple[str, str], int] = {}
     for entry in doc["provenance"]:
-        lines.append(f"- {entry.get('stage', 'run')}: {entry.get('text', '')}")
+        key = (entry.get("stage", "run"), entry.get("text", ""))
+        seen[key] = seen.get(key, 0) + 1
+    for (stage, text), count in seen.items():
+        lines.append(f"- {stage} ({_count(count, 'invocation')}): {text}")
     if not doc["provenance"]:
         lines.append("- no provenance recorded")
     return "\n".join(lines) + "\n"
