@@ -26,6 +26,7 @@ class _Legged:
     kind = ""
     simulator: Any
     extra_fields: Any
+    default_variation = "thesis"  # the operator comparison was made on the hexapod only
 
     def _setup(self, simulator: Any, robot: str) -> None:
         self.simulator = simulator

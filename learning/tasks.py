@@ -105,8 +105,12 @@ class Task:
         """An empty archive of this task's map."""
         raise self._missing("builds no map")
 
+    default_variation: str = "thesis"
+    """The operator a new map of this task uses unless told (one of ``learning.variation.CHOICES``):
+    the thesis' own, unless a measured comparison at equal budget found a better one."""
+
     def variation(self) -> Variation:
-        """The variation operator of this task's map."""
+        """The thesis' variation operator of this task's map (its range is the parameters')."""
         raise self._missing("builds no map")
 
     def metadata(self) -> dict[str, Any]:
@@ -248,6 +252,9 @@ class HexapodDutyTask(_HexapodTask):
     """Metres: no valid 5-s gait moves backwards that far (the fastest forward ones reach about 2.3)."""
     initial_batch = 200
     batch_size = 400
+    default_variation = "isoline"
+    """Iso+LineDD beat the thesis' operator on coverage and QD-score over 5 seeds at 15,000 evaluations
+    (docs/protocol/report.md); ``--variation thesis`` builds the thesis' maps."""
 
     def _descriptors(self, episodes: Any) -> np.ndarray:
         return np.round(np.asarray(episodes.duty_factor, dtype=float), 2)
@@ -269,6 +276,7 @@ class HexapodOrientationTask(HexapodDutyTask):
 
     name = "hexapod-orientation"
     descriptor_names = ("roll+", "roll-", "pitch+", "pitch-", "yaw+", "yaw-")
+    default_variation = "thesis"  # the comparison was made on the duty-factor map only
 
     def _descriptors(self, episodes: Any) -> np.ndarray:
         return np.round(np.asarray(episodes.orientation, dtype=float), 2)

@@ -180,8 +180,8 @@ OPERATORS: dict[str, type[Variation]] = {cls.__name__: cls for cls in (
     DiscreteResample, PolynomialMutation, GaussianMutation, IsoLineDD, RandomSampling)}
 
 CHOICES = ("thesis", "isoline", "random")
-"""The operators a map run can name: the task's own (the thesis' operator for the thesis' maps),
-Iso+LineDD over the same range, and the random-sampling control."""
+"""The operators a map run can name: the thesis' operator of the task, Iso+LineDD over the same range,
+and the random-sampling control."""
 
 
 def named(name: str, task_operator: Variation) -> Variation:

@@ -71,9 +71,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cvt", type=integer(2, mapfile.MAX_CELLS), default=None, metavar="CELLS",
                    help="a CVT archive of CELLS cells over the task's descriptor ranges instead of its grid")
     p.add_argument("--variation", choices=CHOICES, default=None,
-                   help="how offspring are made: thesis (the task's own operator, the default), isoline "
-                        "(Iso+LineDD, Vassiliades & Mouret 2018) or random (every offspring a fresh random "
-                        "individual: the random-sampling control)")
+                   help="how offspring are made: thesis (the thesis' operator), isoline (Iso+LineDD, "
+                        "Vassiliades & Mouret 2018) or random (every offspring a fresh random individual: the "
+                        "random-sampling control); default: the task's, isoline for hexapod-duty (it beat the "
+                        "thesis' operator on coverage and QD-score: docs/protocol/report.md), thesis elsewhere")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
     p.add_argument("--checkpoint-every", type=integer(1), default=10_000, metavar="K",

@@ -67,7 +67,7 @@ def build_map(out: Path, run: MapRun, make_task: Callable[[], Task]) -> Built:
             driver = _check_resumed(out, *resumed, task, run.variation)
         else:
             seed = 0 if run.seed is None else run.seed
-            operator = named(run.variation or "thesis", task.variation())
+            operator = named(run.variation or task.default_variation, task.variation())
             driver = MapElites(_archive(task, run.cvt, seed), operator, seed=seed,
                                batch_size=run.batch or task.batch_size, initial=task.initial_batch)
         default_workers = 1 if run.engine == "warp" else (os.cpu_count() or 1)  # the device is the parallelism
