@@ -141,7 +141,7 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     where = out if out is not None else data.get("out")
     folder = Path(where) if where is not None else path.with_suffix("")
     if where is not None and out is None and not folder.is_absolute():
-        folder = path.parent / folder
+        folder = Path(os.path.normpath(path.parent / folder))
     return Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation)
 
 

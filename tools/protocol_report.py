@@ -33,6 +33,7 @@ THESIS_MAPS = {"maps": 8, "evaluations": 40_000_000, "coverage": 0.84, "elites":
                "best_m": (2.09, 2.30)}
 METHOD_NAMES = {"ite": "IT&E", "best": "best elite, no adaptation", "random": "random search",
                 "zero_prior": "BO, zero prior"}
+MEASURES = {"coverage": "coverage", "qd_score": "QD-score", "best": "best elite"}
 DAMAGED = "C2-C6"  # the thesis' "five damage conditions"
 CURVES_FIGURE, TRIALS_FIGURE, PERFORMANCE_FIGURE = "maps-curves.png", "trials.png", "performance.png"
 
@@ -311,8 +312,8 @@ def discussion(doc: dict[str, Any]) -> list[str]:
                    f"{THESIS_MAPS['evaluations']:,}: the budget is {THESIS_MAPS['evaluations'] / max(evaluations, 1):,.0f}x "
                    "smaller.")
     for variation, tests in doc["maps"]["tests"].items():
-        better = [k for k, t in tests.items() if t["greater"]["significant"]]
-        worse = [k for k, t in tests.items() if t["less"]["significant"]]
+        better = [MEASURES[k] for k, t in tests.items() if t["greater"]["significant"]]
+        worse = [MEASURES[k] for k, t in tests.items() if t["less"]["significant"]]
         verdict = (f"beats `{reference}` on {', '.join(better)}" if better else
                    f"is worse than `{reference}` on {', '.join(worse)}" if worse else
                    f"shows no significant difference from `{reference}`")
@@ -391,6 +392,7 @@ def plot_curves(doc: dict[str, Any], path: Path) -> None:
             ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
     for ax, title in zip(axes, ("coverage (%)", "QD-score", "best elite (m in 5 s)"), strict=True):
         ax.set_xlabel("evaluations")
+        ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
         ax.set_title(title)
         ax.grid(alpha=0.3)
     axes[0].axhline(100 * THESIS_MAPS["coverage"], color="0.5", ls="--", label="thesis (40 M evaluations)")
@@ -416,7 +418,9 @@ def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path) ->
         label = None
     ax.set_ylabel("IT&E trials")
     ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
+    highest = max([max(d) for d in data if d] + [THESIS_TRIALS[DAMAGED][0]])
+    ax.set_ylim(0, highest + 3)  # room for the legend above the boxes
+    ax.legend(fontsize=8, loc="upper left")
     _save(plt, fig, path)
 
 

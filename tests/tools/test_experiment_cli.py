@@ -35,7 +35,7 @@ def _config(tmp_path: Path, text: str) -> Path:
 
 def test_the_shipped_protocol_is_the_thesis_design():
     p = protocols.load(SHIPPED)
-    assert p.out == SHIPPED.parent / "../../docs/protocol"
+    assert p.out == SHIPPED.parents[2] / "docs" / "protocol"
     assert p.adaptation.conditions == ("C1", "C2", "C3", "C4", "C5", "C6")
     assert p.adaptation.runs == 5 and len(protocols.adaptation_maps(p)) >= 3  # thesis: 5 runs per map; 3 maps here
     assert set(p.adaptation.seeds) <= set(p.maps.seeds) and len(p.maps.seeds) >= 3
