@@ -192,3 +192,17 @@ def _json(doc: dict) -> dict:
     from tools.protocol_report import _clean
 
     return json.loads(json.dumps(_clean(doc)))
+
+
+def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch):
+    """docs/protocol/report.md regenerates from docs/protocol's data with today's report code."""
+    from tools.protocol_report import write_report
+
+    repo = SHIPPED.parents[2]
+    shipped = repo / "docs" / "protocol"
+    copy = tmp_path / "protocol"
+    shutil.copytree(shipped, copy)
+    monkeypatch.chdir(repo)
+    write_report(protocols.load("bench/protocol/hexapod.toml", copy))
+    assert (copy / "report.md").read_text() == (shipped / "report.md").read_text()
+    assert json.loads((copy / "report.json").read_text()) == json.loads((shipped / "report.json").read_text())
