@@ -93,6 +93,7 @@ class AdaptationPlan:
     oracle_top: int = 20
     max_trials: int | None = None  # None: the task's M-BOA setting (thesis)
     settle: float = 1.0
+    noise: float = 0.0  # the GP's noise variance for IT&E and zero-prior BO (0: the task's, thesis 0.001)
 
 
 @dataclass(frozen=True)
@@ -202,6 +203,8 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
                                  "nothing on the cpu engine", "set engine = \"warp\", or remove it")
     if not (math.isfinite(adaptation.severity) and adaptation.severity >= 0):
         raise ConfigurationError(source, "adaptation.severity", adaptation.severity, "a number >= 0")
+    if not (math.isfinite(adaptation.noise) and adaptation.noise >= 0):
+        raise ConfigurationError(source, "adaptation.noise", adaptation.noise, "a variance >= 0 (0: the task's)")
     if not (math.isfinite(adaptation.settle) and adaptation.settle >= 0):
         raise ConfigurationError(source, "adaptation.settle", adaptation.settle, "seconds >= 0")
     for variation in (*maps.variations, adaptation.variation):
@@ -277,6 +280,8 @@ def units(protocol: Protocol) -> list[Unit]:
     kind = _kind_of_task(protocol.maps.task)
     settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
                 "max_trials": a.max_trials, "settle": a.settle}
+    if a.noise:
+        settings["noise"] = a.noise  # only when set, so that the units of the task's noise keep their keys
     out = []
     for map_seed, path in zip(adaptation_seeds(protocol), adaptation_maps(protocol), strict=True):
         if not path.exists():
@@ -338,6 +343,8 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
     kind = str(m.metadata.get("robot"))
     task = scenarios.trial_task(kind, m.metadata)
     config = task.config if s["max_trials"] is None else task.config.with_(max_trials=s["max_trials"])
+    if s.get("noise"):
+        config = config.with_(noise=s["noise"])
     damage = _damage(kind, unit.condition)
     gap = f"{unit.robot}:{s['severity']:g}"
     make = scenarios.robot_factory(kind, "sim", damage, gap)

@@ -60,6 +60,7 @@ def test_the_gpu_protocol_builds_its_maps_on_the_warp_engine():
     ("[maps]\ntask = 'quadruped'\n", "maps.task: expected one of"),
     ("[adaptation]\nseeds = [7]\n", "adaptation.seeds: expected seeds of the maps"),
     ("[maps]\nengine = 'gpu'\n", "maps.engine: expected cpu or warp"),
+    ("[adaptation]\nnoise = -1.0\n", "adaptation.noise: expected a variance >= 0"),
     ("[maps]\nworlds = 64\n", "maps.worlds: expected nothing on the cpu engine"),
     ("colour = 1\n", "colour: expected one of name, seed, out"),
     ("[maps\n", "is not valid TOML"),
@@ -130,6 +131,10 @@ def test_status_counts_the_units_and_a_changed_setting_makes_them_new(smoke, tmp
     changed = _config(tmp_path, SMOKE.read_text().replace("oracle_top = 3", "oracle_top = 4"))
     plan = protocols.load(changed, smoke)
     assert protocols.results(plan) == [] and len(protocols.units(plan)) == 4
+    noisier = _config(tmp_path, SMOKE.read_text() + "noise = 0.00025\n")
+    assert protocols.results(protocols.load(noisier, smoke)) == []
+    explicit_default = _config(tmp_path, SMOKE.read_text() + "noise = 0.0\n")
+    assert len(protocols.results(protocols.load(explicit_default, smoke))) == 4
 
 
 def test_the_report_is_written_from_the_data_and_regenerates_identically(smoke, capsys):
