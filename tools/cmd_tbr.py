@@ -213,10 +213,8 @@ def cmd_t_resilience(args: argparse.Namespace) -> Result:
                                    selection=args.selection, model=args.model, seed=args.seed)
     except ValueError as exc:
         raise AdaptError(f"T-Resilience options: {exc}") from None
-    head = (args.damage or "").split(":")[0].upper()
-    default_legs = scenarios.scenario(args.robot).default_legs
-    if not args.leg and ":" not in (args.damage or "") and head in default_legs:
-        args.leg = list(default_legs[head])
+    if not args.leg:
+        args.leg = list(scenarios.default_legs(args.robot, args.damage)) or args.leg
     self_model = _simulator(args.duration, args.nthread, kind=args.robot)  # the intact robot, never updated
     robot = _transfer_robot(args, args.duration)
     update, bar = _progress(args, args.generations, "gen")

@@ -215,8 +215,14 @@ def engine_options(args: argparse.Namespace) -> dict[str, Any]:
         given = [name for name in ("device", "worlds") if getattr(args, name) is not None]
         if given:
             raise AdaptError(f"--{given[0]} is an option of the warp engine", "add --engine warp, or drop it")
+    return engine_keywords(args.engine, args.device, args.worlds)
+
+
+def engine_keywords(engine: str, device: str | None = None, worlds: int | None = None) -> dict[str, Any]:
+    """``sim.BatchSimulator``'s engine keywords: the cpu engine takes none of the warp engine's."""
+    if engine == "cpu":
         return {"engine": "cpu"}
-    return {"engine": "warp", "device": args.device, "worlds": args.worlds}
+    return {"engine": engine, "device": device, "worlds": worlds}
 
 
 # --- Dask ---------------------------------------------------------------------------------------

@@ -44,7 +44,7 @@ from learning.ite import Recovery, RobotTrials, random_search, recover, try_cell
 from learning.progress import progress_bar
 from learning.variation import CHOICES
 from tools import scenarios
-from tools.common import provenance_text, run_provenance
+from tools.common import engine_keywords, provenance_text, run_provenance, to_jsonable
 from tools.mapbuild import MapRun, build_map
 
 try:
@@ -75,9 +75,7 @@ class MapsPlan:
 
     def engine_options(self) -> dict[str, Any]:
         """``sim.BatchSimulator``'s engine keywords."""
-        if self.engine == "cpu":
-            return {"engine": "cpu"}
-        return {"engine": self.engine, "device": self.device or None, "worlds": self.worlds}
+        return engine_keywords(self.engine, self.device or None, self.worlds)
 
 
 @dataclass(frozen=True)
@@ -220,7 +218,7 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
         raise ConfigurationError(source, "maps.task", maps.task, f"one of {', '.join(scenarios.map_task_names())}")
     if len(set(maps.seeds)) != len(maps.seeds) or len(set(maps.variations)) != len(maps.variations):
         raise ConfigurationError(source, "maps", "a repeated seed or variation", "each once")
-    kind = _kind_of_task(maps.task)
+    kind = scenarios.task_scenario(maps.task).kind
     for condition in adaptation.conditions:
         try:
             condition_name(kind, condition)
@@ -229,17 +227,11 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
                                      f"({exc})") from None
 
 
-def _kind_of_task(task: str) -> str:
-    return next(s.kind for s in scenarios.SCENARIOS.values() if task in s.map_tasks)
-
-
 def condition_name(kind: str, text: str) -> str:
     """The condition with its legs: ``C4`` is the scenario's default leg (``C4:0``), ``C4:2`` stays."""
     if text == "C1":
         return "C1"
-    s = scenarios.scenario(kind)
-    legs = () if ":" in text else s.default_legs.get(text, ())
-    damage = scenarios.parse_damage(kind, text, legs)
+    damage = scenarios.parse_damage(kind, text, scenarios.default_legs(kind, text))
     parts = damage if isinstance(damage, (list, tuple)) else [damage]
     return "+".join(str(getattr(part, "name", part)) for part in parts)
 
@@ -277,7 +269,7 @@ def adaptation_maps(protocol: Protocol) -> list[Path]:
 def units(protocol: Protocol) -> list[Unit]:
     """Every adaptation run of the maps that have their evaluations (a map still being built has none yet)."""
     a = protocol.adaptation
-    kind = _kind_of_task(protocol.maps.task)
+    kind = scenarios.task_scenario(protocol.maps.task).kind
     settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
                 "max_trials": a.max_trials, "settle": a.settle}
     if a.noise:
@@ -448,8 +440,9 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
         for seed in plan.seeds:
             path = protocol.map_path(variation, seed)
             path.parent.mkdir(parents=True, exist_ok=True)
-            if path.exists() and mapfile.load(path).evaluations >= plan.evaluations:
-                built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations, "ran": False})
+            have = mapfile.load(path).evaluations if path.exists() else 0
+            if have >= plan.evaluations:
+                built.append({"map": str(path), "evaluations": have, "ran": False})
                 continue
             log(f"map {path.name}: building to {plan.evaluations} evaluations")
             run = MapRun(plan.task, plan.evaluations, seed=seed, batch=plan.batch, variation=variation,
@@ -518,7 +511,7 @@ def run(protocol: Protocol, workers: int = 1, dask: DaskOptions | str | None = N
         _drop_torn_tail(protocol.runs_path)
         with open(protocol.runs_path, "a") as out:
             def keep(i: int, result: dict[str, Any]) -> None:
-                out.write(json.dumps(result, allow_nan=False, default=_plain) + "\n")
+                out.write(json.dumps(to_jsonable(result), allow_nan=False) + "\n")
                 out.flush()
                 os.fsync(out.fileno())
                 doc["ran"] += 1
@@ -552,14 +545,6 @@ def _record_provenance(protocol: Protocol, stages: Sequence[str]) -> None:
         f.write(json.dumps(entry, default=str) + "\n")
 
 
-def _plain(value: Any) -> Any:
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON: {type(value).__name__}")
-
-
 def status(protocol: Protocol) -> dict[str, Any]:
     """How far the protocol is: each map's evaluations and the adaptation runs done, with an ETA from the
     wall time the finished runs took."""
@@ -569,9 +554,7 @@ def status(protocol: Protocol) -> dict[str, Any]:
             path = protocol.map_path(variation, seed)
             maps.append({"map": path.name, "evaluations": mapfile.load(path).evaluations if path.exists() else 0,
                          "target": protocol.maps.evaluations})
-    every = units(protocol)
-    done = finished(protocol)
-    finished_units = [done[u.key] for u in every if u.key in done]
+    finished_units = results(protocol)
     per_unit = float(np.mean([d["wall_s"] for d in finished_units])) if finished_units else math.nan
     expected = len(protocol.adaptation.conditions) * protocol.adaptation.runs * len(adaptation_maps(protocol))
     return {"protocol": protocol.name, "maps": maps, "units": expected, "done": len(finished_units),

@@ -20,7 +20,7 @@ import numpy as np
 from learning import mapfile
 from learning.metrics import summary
 from learning.stats import SIGNIFICANCE, compare, describe, finite
-from tools.common import markdown_table
+from tools.common import markdown_table, to_jsonable
 from tools.protocol import METHODS, Protocol, results
 
 # The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
@@ -82,10 +82,9 @@ def map_finals(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
     return finals
 
 
-def analyse(protocol: Protocol) -> dict[str, Any]:
-    """Everything the page shows, from the maps and ``runs.jsonl``."""
+def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Everything the page shows, from the maps and the finished units ``runs`` (``protocol.results``)."""
     finals = map_finals(protocol)
-    runs = results(protocol)
     return {"protocol": {"name": protocol.name, "source": str(protocol.source), "maps": vars(protocol.maps),
                          "adaptation": vars(protocol.adaptation)},
             "maps": _maps_section(finals, protocol.adaptation.variation),
@@ -114,12 +113,14 @@ def _maps_section(finals: dict[str, list[dict[str, Any]]], reference: str) -> di
     for variation, maps in finals.items():
         if variation == reference or not base:
             continue
-        out["tests"][variation] = {
-            key: {"greater": compare([m[key] for m in maps], [m[key] for m in base], paired=False).to_json(),
-                  "less": compare([m[key] for m in maps], [m[key] for m in base], paired=False,
-                                  alternative="less").to_json()}
-            for key in ("coverage", "qd_score", "best")}
+        out["tests"][variation] = {key: _both_ways([m[key] for m in maps], [m[key] for m in base], paired=False)
+                                   for key in ("coverage", "qd_score", "best")}
     return out
+
+
+def _both_ways(a: list[Any], b: list[Any], paired: bool) -> dict[str, dict[str, Any]]:
+    """One-sided tests of ``a`` higher than ``b`` and of ``a`` lower: a difference either way is said."""
+    return {side: compare(a, b, paired=paired, alternative=side).to_json() for side in ("greater", "less")}
 
 
 def _value(run: dict[str, Any], method: str) -> float | None:
@@ -158,24 +159,11 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
                                                   zip(values, group, strict=True)]),
                            "trials": describe([r["methods"][method]["trials"] for r in group])}
         ite = [_value(r, "ite") for r in group]
-        row["tests"] = {method: compare(ite, [_value(r, method) for r in group], paired=True).to_json()
+        row["tests"] = {method: _both_ways(ite, [_value(r, method) for r in group], paired=True)
                         for method in METHODS if method != "ite"}
-        row["tests_worse"] = {method: compare(ite, [_value(r, method) for r in group], paired=True,
-                                              alternative="less").to_json() for method in METHODS if method != "ite"}
         rows[name] = row
-    order = [c for c in names] + ([DAMAGED] if damaged else [])
+    order = names + ([DAMAGED] if damaged else [])
     return {"order": order, "conditions": rows, "runs": len(runs)}
-
-
-def _clean(value: Any) -> Any:
-    """NaN (a statistic of no data) as null, tuples as lists: strict JSON."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
 
 
 # --- the page -------------------------------------------------------------------------------------
@@ -272,7 +260,7 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
                        _cell(r["ite"]["best"], 2), _cell(r["ite"]["vs_oracle"], 0, 100), _ci(r["ite"]["vs_oracle"], 0, 100),
                        _cell(r["ite"]["vs_intact"], 0, 100)])
         rows_b.append([name] + [f"{_cell(r[m]['vs_oracle'], 0, 100)} ({_cell(r[m]['trials'], 0)})" for m in METHODS]
-                      + [_p(r["tests"][m]) for m in METHODS if m != "ite"])
+                      + [_p(r["tests"][m]["greater"]) for m in METHODS if m != "ite"])
     lines = ["## Adaptation", "",
              f"{a['runs']} runs: every map of the `{plan['variation']}` operator, {plan['runs']} runs per map and "
              f"condition, each on its own real robot (reality gap severity {plan['severity']:g}; one robot per map "
@@ -343,12 +331,12 @@ def discussion(doc: dict[str, Any]) -> list[str]:
         if parts:
             out.append(f"{DAMAGED}: IT&E recovers {' and '.join(parts)}.")
     for name in doc["adaptation"]["order"]:
-        worse = [f"{METHOD_NAMES[m]} (p = {t['p']:.2g})" for m, t in conditions[name].get("tests_worse", {}).items()
-                 if t["significant"]]
+        worse = [f"{METHOD_NAMES[m]} (p = {t['less']['p']:.2g})" for m, t in conditions[name]["tests"].items()
+                 if t["less"]["significant"]]
         if worse:
             out.append(f"{name}: IT&E does worse than {', '.join(worse)}.")
     for name in doc["adaptation"]["order"]:
-        tests = conditions[name]["tests"]
+        tests = {m: t["greater"] for m, t in conditions[name]["tests"].items()}
         beaten = [METHOD_NAMES[m] for m, t in tests.items() if t["significant"]]
         not_beaten = [METHOD_NAMES[m] for m, t in tests.items() if not t["significant"] and t["n"] > 0]
         if name == DAMAGED or len(doc["adaptation"]["order"]) <= 2:
@@ -451,13 +439,13 @@ def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Pat
 
 def write_report(protocol: Protocol) -> dict[str, Any]:
     """``report.json``, ``report.md`` and the figures in the protocol's folder."""
-    text = json.dumps(_clean(analyse(protocol)), indent=1, allow_nan=False)
+    runs = results(protocol)
+    text = json.dumps(to_jsonable(analyse(protocol, runs)), indent=1, allow_nan=False)
     doc = json.loads(text)  # the page is written from the JSON alone
     out = protocol.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(text + "\n")
     (out / "report.md").write_text(render(doc))
-    runs = results(protocol)
     files = [str(out / "report.json"), str(out / "report.md")]
     if doc["curves"]:
         plot_curves(doc, out / CURVES_FIGURE)

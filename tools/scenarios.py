@@ -215,15 +215,19 @@ def map_task_names() -> list[str]:
     return [name for s in SCENARIOS.values() for name in s.map_tasks]
 
 
+def task_scenario(name: str) -> Scenario:
+    """The robot kind whose map task ``name`` is."""
+    for s in SCENARIOS.values():
+        if name in s.map_tasks:
+            return s
+    raise AdaptError(f"no map task {name!r}", f"known tasks: {', '.join(map_task_names())}")
+
+
 def map_task(name: str, **engine: Any) -> Task:
     """The map task ``name`` on its robot's simulator; ``engine``: ``sim.BatchSimulator``'s engine keywords
     (``engine``, ``device``, ``worlds``; ``tools.common.engine_options`` gives them from the command line)."""
-    for s in SCENARIOS.values():
-        if name in s.map_tasks:
-            if engine.get("engine", "cpu") == "cpu":
-                return s.map_tasks[name]()
-            return s.map_tasks[name](**engine)
-    raise AdaptError(f"no map task {name!r}", f"known tasks: {', '.join(map_task_names())}")
+    build = task_scenario(name).map_tasks[name]
+    return build() if engine.get("engine", "cpu") == "cpu" else build(**engine)
 
 
 def trial_task(kind: str, metadata: Mapping[str, Any] | None = None, target: Sequence[float] | None = None,
@@ -259,6 +263,14 @@ def robot_factory(kind: str, backend: str = "sim", damage: Any = None, reality_g
         return seed if reality_gap == RUN_SEED else reality_gap  # type: ignore[return-value]
 
     return lambda seed: make(damage, gap(seed), seed)
+
+
+def default_legs(kind: str, text: str | None) -> tuple[int, ...]:
+    """The legs condition ``text`` hits when it names none (``C4`` -> the scenario's leg for C4; ``C4:2``
+    and conditions without a default -> none)."""
+    if not text or ":" in text:
+        return ()
+    return tuple(scenario(kind).default_legs.get(text.split(":")[0].upper(), ()))
 
 
 def parse_damage(kind: str, text: str | None, legs: Sequence[int] = ()) -> Any:

@@ -176,7 +176,7 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     clear = [_unit("C1", r, 1.0, 0.5) for r in range(8)] + [_unit("C4:0", r, 0.8 + 0.01 * r, 0.3) for r in range(8)]
     section = _adaptation_section(clear, ["C1", "C4:0"])
     damaged = section["conditions"][DAMAGED]
-    assert all(t["significant"] for t in damaged["tests"].values())
+    assert all(t["greater"]["significant"] and not t["less"]["significant"] for t in damaged["tests"].values())
     assert damaged["ite"]["vs_intact"]["median"] == pytest.approx(0.835)
     doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"adaptation": {"variation": "thesis"}},
            "adaptation": section}
@@ -194,9 +194,9 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
 
 
 def _json(doc: dict) -> dict:
-    from tools.protocol_report import _clean
+    from tools.common import to_jsonable
 
-    return json.loads(json.dumps(_clean(doc)))
+    return json.loads(json.dumps(to_jsonable(doc)))
 
 
 def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch):
