@@ -5,7 +5,9 @@ A protocol (a TOML file, see ``bench/protocol/hexapod.toml``) has two stages:
 * **maps**: one MAP-Elites run per operator and seed (``[maps]``), each checkpointed into
   ``OUT/maps/TASK-VARIATION-seedS.npz`` with its curve in ``.metrics.jsonl`` beside it: the operator
   comparison and the independent maps the robot adapts from;
-* **adaptation**: for every map of one operator, every damage condition and every run, a fresh "real robot"
+* **adaptation**: for every map the robot adapts from (the maps of each operator of ``[adaptation]``, and the
+  maps of another behaviour descriptor of ``[descriptor]`` on their conditions), every damage condition and
+  every run, a fresh "real robot"
   (the seeded reality gap at ``severity``, the same robot for all conditions of a map's run) on which IT&E and
   its baselines run through the HAL, each with its own fixed budget: the map's best elite without adaptation
   (1 trial), random search over the map and BO with a zero prior (``baseline_trials`` each). The oracle is
@@ -82,7 +84,7 @@ class MapsPlan:
 class AdaptationPlan:
     """``[adaptation]``: which maps the robot adapts from, the conditions, runs and budgets."""
 
-    variation: str = "thesis"
+    variations: tuple[str, ...] = ("thesis",)  # the first is the reference the others are compared with
     seeds: tuple[int, ...] = ()  # the maps of these seeds (none given: every seed of [maps])
     conditions: tuple[str, ...] = ("C1", "C2", "C3", "C4", "C5", "C6")
     runs: int = 5
@@ -95,6 +97,34 @@ class AdaptationPlan:
 
 
 @dataclass(frozen=True)
+class DescriptorPlan:
+    """``[descriptor]``: IT&E also adapts from maps of another behaviour descriptor, on some conditions, with
+    the real robots, seeds and budgets of ``[adaptation]`` (thesis Fig. 4.9: C1 and C3 from body-orientation
+    maps). Its maps are built like ``[maps]``'."""
+
+    task: str = ""  # a map task of the same robot, e.g. hexapod-orientation ("": none)
+    variation: str = "thesis"
+    seeds: tuple[int, ...] = ()  # none given: the seeds of [adaptation]
+    evaluations: int = 0  # 0: those of [maps]
+    conditions: tuple[str, ...] = ("C1", "C3")
+
+
+@dataclass(frozen=True)
+class Source:
+    """Maps the robot adapts from: one task and operator, one map per seed, tried on ``conditions``."""
+
+    task: str
+    variation: str
+    seeds: tuple[int, ...]
+    evaluations: int
+    conditions: tuple[str, ...]
+
+    @property
+    def name(self) -> str:
+        return f"{self.task}/{self.variation}"
+
+
+@dataclass(frozen=True)
 class Protocol:
     name: str
     seed: int
@@ -102,12 +132,35 @@ class Protocol:
     source: Path
     maps: MapsPlan = field(default_factory=MapsPlan)
     adaptation: AdaptationPlan = field(default_factory=AdaptationPlan)
+    descriptor: DescriptorPlan = field(default_factory=DescriptorPlan)
 
-    def map_path(self, variation: str, seed: int) -> Path:
-        return self.out / "maps" / f"{self.maps.task}-{variation}-seed{seed}.npz"
+    def map_path(self, variation: str, seed: int, task: str | None = None) -> Path:
+        return self.out / "maps" / f"{task or self.maps.task}-{variation}-seed{seed}.npz"
 
-    def metrics_path(self, variation: str, seed: int) -> Path:
-        return self.map_path(variation, seed).with_suffix(".metrics.jsonl")
+    def metrics_path(self, variation: str, seed: int, task: str | None = None) -> Path:
+        return self.map_path(variation, seed, task).with_suffix(".metrics.jsonl")
+
+    @property
+    def sources(self) -> list[Source]:
+        """What the robot adapts from: each operator of ``[adaptation]`` (the first is the reference), then
+        ``[descriptor]``'s maps."""
+        a, d = self.adaptation, self.descriptor
+        seeds = a.seeds or self.maps.seeds
+        out = [Source(self.maps.task, v, seeds, self.maps.evaluations, a.conditions) for v in a.variations]
+        if d.task:
+            out.append(Source(d.task, d.variation, d.seeds or seeds, d.evaluations or self.maps.evaluations,
+                              d.conditions))
+        return out
+
+    @property
+    def builds(self) -> list[tuple[str, str, int, int]]:
+        """Every map the maps stage builds, as (task, variation, seed, evaluations): ``[maps]``' operator
+        comparison, then ``[descriptor]``'s maps."""
+        out = [(self.maps.task, v, s, self.maps.evaluations) for v in self.maps.variations for s in self.maps.seeds]
+        if self.descriptor.task:
+            d = self.sources[-1]
+            out += [(d.task, d.variation, s, d.evaluations) for s in d.seeds]
+        return out
 
     @property
     def runs_path(self) -> Path:
@@ -130,10 +183,11 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise AdaptError(f"{path} is not valid TOML ({exc})", "fix the file") from exc
     source = str(path)
-    _known(source, "", data, ["name", "seed", "out", "maps", "adaptation"])
+    _known(source, "", data, ["name", "seed", "out", "maps", "adaptation", "descriptor"])
     maps = _section(source, "maps", data.get("maps", {}), MapsPlan)
     adaptation = _section(source, "adaptation", data.get("adaptation", {}), AdaptationPlan)
-    _check(source, maps, adaptation)
+    descriptor = _section(source, "descriptor", data.get("descriptor", {}), DescriptorPlan)
+    _check(source, maps, adaptation, descriptor)
     seed = data.get("seed", 0)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ConfigurationError(source, "seed", seed, "a whole number >= 0")
@@ -141,7 +195,7 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     folder = Path(where) if where is not None else path.with_suffix("")
     if where is not None and out is None and not folder.is_absolute():
         folder = Path(os.path.normpath(path.parent / folder))
-    return Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation)
+    return Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation, descriptor)
 
 
 def _known(source: str, prefix: str, data: Mapping[str, Any], allowed: Sequence[str]) -> None:
@@ -185,11 +239,12 @@ def _section(source: str, name: str, data: Any, plan: type) -> Any:
     return plan(**values)
 
 
-def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
+def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan, descriptor: DescriptorPlan) -> None:
     for key, value, low in (("maps.evaluations", maps.evaluations, 1), ("maps.checkpoint_every", maps.checkpoint_every, 1),
                             ("adaptation.runs", adaptation.runs, 1), ("adaptation.baseline_trials",
                                                                       adaptation.baseline_trials, 1),
-                            ("adaptation.oracle_top", adaptation.oracle_top, 1)):
+                            ("adaptation.oracle_top", adaptation.oracle_top, 1),
+                            ("descriptor.evaluations", descriptor.evaluations, 0)):
         if value < low:
             raise ConfigurationError(source, key, value, f"a whole number >= {low}")
     if adaptation.runs > 100:
@@ -205,26 +260,41 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan) -> None:
         raise ConfigurationError(source, "adaptation.noise", adaptation.noise, "a variance >= 0 (0: the task's)")
     if not (math.isfinite(adaptation.settle) and adaptation.settle >= 0):
         raise ConfigurationError(source, "adaptation.settle", adaptation.settle, "seconds >= 0")
-    for variation in (*maps.variations, adaptation.variation):
-        if variation not in CHOICES:
-            raise ConfigurationError(source, "maps.variations", variation, f"one of {', '.join(CHOICES)}")
+    for key, variations in (("maps.variations", maps.variations), ("descriptor.variation", (descriptor.variation,))):
+        for variation in variations:
+            if variation not in CHOICES:
+                raise ConfigurationError(source, key, variation, f"one of {', '.join(CHOICES)}")
     if not set(adaptation.seeds) <= set(maps.seeds):
         raise ConfigurationError(source, "adaptation.seeds", list(adaptation.seeds),
                                  f"seeds of the maps ({', '.join(map(str, maps.seeds))})")
-    if adaptation.variation not in maps.variations:
-        raise ConfigurationError(source, "adaptation.variation", adaptation.variation,
-                                 f"one of the maps' variations ({', '.join(maps.variations)})")
+    for variation in adaptation.variations:
+        if variation not in maps.variations:
+            raise ConfigurationError(source, "adaptation.variations", variation,
+                                     f"one of the maps' variations ({', '.join(maps.variations)})")
     if maps.task not in scenarios.map_task_names():
         raise ConfigurationError(source, "maps.task", maps.task, f"one of {', '.join(scenarios.map_task_names())}")
-    if len(set(maps.seeds)) != len(maps.seeds) or len(set(maps.variations)) != len(maps.variations):
-        raise ConfigurationError(source, "maps", "a repeated seed or variation", "each once")
+    for key, values in (("maps", (*maps.seeds, *maps.variations)), ("adaptation", adaptation.variations),
+                        ("descriptor.seeds", descriptor.seeds)):
+        if len(set(values)) != len(values):
+            raise ConfigurationError(source, key, "a repeated seed or variation", "each once")
     kind = scenarios.task_scenario(maps.task).kind
-    for condition in adaptation.conditions:
-        try:
-            condition_name(kind, condition)
-        except (AdaptError, ValueError) as exc:
-            raise ConfigurationError(source, "adaptation.conditions", condition, f"a damage condition of the {kind} "
-                                     f"({exc})") from None
+    if descriptor.task:
+        tasks = [t for t in scenarios.map_task_names() if t != maps.task and scenarios.task_scenario(t).kind == kind]
+        if descriptor.task not in tasks:
+            raise ConfigurationError(source, "descriptor.task", descriptor.task,
+                                     f"another map task of the {kind} ({', '.join(tasks) or 'none'})")
+        measures = [scenarios.map_task(t).performance_name for t in (maps.task, descriptor.task)]
+        if measures[0] != measures[1]:  # IT&E's trials measure the [maps] task's performance
+            raise ConfigurationError(source, "descriptor.task", descriptor.task,
+                                     f"a map task whose performance is {measures[0]} (it has {measures[1]})")
+    for key, conditions in (("adaptation.conditions", adaptation.conditions),
+                            ("descriptor.conditions", descriptor.conditions if descriptor.task else ())):
+        for condition in conditions:
+            try:
+                condition_name(kind, condition)
+            except (AdaptError, ValueError) as exc:
+                raise ConfigurationError(source, key, condition, f"a damage condition of the {kind} "
+                                         f"({exc})") from None
 
 
 def condition_name(kind: str, text: str) -> str:
@@ -250,6 +320,7 @@ class Unit:
     robot: int  # the real robot's seed (its reality gap)
     seed: int  # the methods' and the trials' randomness
     settings: dict[str, Any]
+    source: str = ""  # the Source it adapts from (not in the key: the map file names it)
 
     @property
     def key(self) -> str:
@@ -258,34 +329,35 @@ class Unit:
         return f"{Path(self.map).name}@{self.map_evaluations}/{self.condition}/run{self.run}/s{self.seed}/{digest}"
 
 
-def adaptation_seeds(protocol: Protocol) -> tuple[int, ...]:
-    return protocol.adaptation.seeds or protocol.maps.seeds
-
-
-def adaptation_maps(protocol: Protocol) -> list[Path]:
-    return [protocol.map_path(protocol.adaptation.variation, seed) for seed in adaptation_seeds(protocol)]
-
-
 def units(protocol: Protocol) -> list[Unit]:
-    """Every adaptation run of the maps that have their evaluations (a map still being built has none yet)."""
+    """Every adaptation run of the maps that have their evaluations (a map still being built has none yet).
+    A map's seed and a run number give one real robot, the same for every condition and every source, and a
+    condition gives the same trial seed in every source: IT&E from two sources is paired robot by robot."""
     a = protocol.adaptation
     kind = scenarios.task_scenario(protocol.maps.task).kind
     settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
                 "max_trials": a.max_trials, "settle": a.settle}
     if a.noise:
         settings["noise"] = a.noise  # only when set, so that the units of the task's noise keep their keys
+    order: list[str] = []  # every condition once, those of [adaptation] first (their index is in the seed)
+    for source in protocol.sources:
+        order += [c for c in (condition_name(kind, text) for text in source.conditions) if c not in order]
     out = []
-    for map_seed, path in zip(adaptation_seeds(protocol), adaptation_maps(protocol), strict=True):
-        if not path.exists():
-            continue
-        evaluations = mapfile.load(path).evaluations
-        if evaluations < protocol.maps.evaluations:
-            continue
-        for c, text in enumerate(a.conditions):
-            for r in range(a.runs):
-                robot = (protocol.seed * 1_000 + map_seed) * 100 + r  # one robot per map and run, for every condition
-                out.append(Unit(str(path), evaluations, condition_name(kind, text), r, robot, robot * 10 + c,
-                                settings))
+    for source in protocol.sources:
+        for map_seed in source.seeds:
+            path = protocol.map_path(source.variation, map_seed, source.task)
+            if not path.exists():
+                continue
+            evaluations = mapfile.load(path).evaluations
+            if evaluations < source.evaluations:
+                continue
+            for text in source.conditions:
+                condition = condition_name(kind, text)
+                c = order.index(condition)
+                for r in range(a.runs):
+                    robot = (protocol.seed * 1_000 + map_seed) * 100 + r
+                    out.append(Unit(str(path), evaluations, condition, r, robot, robot * 10 + c, settings,
+                                    source.name))
     return out
 
 
@@ -433,24 +505,24 @@ def _run_all(pool: cf.Executor | None, jobs: Sequence[tuple[Callable[..., Any], 
 
 def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None, progress: bool | None,
                log: Callable[[str], None]) -> list[dict[str, Any]]:
-    """Every map of ``[maps]`` to its evaluations (resuming what exists); what each holds afterwards."""
+    """Every map of ``[maps]`` and ``[descriptor]`` to its evaluations (resuming what exists); what each
+    holds afterwards."""
     plan = protocol.maps
     built = []
-    for variation in plan.variations:
-        for seed in plan.seeds:
-            path = protocol.map_path(variation, seed)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            have = mapfile.load(path).evaluations if path.exists() else 0
-            if have >= plan.evaluations:
-                built.append({"map": str(path), "evaluations": have, "ran": False})
-                continue
-            log(f"map {path.name}: building to {plan.evaluations} evaluations")
-            run = MapRun(plan.task, plan.evaluations, seed=seed, batch=plan.batch, variation=variation,
-                         resume=path.exists(), checkpoint_every=plan.checkpoint_every,
-                         metrics=protocol.metrics_path(variation, seed), dask=dask, progress=progress,
-                         workers=1 if plan.engine == "warp" and not dask else workers, engine=plan.engine)
-            build_map(path, run, lambda: scenarios.map_task(plan.task, **plan.engine_options()))
-            built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations, "ran": True})
+    for task, variation, seed, evaluations in protocol.builds:
+        path = protocol.map_path(variation, seed, task)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        have = mapfile.load(path).evaluations if path.exists() else 0
+        if have >= evaluations:
+            built.append({"map": str(path), "evaluations": have, "ran": False})
+            continue
+        log(f"map {path.name}: building to {evaluations} evaluations")
+        run = MapRun(task, evaluations, seed=seed, batch=plan.batch, variation=variation,
+                     resume=path.exists(), checkpoint_every=plan.checkpoint_every,
+                     metrics=protocol.metrics_path(variation, seed, task), dask=dask, progress=progress,
+                     workers=1 if plan.engine == "warp" and not dask else workers, engine=plan.engine)
+        build_map(path, run, lambda task=task: scenarios.map_task(task, **plan.engine_options()))
+        built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations, "ran": True})
     return built
 
 
@@ -502,7 +574,8 @@ def run(protocol: Protocol, workers: int = 1, dask: DaskOptions | str | None = N
     todo = [u for u in every if u.key not in done]
     doc.update(units=len(every), already=len(every) - len(todo), ran=0)
     if not every:
-        raise AdaptError(f"no finished map of {protocol.adaptation.variation!r} in {protocol.out / 'maps'} to adapt from",
+        raise AdaptError(f"no finished map of {', '.join(s.name for s in protocol.sources)} in {protocol.out / 'maps'} "
+                         "to adapt from",
                          "run the maps stage first (adapt experiment run CONFIG)")
     log(f"adaptation: {len(todo)} of {len(every)} runs to do")
     with executor(workers, dask) as pool:
@@ -549,20 +622,19 @@ def status(protocol: Protocol) -> dict[str, Any]:
     """How far the protocol is: each map's evaluations and the adaptation runs done, with an ETA from the
     wall time the finished runs took."""
     maps = []
-    for variation in protocol.maps.variations:
-        for seed in protocol.maps.seeds:
-            path = protocol.map_path(variation, seed)
-            maps.append({"map": path.name, "evaluations": mapfile.load(path).evaluations if path.exists() else 0,
-                         "target": protocol.maps.evaluations})
+    for task, variation, seed, evaluations in protocol.builds:
+        path = protocol.map_path(variation, seed, task)
+        maps.append({"map": path.name, "evaluations": mapfile.load(path).evaluations if path.exists() else 0,
+                     "target": evaluations})
     finished_units = results(protocol)
     per_unit = float(np.mean([d["wall_s"] for d in finished_units])) if finished_units else math.nan
-    expected = len(protocol.adaptation.conditions) * protocol.adaptation.runs * len(adaptation_maps(protocol))
+    expected = sum(len(s.conditions) * len(s.seeds) for s in protocol.sources) * protocol.adaptation.runs
     return {"protocol": protocol.name, "maps": maps, "units": expected, "done": len(finished_units),
             "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(finished_units))}
 
 
 def results(protocol: Protocol) -> list[dict[str, Any]]:
-    """The finished units of the protocol's current maps and settings, in protocol order."""
+    """The finished units of the protocol's current maps and settings, in protocol order, each with the
+    name of its source."""
     done = finished(protocol)
-    return [done[u.key] for u in units(protocol) if u.key in done]
-
+    return [{**done[u.key], "source": u.source} for u in units(protocol) if u.key in done]

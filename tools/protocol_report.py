@@ -85,11 +85,13 @@ def map_finals(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
 def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Everything the page shows, from the maps and the finished units ``runs`` (``protocol.results``)."""
     finals = map_finals(protocol)
+    reference = protocol.sources[0].name
     return {"protocol": {"name": protocol.name, "source": str(protocol.source), "maps": vars(protocol.maps),
                          "adaptation": vars(protocol.adaptation)},
-            "maps": _maps_section(finals, protocol.adaptation.variation),
+            "maps": _maps_section(finals, protocol.adaptation.variations[0]),
             "curves": map_curves(protocol),
-            "adaptation": _adaptation_section(runs, protocol.adaptation.conditions),
+            "adaptation": _adaptation_section([r for r in runs if r["source"] == reference],
+                                              protocol.adaptation.conditions),
             "provenance": _provenance(protocol),
             "thesis": {"source": THESIS_SOURCE, "trials": THESIS_TRIALS, "seconds": THESIS_SECONDS,
                        "maps": THESIS_MAPS}}
@@ -262,7 +264,7 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
         rows_b.append([name] + [f"{_cell(r[m]['vs_oracle'], 0, 100)} ({_cell(r[m]['trials'], 0)})" for m in METHODS]
                       + [_p(r["tests"][m]["greater"]) for m in METHODS if m != "ite"])
     lines = ["## Adaptation", "",
-             f"{a['runs']} runs: every map of the `{plan['variation']}` operator, {plan['runs']} runs per map and "
+             f"{a['runs']} runs: every map of the `{plan['variations'][0]}` operator, {plan['runs']} runs per map and "
              f"condition, each on its own real robot (reality gap severity {plan['severity']:g}; one robot per map "
              "and run, damaged in each condition). Trials are 5-s episodes through the HAL after "
              f"{plan['settle']:g} s at the neutral pose. The oracle is estimated: the {plan['oracle_top']} elites the "
@@ -289,7 +291,7 @@ def discussion(doc: dict[str, Any]) -> list[str]:
     """Where the project matches, beats or falls short of the thesis, from the numbers alone."""
     out = []
     maps = doc["maps"]["operators"]
-    reference = doc["protocol"]["adaptation"]["variation"]
+    reference = doc["protocol"]["adaptation"]["variations"][0]
     if reference in maps:
         cov = maps[reference]["coverage"]["median"]
         best = maps[reference]["best"]["median"]

@@ -37,7 +37,11 @@ def test_the_shipped_protocol_is_the_thesis_design():
     p = protocols.load(SHIPPED)
     assert p.out == SHIPPED.parents[2] / "docs" / "protocol"
     assert p.adaptation.conditions == ("C1", "C2", "C3", "C4", "C5", "C6")
-    assert p.adaptation.runs == 5 and len(protocols.adaptation_maps(p)) >= 3  # thesis: 5 runs per map; 3 maps here
+    duty = p.sources[0]
+    assert (duty.task, duty.variation) == ("hexapod-duty", "thesis") and len(duty.seeds) >= 3  # thesis: 8 maps
+    assert p.adaptation.runs == 5  # per map and condition, as the thesis
+    orientation = p.sources[-1]  # thesis Fig. 4.9: C1 and C3 also from body-orientation maps
+    assert (orientation.task, orientation.conditions) == ("hexapod-orientation", ("C1", "C3"))
     assert set(p.adaptation.seeds) <= set(p.maps.seeds) and len(p.maps.seeds) >= 3
     assert p.adaptation.baseline_trials == 20
     assert [protocols.condition_name("hexapod", c) for c in p.adaptation.conditions] == [
@@ -54,7 +58,11 @@ def test_the_gpu_protocol_builds_its_maps_on_the_warp_engine():
     ("[maps]\nseed = [1]\n", "maps.seed: expected one of .*did you mean 'seeds'"),
     ("[adaptation]\nruns = 'five'\n", "adaptation.runs: expected a whole number, found 'five'"),
     ("[adaptation]\nruns = 0\n", "adaptation.runs: expected a whole number >= 1"),
-    ("[adaptation]\nvariation = 'isoline'\n", "adaptation.variation: expected one of the maps' variations"),
+    ("[adaptation]\nvariations = ['isoline']\n", "adaptation.variations: expected one of the maps' variations"),
+    ("[descriptor]\ntask = 'hexapod-duty'\n", "descriptor.task: expected another map task of the hexapod"),
+    ("[descriptor]\ntask = 'arm'\n", "descriptor.task: expected another map task of the hexapod"),
+    ("[descriptor]\ntask = 'hexapod-endpoint'\n", "descriptor.task: expected a map task whose performance is forward"),
+    ("[descriptor]\ntask = 'hexapod-orientation'\nconditions = ['C8']\n", "descriptor.conditions: expected a damage"),
     ("[maps]\nvariations = ['cma']\n", "expected one of thesis, isoline, random"),
     ("[adaptation]\nconditions = ['C9']\n", "adaptation.conditions: expected a damage condition"),
     ("[maps]\ntask = 'quadruped'\n", "maps.task: expected one of"),
@@ -178,7 +186,7 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     damaged = section["conditions"][DAMAGED]
     assert all(t["greater"]["significant"] and not t["less"]["significant"] for t in damaged["tests"].values())
     assert damaged["ite"]["vs_intact"]["median"] == pytest.approx(0.835)
-    doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"adaptation": {"variation": "thesis"}},
+    doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"adaptation": {"variations": ["thesis"]}},
            "adaptation": section}
     assert any(line.startswith(f"{DAMAGED}: IT&E beats best elite") for line in discussion(_json(doc)))
 
