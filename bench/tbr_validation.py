@@ -47,12 +47,14 @@ from learning.metrics import mean_orientation_error, sparseness
 from learning.per_target import kmeans_targets, per_target_controls
 from learning.reality_check import reality_check
 from learning.repertoire import Repertoire
+from learning.stats import SIGNIFICANCE, compare, describe
 from learning.t_resilience import TResilience, TResilienceConfig
 from learning.tasks import ENDPOINT_SECONDS, HexapodEndpointTask
 from learning.tbr import Snapshot, TBRConfig, TBREvolution, run_variant
 from learning.transferability import RobotEpisodes
+from sim.damage import parse as parse_damage
 from tools.common import provenance_text, run_provenance, to_jsonable
-from tools.plots import draw_repertoire, plot_transferability_map
+from tools.plots import draw_repertoire, grouped_boxes, plot_transferability_map
 from tools.scenarios import Walk, scenario
 
 DEFAULT_LEGS = scenario("hexapod").default_legs
@@ -258,51 +260,62 @@ def plot_part_b(with_t: np.ndarray, without: np.ndarray, where: Path) -> None:
 
 
 def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
-    from sim.damage import parse
-
+    """T-Resilience, IT&E and the self-model's best gait, ``--runs`` times per condition: run r is one real
+    robot (the reality gap of seed ``100 * seed + r + 1``, the same in every condition) and seeds the methods.
+    Each finished run is saved at once; a rerun with the same settings continues after the last one."""
     duty_map = Path(args.duty_map)
-    loaded = mapfile.load(duty_map) if duty_map.is_file() else None
-    ite_rep = Elites.of(loaded) if loaded is not None else None
-    out: dict[str, Any] = {"budget": args.budget, "generations": args.tres_generations, "pop_size": args.tres_pop,
-                           "seed": args.seed,
-                           "duty_map": str(duty_map) if ite_rep else None,
-                           "duty_map_elites": len(ite_rep) if ite_rep else None,
-                           "duty_map_evaluations": loaded.evaluations if loaded is not None else None,
-                           "conditions": {}}
-    for cond in args.conditions:
-        legs = list(DEFAULT_LEGS.get(cond, ()))
-        damage = parse(cond, legs=legs)
-        log(f"C: {cond} (legs {legs}): T-Resilience, budget {args.budget}")
-        robot = RobotEpisodes(lambda damage=damage: sim.make_robot("hexapod", damage=damage), Hexapod24)
-        cfg = TResilienceConfig(budget=args.budget, pop_size=args.tres_pop, generations=args.tres_generations,
-                                seed=args.seed)
-        tres = TResilience(simulator(args.nthread), robot, cfg).run()
-        five = RobotEpisodes(lambda damage=damage: sim.make_robot("hexapod", damage=damage), Hexapod24,
-                             duration=5.0)(tres.best_params).forward
-        first = tres.tests[0]
-        # what the same search gives without learning from tests: one test, at its end, of the
-        # self-model's fastest gait (T^ is constant before any data)
-        ref = TResilience(simulator(args.nthread), robot, TResilienceConfig(
-            budget=1, pop_size=args.tres_pop, generations=args.tres_generations, seed=args.seed)).run()
-        ref_five = RobotEpisodes(lambda damage=damage: sim.make_robot("hexapod", damage=damage), Hexapod24,
-                                 duration=5.0)(ref.best_params).forward
-        row: dict[str, Any] = {"legs": legs, "self_model_best": {"simulated_3s_m": ref.tests[0].simulated,
-                                                                   "measured_3s_m": ref.best_measured,
-                                                                   "measured_5s_m": ref_five},
-                               "t_resilience": {
-            "tests": len(tres.tests), "best_3s_m": tres.best_measured, "best_5s_m": five,
-            "first_test_3s_m": first.measured, "robot_seconds": tres.robot_seconds,
-            "best_found_at_test": tres.best_test.index + 1, "curve_3s_m": tres.best_so_far(),
-            "self_model_evaluations": tres.evaluations}}
-        if ite_rep is not None:
-            log(f"C: {cond}: IT&E on the duty-factor map")
-            with sim.make_robot("hexapod", damage=damage) as damaged:
-                rec = recover_on_robot(damaged, ite_rep, Walk(), seed=args.seed)
-            row["ite"] = {"trials": rec.count, "best_5s_m": rec.best, "stopped": rec.stopped,
-                          "first_trial_5s_m": rec.trials[0].measured if rec.trials else None,
-                          "robot_seconds": float(sum(t.elapsed for t in rec.trials))}
-        out["conditions"][cond] = row
+    loaded = mapfile.load(duty_map)
+    ite_rep = Elites.of(loaded)
+    settings = {"budget": args.budget, "generations": args.tres_generations, "pop_size": args.tres_pop,
+                "seed": args.seed, "severity": args.severity, "duty_map": str(duty_map),
+                "duty_map_elites": len(ite_rep), "duty_map_evaluations": loaded.evaluations}
+    old = results.get("C", {})
+    kept = old.get("runs", []) if {k: old.get(k) for k in settings} == settings else []
+    done = {(r["condition"], r["run"]) for r in kept}
+    out: dict[str, Any] = {**settings, "runs": kept, "conditions": {}}
     results["C"] = out
+    for cond in args.conditions:
+        out["conditions"][cond] = {"legs": list(DEFAULT_LEGS.get(cond, ()))}
+    for run in range(args.runs):
+        gap = f"{100 * args.seed + run + 1}:{args.severity:g}" if args.severity > 0 else None
+        for cond in args.conditions:
+            if (cond, run) in done:
+                continue
+            legs = out["conditions"][cond]["legs"]
+            log(f"C: {cond} (legs {legs}), run {run} (robot {gap}): T-Resilience, budget {args.budget}")
+            start = time.perf_counter()
+            row = _part_c_run(args, parse_damage(cond, legs=legs), gap, args.seed + run, ite_rep)
+            out["runs"].append({"condition": cond, "run": run, "gap": gap, **row,
+                                "wall_s": time.perf_counter() - start})
+            save_results(results, args)
+    plot_part_c(out, Path(args.out))
+
+
+def _part_c_run(args: argparse.Namespace, damage: Any, gap: str | None, seed: int, ite_rep: Elites) -> dict[str, Any]:
+    def robot(duration: float = ENDPOINT_SECONDS) -> RobotEpisodes:
+        return RobotEpisodes(lambda: sim.make_robot("hexapod", damage=damage, reality_gap=gap), Hexapod24,
+                             duration=duration)
+
+    def search(budget: int) -> Any:
+        cfg = TResilienceConfig(budget=budget, pop_size=args.tres_pop, generations=args.tres_generations, seed=seed)
+        return TResilience(simulator(args.nthread), robot(), cfg).run()
+
+    tres = search(args.budget)
+    # what the same search gives without learning from tests: one test, at its end, of the self-model's
+    # fastest gait (T^ is constant before any data)
+    ref = search(1)
+    with sim.make_robot("hexapod", damage=damage, reality_gap=gap) as damaged:
+        rec = recover_on_robot(damaged, ite_rep, Walk(), seed=seed)
+    return {"t_resilience": {"tests": len(tres.tests), "best_3s_m": tres.best_measured,
+                             "best_5s_m": robot(5.0)(tres.best_params).forward,
+                             "first_test_3s_m": tres.tests[0].measured, "robot_seconds": tres.robot_seconds,
+                             "best_found_at_test": tres.best_test.index + 1, "curve_3s_m": tres.best_so_far(),
+                             "self_model_evaluations": tres.evaluations},
+            "self_model_best": {"simulated_3s_m": ref.tests[0].simulated, "measured_3s_m": ref.best_measured,
+                                "measured_5s_m": robot(5.0)(ref.best_params).forward},
+            "ite": {"trials": rec.count, "best_5s_m": rec.best, "stopped": rec.stopped,
+                    "first_trial_5s_m": rec.trials[0].measured if rec.trials else None,
+                    "robot_seconds": float(sum(t.elapsed for t in rec.trials))}}
 
 
 # --- the report ------------------------------------------------------------------------------------------------
@@ -365,19 +378,89 @@ def table_b(b: dict[str, Any]) -> list[str]:
             f"{_f(w['prediction_correlation'])}.", ""]
 
 
+C_METHODS = {"t_resilience": "T-Resilience", "ite": "IT&E", "self_model_best": "self-model's best gait"}
+C_DAMAGED = "C2-C6"
+
+
+def _c_distance(run: dict[str, Any], method: str) -> float | None:
+    row = run[method]
+    value = row.get("best_5s_m", row.get("measured_5s_m"))
+    return None if value is None or not math.isfinite(value) else float(value)
+
+
+def c_groups(c: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+    """Part C's runs per condition (in run order), and the damaged conditions pooled."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for cond in c["conditions"]:
+        groups[cond] = sorted((r for r in c["runs"] if r["condition"] == cond), key=lambda r: r["run"])
+    damaged = [r for cond, runs in groups.items() if cond != "C1" for r in runs]
+    if len(groups) > 2 and damaged:
+        groups[C_DAMAGED] = damaged
+    return {k: v for k, v in groups.items() if v}
+
+
+def c_statistics(c: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per condition: each method's 5-s distance, T-Resilience's tests and IT&E's trials, and paired
+    one-sided Wilcoxon tests (the same robot and seed) of T-Resilience against IT&E and against the
+    self-model's best gait."""
+    out = {}
+    for name, runs in c_groups(c).items():
+        d = {m: [_c_distance(r, m) for r in runs] for m in C_METHODS}
+        out[name] = {"runs": len(runs), **{m: describe(v) for m, v in d.items()},
+                     "tests": describe([r["t_resilience"]["tests"] for r in runs]),
+                     "found_at": describe([r["t_resilience"]["best_found_at_test"] for r in runs]),
+                     "tres_seconds": describe([r["t_resilience"]["robot_seconds"] for r in runs]),
+                     "trials": describe([r["ite"]["trials"] for r in runs]),
+                     "ite_seconds": describe([r["ite"]["robot_seconds"] for r in runs]),
+                     "vs_ite": {side: compare(d["t_resilience"], d["ite"], paired=True, alternative=side).to_json()
+                                for side in ("greater", "less")},
+                     "vs_self_model": {side: compare(d["t_resilience"], d["self_model_best"], paired=True,
+                                                     alternative=side).to_json() for side in ("greater", "less")}}
+    return out
+
+
+def _m(d: dict[str, Any], digits: int = 2) -> str:
+    if not d["n"] or d["median"] is None:
+        return "-"
+    return f"{d['median']:.{digits}f} [{d['p5']:.{digits}f}; {d['p95']:.{digits}f}]"
+
+
+def _pv(t: dict[str, Any]) -> str:
+    return "-" if t["p"] is None else f"{t['p']:.2g}{' *' if t['significant'] else ''}"
+
+
 def table_c(c: dict[str, Any]) -> list[str]:
     lines = [f"T-Resilience (budget {c['budget']}, population {c['pop_size']}, {c['generations']} "
-             f"generations, 3-s tests) vs IT&E (map {c['duty_map']}, {c['duty_map_elites']} elites, "
-             "5-s trials); forward displacement of the returned gait in 5 s on the damaged robot:", "",
-             "| condition | self-model's best gait | T-Res tests | T-Res best (test no.) | IT&E trials | "
-             "IT&E best | IT&E first trial |", "|---|---|---|---|---|---|---|"]
-    for cond, row in c["conditions"].items():
-        t, i = row["t_resilience"], row.get("ite", {})
-        ref = row.get("self_model_best", {})
-        lines.append(f"| {cond} {row['legs'] or ''} | {_f(ref.get('measured_5s_m'))} | {t['tests']} | "
-                     f"{_f(t['best_5s_m'])} ({t['best_found_at_test']}) | {i.get('trials', '-')} | "
-                     f"{_f(i.get('best_5s_m'))} | {_f(i.get('first_trial_5s_m'))} |")
+             f"generations, 3-s tests) vs IT&E (map {c['duty_map']}, {c['duty_map_elites']:,} elites, "
+             "5-s trials); forward displacement (m) of the returned gait in 5 s on the damaged real robot, median "
+             "[5th; 95th percentile] over runs; `p`: one-sided Wilcoxon signed-rank test paired by run (the same "
+             f"robot and seed), T-Resilience higher then lower, `*` below {SIGNIFICANCE:g}:", "",
+             "| condition | runs | T-Resilience | IT&E | self-model's best gait | T-Res best at test | IT&E trials | "
+             "p T-Res vs IT&E | p T-Res vs self-model |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, row in c_statistics(c).items():
+        legs = c["conditions"].get(name, {}).get("legs")
+        lines.append(f"| {name}{' ' + str(legs) if legs else ''} | {row['runs']} | {_m(row['t_resilience'])} | "
+                     f"{_m(row['ite'])} | {_m(row['self_model_best'])} | {_m(row['found_at'], 0)} | "
+                     f"{_m(row['trials'], 0)} | {_pv(row['vs_ite']['greater'])}, {_pv(row['vs_ite']['less'])} | "
+                     f"{_pv(row['vs_self_model']['greater'])}, {_pv(row['vs_self_model']['less'])} |")
     return lines + [""]
+
+
+def plot_part_c(c: dict[str, Any], where: Path) -> None:
+    """Each method's 5-s distance per condition, as grouped box plots."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    groups = {k: v for k, v in c_groups(c).items() if k != C_DAMAGED}
+    fig, ax = plt.subplots(figsize=(9.0, 4.0))
+    grouped_boxes(ax, list(groups), {label: [np.asarray([v for v in (_c_distance(r, m) for r in runs) if v is not None])
+                                             for runs in groups.values()] for m, label in C_METHODS.items()})
+    ax.set_ylabel("forward displacement in 5 s (m)")
+    fig.tight_layout()
+    fig.savefig(where / "transferability-recovery.png", dpi=110)
+    plt.close(fig)
 
 
 def wall_time(results: dict[str, Any]) -> str:
@@ -501,62 +584,54 @@ def findings_b(b: dict[str, Any]) -> list[str]:
     return lines + [text]
 
 
+def _winners(stats: dict[str, dict[str, Any]], key: str, side: str) -> list[str]:
+    return [name for name, row in stats.items() if row[key][side]["significant"]]
+
+
 def findings_c(c: dict[str, Any]) -> list[str]:
-    """Part C: tests spent and distance recovered by each method, per condition."""
-    rows = c["conditions"]
-    tres = {k: v["t_resilience"] for k, v in rows.items()}
-    ite = {k: v["ite"] for k, v in rows.items() if "ite" in v}
-    found = [t["best_found_at_test"] for t in tres.values()]
-    tests = [t["tests"] for t in tres.values()]
-    spent = f"all {c['budget']}" if min(tests) == c["budget"] else f"{_span(tests)} of its {c['budget']}"
-    text = (f"- Real tests used: T-Resilience spends {spent} tests "
-            f"({_span([t['robot_seconds'] for t in tres.values()])} s of robot time); its best "
-            f"gait was found at test {_span(found)}" + (", so the budget binds" if max(found) == c["budget"] else ""))
-    if ite:
-        text += (f"; IT&E stopped after {_span([i['trials'] for i in ite.values()])} trials "
-                 f"({_span([i['robot_seconds'] for i in ite.values()])} s of robot time; the thesis' IT&E figures "
-                 "are in `docs/ite-report.md`)")
-    lines = [text + "."]
-    if ite:
-        t5 = {k: round(tres[k]["best_5s_m"], 2) for k in ite}
-        i5 = {k: round(ite[k]["best_5s_m"], 2) for k in ite}
-        t_wins = [k for k in ite if t5[k] > i5[k]]
-        i_wins = [k for k in ite if i5[k] > t5[k]]
-        ties = [k for k in ite if t5[k] == i5[k]]
-        text = ("- Performance recovered (5 s on the damaged robot): T-Resilience's gait beats IT&E's on "
-                f"{_names(t_wins) or 'no condition'} and IT&E's beats T-Resilience's on {_names(i_wins) or 'no condition'}"
-                + (f", a tie on {_names(ties)}" if ties else "") + ".")
-        if t_wins:
-            k = max(t_wins, key=lambda k: tres[k]["best_5s_m"] - ite[k]["best_5s_m"])
-            ref = rows[k].get("self_model_best", {})
-            t, i = tres[k]["best_5s_m"], ite[k]["best_5s_m"]
-            text += (f" The largest gain is on {k}: "
-                     + (f"the intact robot's best gait covers {ref['measured_5s_m']:.2f} m in 5 s "
-                        f"({ref['measured_3s_m']:.2f} m in 3 s) while " if ref else "")
-                     + f"T-Resilience finds {t:.2f} m"
-                     + (f", {100 * (t / i - 1):.0f}% more than IT&E's {i:.2f} m." if i > 0 else
-                        f" where IT&E's gait covers {i:.2f} m."))
-        lines.append(text)
-    refs = {k: round(v["self_model_best"]["measured_5s_m"], 2) for k, v in rows.items() if "self_model_best" in v}
-    beaten = [k for k in refs if refs[k] > round(tres[k]["best_5s_m"], 2)]
-    rescued = [k for k in refs if refs[k] < round(tres[k]["best_5s_m"], 2)]
-    if beaten:
-        text = (f"- The self-model's best gait, tested once, beats T-Resilience's on {_names(beaten)} "
-                f"({_span([refs[k] for k in beaten], 2)} m): there the best intact gait still walks, and "
-                "the tests T-Resilience spends on early, slow populations and its transferability objective hold its "
-                "own search back")
-        text += (f"; where that gait falls short of T-Resilience's ({_names(rescued)}), the tests on the robot are what "
-                 "the difference is learned from." if rescued else ".")
-        lines.append(text)
-    evaluations = [t["self_model_evaluations"] for t in tres.values() if "self_model_evaluations" in t]
+    """Part C: tests spent and distance recovered by each method, with the tests behind every difference."""
+    stats = c_statistics(c)
+    if not stats:
+        return ["- No run has finished yet."]
+    every = [r for r in c["runs"] if r["condition"] in c["conditions"]]
+    all_rows = {"tests": describe([r["t_resilience"]["tests"] for r in every]),
+                "found_at": describe([r["t_resilience"]["best_found_at_test"] for r in every]),
+                "tres_seconds": describe([r["t_resilience"]["robot_seconds"] for r in every]),
+                "trials": describe([r["ite"]["trials"] for r in every]),
+                "ite_seconds": describe([r["ite"]["robot_seconds"] for r in every])}
+    found = all_rows["found_at"]
+    lines = [f"- Real tests used, over all {len(every)} runs: T-Resilience spends {_m(all_rows['tests'], 0)} tests "
+             f"({_m(all_rows['tres_seconds'], 0)} s of robot time) and finds its best gait at test {_m(found, 0)}"
+             + (", so the budget binds" if found["p95"] is not None and found["p95"] >= c["budget"] else "")
+             + f"; IT&E stops after {_m(all_rows['trials'], 0)} trials ({_m(all_rows['ite_seconds'], 0)} s; the "
+             "thesis' IT&E figures are in `docs/ite-report.md`)."]
+    further = _winners(stats, "vs_ite", "greater")
+    less = _winners(stats, "vs_ite", "less")
+    tied = [k for k in stats if k not in further and k not in less]
+    text = ("- Performance recovered (5 s on the damaged real robot): T-Resilience's gait walks significantly further "
+            f"than IT&E's on {_names(further) or 'no condition'} and less far on {_names(less) or 'no condition'}"
+            + (f"; no significant difference on {_names(tied)}" if tied else "") + ".")
+    if C_DAMAGED in stats:
+        row = stats[C_DAMAGED]
+        p = min(row["vs_ite"]["greater"]["p"] or 1.0, row["vs_ite"]["less"]["p"] or 1.0)
+        text += (f" Over the damaged conditions together ({row['runs']} runs) T-Resilience reaches "
+                 f"{_m(row['t_resilience'])} m and IT&E {_m(row['ite'])} m (p = {p:.2g}).")
+    lines.append(text)
+    beaten = _winners(stats, "vs_self_model", "less")
+    rescued = _winners(stats, "vs_self_model", "greater")
+    text = "- Against the self-model's best gait, tested once: T-Resilience walks significantly further on "
+    text += (f"{_names(rescued)}, where the tests on the robot are what the difference is learned from" if rescued
+             else "no condition")
+    text += (f", and less far on {_names(beaten)}, where the best intact gait still walks and the tests spent on "
+             "early, slow populations and the transferability objective hold the search back" if beaten else
+             ", and less far on none")
+    lines.append(text + ".")
+    evaluations = [r["t_resilience"]["self_model_evaluations"] for r in every]
     lines.append(
         "- The two methods search different controllers (the 24- and the 36-parameter one, spec 2.2 and 2.1) with "
-        "different budgets"
-        + (f" ({_span(evaluations)} self-model evaluations per condition" if evaluations else "")
-        + (f"{'; ' if evaluations else ' ('}a map of {c['duty_map_evaluations']:,} evaluations"
-           if c.get("duty_map_evaluations") else "")
-        + (")" if evaluations or c.get("duty_map_evaluations") else "")
-        + ": the comparison is of the procedures as specified, not of equal computation.")
+        f"different budgets ({_span(evaluations)} self-model evaluations per run; a map of "
+        f"{c['duty_map_evaluations']:,} evaluations): the comparison is of the procedures as specified, not of equal "
+        "computation.")
     return lines
 
 
@@ -582,6 +657,8 @@ def _command(results: dict[str, Any]) -> str:
              ("--targets", len(a["targets"]) if "targets" in a else None), ("--target-pop", a.get("target_pop")),
              ("--reality-gap", b.get("reality_gap")), ("--transfer-every", b.get("transfer_every")),
              ("--budget", c.get("budget")), ("--tres-pop", c.get("pop_size")),
+             ("--runs", 1 + max((r["run"] for r in c.get("runs", [])), default=-1) or None),
+             ("--severity", c.get("severity")),
              ("--tres-generations", c.get("generations")), ("--seed", a.get("seed", b.get("seed", c.get("seed"))))]
     parts = " ".join(p for p in "ABC" if p in results)
     return (f".venv/bin/python bench/tbr_validation.py --parts {parts} --out docs "
@@ -629,13 +706,15 @@ def setup(results: dict[str, Any]) -> list[str]:
                      "`sim.RealityGap`), driven through the HAL (`controllers.run_episode`), one episode per transfer.")
     if "C" in results:
         c = results["C"]
+        robot = (f"the reality-gap robot of seed 100 x seed + run + 1 at severity {c['severity']:g} "
+                 "(one robot per run, the same in every condition)" if c["severity"] > 0 else "no reality gap")
         lines.append(
-            f"- Part C: damage on the MuJoCo hexapod (`sim.damage`), {_legs(c['conditions'])}, no reality gap. "
+            f"- Part C: damage on the MuJoCo hexapod (`sim.damage`), {_legs(c['conditions'])}, {robot}. "
             f"T-Resilience: self-model = the intact batched simulator, population {c['pop_size']}, {c['generations']} "
             f"generations, {c['budget']} tests of {ENDPOINT_SECONDS:g} s on the damaged robot. IT&E: the duty-factor "
             f"map `{c['duty_map']}` ({c['duty_map_elites']:,} elites) with the thesis M-BOA settings "
             "(`learning.mboa.HEXAPOD`), 5-s trials. Both returned gaits are then measured for 5 s on the damaged "
-            "robot.")
+            "robot. Run r seeds both methods with seed + r.")
     return lines
 
 
@@ -682,6 +761,7 @@ def report(results: dict[str, Any]) -> str:
                  *findings_b(b), ""]
     if "C" in results:
         text += ["## C. T-Resilience vs IT&E per damage condition", "", *table_c(results["C"]),
+                 "![T-Resilience, IT&E and the self-model's best gait per condition](transferability-recovery.png)", "",
                  "*Distances are forward displacement (m) in 5 s on the damaged robot. \"Self-model's best gait\": the "
                  "same T-Resilience search given a single test at its end (before any test T^ is constant, so the "
                  "test is the self-model's fastest gait): what the search gives without learning from the robot. "
@@ -695,6 +775,18 @@ def write_report(results: dict[str, Any], where: Path) -> Path:
     path = where / "transferability-report.md"
     path.write_text(report(results))
     return path
+
+
+def results_path(args: argparse.Namespace) -> Path:
+    return Path(args.out) / "transferability-results.json"
+
+
+def save_results(results: dict[str, Any], args: argparse.Namespace) -> None:
+    """The results file, replaced whole (a crash leaves the previous one)."""
+    path = results_path(args)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(to_jsonable(results), indent=1) + "\n")
+    tmp.replace(path)
 
 
 def main() -> int:
@@ -711,6 +803,8 @@ def main() -> int:
     p.add_argument("--transfer-every", type=int, default=6, help="generations between transfers (B)")
     p.add_argument("--conditions", nargs="+", default=["C1", "C2", "C3", "C4", "C5", "C6"])
     p.add_argument("--budget", type=int, default=25, help="T-Resilience tests on the robot (C)")
+    p.add_argument("--runs", type=int, default=5, help="runs per condition, each on its own real robot (C)")
+    p.add_argument("--severity", type=float, default=1.0, help="reality-gap severity of part C's robots (0: none)")
     p.add_argument("--tres-pop", type=int, default=20)
     p.add_argument("--tres-generations", type=int, default=100)
     p.add_argument("--duty-map", default="sim/maps/hexapod-duty.npz")
@@ -726,7 +820,7 @@ def main() -> int:
     if args.from_json:
         log(f"wrote {write_report(json.loads(args.from_json.read_text()), where)}")
         return 0
-    path = where / "transferability-results.json"
+    path = results_path(args)
     results: dict[str, Any] = json.loads(path.read_text()) if path.is_file() else {}
     if args.tables:
         print(tables(results))
@@ -736,8 +830,9 @@ def main() -> int:
         t0 = time.perf_counter()
         {"A": part_a, "B": part_b, "C": part_c}[part](args, results)
         results[part]["provenance"] = run_provenance()
-        results.setdefault("seconds", {})[part] = time.perf_counter() - t0
-        path.write_text(json.dumps(to_jsonable(results), indent=1) + "\n")
+        results.setdefault("seconds", {})[part] = (time.perf_counter() - t0 if part != "C" else  # C resumes
+                                                   sum(r["wall_s"] for r in results["C"]["runs"]))
+        save_results(results, args)
     log(f"done in {time.perf_counter() - started:.0f} s; wrote {path} and {write_report(json.loads(path.read_text()), where)}")
     return 0 if all(math.isfinite(v) for v in results.get("seconds", {}).values()) else 1
 

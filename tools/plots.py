@@ -187,3 +187,19 @@ def _circle(centre: np.ndarray, radius: float, color: str) -> Any:
     from matplotlib.patches import Circle
 
     return Circle((float(centre[0]), float(centre[1])), radius, fill=False, color=color, lw=1.0)
+
+
+def grouped_boxes(ax: Any, names: Sequence[str], series: dict[str, list[np.ndarray]]) -> None:
+    """One box per series at each of ``names``, side by side, with a legend of the series."""
+    width = 0.8 / len(series)
+    for k, (label, data) in enumerate(series.items()):
+        positions = np.arange(len(names)) + (k - (len(series) - 1) / 2) * width
+        parts = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, manage_ticks=False,
+                           medianprops={"color": "black"})
+        for box in parts["boxes"]:
+            box.set_facecolor(f"C{k}")
+            box.set_alpha(0.6)
+        ax.plot([], [], color=f"C{k}", lw=6, alpha=0.6, label=label)
+    ax.set_xticks(np.arange(len(names)), names)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8, ncol=2)

@@ -21,7 +21,8 @@ from learning import mapfile
 from learning.metrics import summary
 from learning.stats import SIGNIFICANCE, compare, describe, finite
 from tools.common import markdown_table, to_jsonable
-from tools.protocol import METHODS, Protocol, results
+from tools.plots import grouped_boxes
+from tools.protocol import METHODS, Protocol, Source, results
 
 # The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
 # and robot seconds of the physical hexapod as median [5th; 95th percentile] over 8 maps x 5 runs, and the
@@ -36,6 +37,7 @@ METHOD_NAMES = {"ite": "IT&E", "best": "best elite, no adaptation", "random": "r
 MEASURES = {"coverage": "coverage", "qd_score": "QD-score", "best": "best elite"}
 DAMAGED = "C2-C6"  # the thesis' "five damage conditions"
 CURVES_FIGURE, TRIALS_FIGURE, PERFORMANCE_FIGURE = "maps-curves.png", "trials.png", "performance.png"
+SOURCES_FIGURE = "sources.png"
 
 
 # --- data -----------------------------------------------------------------------------------------
@@ -65,17 +67,20 @@ def map_curves(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
     return curves
 
 
-def map_finals(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
-    """Per operator, what each seed's finished map holds (a map still being built is compared on the curves
-    only: the table compares equal budgets)."""
+def map_finals(protocol: Protocol, source: Source | None = None) -> dict[str, list[dict[str, Any]]]:
+    """Per operator of ``[maps]`` (or of one source), what each seed's finished map holds (a map still being
+    built is compared on the curves only: the table compares equal budgets)."""
+    task, variations, seeds, evaluations = ((protocol.maps.task, protocol.maps.variations, protocol.maps.seeds,
+                                             protocol.maps.evaluations) if source is None else
+                                            (source.task, (source.variation,), source.seeds, source.evaluations))
     finals: dict[str, list[dict[str, Any]]] = {}
-    for variation in protocol.maps.variations:
-        for seed in protocol.maps.seeds:
-            path = protocol.map_path(variation, seed)
+    for variation in variations:
+        for seed in seeds:
+            path = protocol.map_path(variation, seed, task)
             if not path.exists():
                 continue
             m = mapfile.load(path)
-            if m.evaluations < protocol.maps.evaluations:
+            if m.evaluations < evaluations:
                 continue
             doc = summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
             finals.setdefault(variation, []).append({"seed": seed, "evaluations": m.evaluations, **doc})
@@ -92,6 +97,7 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
             "curves": map_curves(protocol),
             "adaptation": _adaptation_section([r for r in runs if r["source"] == reference],
                                               protocol.adaptation.conditions),
+            "sources": _sources_section(protocol, runs),
             "provenance": _provenance(protocol),
             "thesis": {"source": THESIS_SOURCE, "trials": THESIS_TRIALS, "seconds": THESIS_SECONDS,
                        "maps": THESIS_MAPS}}
@@ -139,13 +145,7 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
     method's performance against the oracle and the intact robot, and IT&E against each baseline (paired
     Wilcoxon: the same map, condition and real robot)."""
     intact = {(r["map"], r["run"]): _value(r, "ite") for r in runs if r["condition"] == "C1"}
-    groups: dict[str, list[dict[str, Any]]] = {}
-    for r in runs:
-        groups.setdefault(r["condition"], []).append(r)
-    names = list(groups)
-    damaged = [c for c in names if c.split(":")[0] in ("C2", "C3", "C4", "C5", "C6")]
-    if damaged:
-        groups[DAMAGED] = [r for c in damaged for r in groups[c]]
+    groups = _by_condition(runs)
     rows = {}
     for name, group in groups.items():
         row: dict[str, Any] = {"runs": len(group), "maps": len({r["map"] for r in group})}
@@ -164,8 +164,53 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
         row["tests"] = {method: _both_ways(ite, [_value(r, method) for r in group], paired=True)
                         for method in METHODS if method != "ite"}
         rows[name] = row
-    order = names + ([DAMAGED] if damaged else [])
-    return {"order": order, "conditions": rows, "runs": len(runs)}
+    return {"order": list(rows), "conditions": rows, "runs": len(runs)}
+
+
+def _damaged(name: str) -> bool:
+    return name.split(":")[0] in ("C2", "C3", "C4", "C5", "C6")
+
+
+def _by_condition(runs: list[dict[str, Any]], pool_from: int = 1) -> dict[str, list[dict[str, Any]]]:
+    """The runs per condition in their order, and the damaged ones pooled when there are ``pool_from`` or
+    more damaged conditions."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in runs:
+        groups.setdefault(r["condition"], []).append(r)
+    damaged = [c for c in groups if _damaged(c)]
+    if len(damaged) >= pool_from:
+        groups[DAMAGED] = [r for c in damaged for r in groups[c]]
+    return groups
+
+
+def _sources_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """IT&E from every other source against IT&E from the reference one, robot by robot (the same real robot,
+    condition and trial seed): per condition the trials and the performance, with paired Wilcoxon tests of
+    both, and each source's maps."""
+    reference, *others = protocol.sources
+    paired = {(r["robot"], r["condition"]): r for r in runs if r["source"] == reference.name}
+    out: dict[str, Any] = {"reference": reference.name, "sources": {}}
+    for source in others:
+        mine = [r for r in runs if r["source"] == source.name]
+        rows = {}
+        for name, group in _by_condition(mine, pool_from=2).items():
+            theirs = [paired.get((r["robot"], r["condition"])) for r in group]
+            walked = [_value(r, "ite") for r in group]
+            walked_ref = [None if t is None else _value(t, "ite") for t in theirs]
+            trials = [r["methods"]["ite"]["trials"] for r in group]
+            trials_ref = [None if t is None else t["methods"]["ite"]["trials"] for t in theirs]
+            rows[name] = {"runs": len(group), "paired": sum(t is not None for t in theirs),
+                          "trials": describe(trials), "reference_trials": describe(trials_ref),
+                          "ite": describe(walked), "reference_ite": describe(walked_ref),
+                          "vs_oracle": describe([_ratio(v, r["oracle"]["best"]) for v, r in
+                                                 zip(walked, group, strict=True)]),
+                          "tests": {"performance": _both_ways(walked, walked_ref, paired=True),
+                                    "trials": _both_ways(trials, trials_ref, paired=True)}}
+        maps = map_finals(protocol, source).get(source.variation, [])
+        out["sources"][source.name] = {
+            "task": source.task, "variation": source.variation, "conditions": rows, "order": list(rows),
+            "maps": {key: describe([m[key] for m in maps]) for key in ("coverage", "best", "evaluations")}}
+    return out
 
 
 # --- the page -------------------------------------------------------------------------------------
@@ -211,6 +256,7 @@ def render(doc: dict[str, Any]) -> str:
              f"a one-sided rank test, `*` below {SIGNIFICANCE:g}. Thesis: {THESIS_SOURCE}.", ""]
     lines += _maps_part(doc)
     lines += _adaptation_part(doc)
+    lines += _sources_part(doc)
     lines += ["## Discussion", ""] + [f"- {s}" for s in discussion(doc)] + [""]
     lines += ["## Provenance", ""]
     seen: dict[tuple[str, str], int] = {}
@@ -287,6 +333,36 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _sources_part(doc: dict[str, Any]) -> list[str]:
+    sources = doc["sources"]
+    if not sources["sources"]:
+        return []
+    rows = []
+    for name, src in sources["sources"].items():
+        m = src["maps"]
+        maps = (f"{m['evaluations']['n']}: {_cell(m['coverage'], 1, 100)}%, {_cell(m['best'], 2)} m"
+                if m["evaluations"]["n"] else "-")
+        for condition in src["order"]:
+            r = src["conditions"][condition]
+            t = r["tests"]
+            rows.append([f"`{name}`", maps, condition, f"{r['runs']} ({r['paired']})", _cell(r["trials"]),
+                         _cell(r["reference_trials"]), _cell(r["ite"], 2), _cell(r["reference_ite"], 2),
+                         _cell(r["vs_oracle"], 0, 100), f"{_p(t['performance']['greater'])}, {_p(t['performance']['less'])}",
+                         f"{_p(t['trials']['less'])}, {_p(t['trials']['greater'])}"])
+    reference = sources["reference"]
+    return ["### IT&E from other maps", "",
+            f"IT&E from each other source against IT&E from the `{reference}` maps above, on the same real robots "
+            "(the same map seed, run, condition and trial seed; `runs (paired)`). Maps: how many, their coverage "
+            "and best elite. `% of oracle` is against the source's own estimated oracle (its top elites on the "
+            "damaged simulator, measured on the robot). `p`: Wilcoxon signed-rank, one-sided; performance "
+            f"higher, then lower than from `{reference}`; trials fewer, then more. The thesis shows its "
+            "body-orientation runs (C1 and C3, 8 maps x 5 runs) in Fig. 4.9b without numbers in its text.", "",
+            markdown_table(["source", "maps (coverage, best)", "condition", "runs (paired)", "trials",
+                            f"trials from `{reference}`", "IT&E (m)", f"IT&E from `{reference}` (m)", "% of oracle",
+                            "p further, less far", "p fewer, more trials"], rows),
+            "", f"![IT&E per condition and source]({SOURCES_FIGURE})", ""]
+
+
 def discussion(doc: dict[str, Any]) -> list[str]:
     """Where the project matches, beats or falls short of the thesis, from the numbers alone."""
     out = []
@@ -346,6 +422,22 @@ def discussion(doc: dict[str, Any]) -> list[str]:
             if not_beaten:
                 text += f"; no significant difference from {', '.join(not_beaten)}"
             out.append(text + ".")
+    reference = doc["sources"]["reference"]
+    for name, src in doc["sources"]["sources"].items():
+        for condition in src["order"]:
+            r = src["conditions"][condition]
+            t = r["tests"]
+            if r["ite"]["median"] is None or r["reference_ite"]["median"] is None:
+                continue
+            further = ("walks further than" if t["performance"]["greater"]["significant"] else
+                       "walks less far than" if t["performance"]["less"]["significant"] else
+                       "shows no significant difference in performance from")
+            trials = ("; it needs fewer trials" if t["trials"]["less"]["significant"] else
+                      "; it needs more trials" if t["trials"]["greater"]["significant"] else "")
+            p = min(t["performance"]["greater"]["p"] or 1.0, t["performance"]["less"]["p"] or 1.0)
+            out.append(f"{condition}: IT&E from `{name}` maps {further} from `{reference}` (median "
+                       f"{r['ite']['median']:.2f} m against {r['reference_ite']['median']:.2f} m over "
+                       f"{_count(r['paired'], 'paired run')}, p = {p:.2g}){trials}.")
     return out
 
 
@@ -417,25 +509,22 @@ def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path) ->
 def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Path) -> None:
     """Each method's performance as % of the oracle, per condition, as grouped box plots."""
     plt, fig, axes = _figure(1, 9.0, 4.0)
-    ax = axes[0]
     names = [c for c in order if c != DAMAGED]
-    width = 0.8 / len(METHODS)
-    for k, method in enumerate(METHODS):
-        data = []
-        for c in names:
-            values = [_ratio(_value(r, method), r["oracle"]["best"]) for r in runs if r["condition"] == c]
-            data.append(100 * finite(values))
-        positions = np.arange(len(names)) + (k - (len(METHODS) - 1) / 2) * width
-        parts = ax.boxplot(data, positions=positions, widths=width * 0.9, patch_artist=True, manage_ticks=False,
-                           medianprops={"color": "black"})
-        for box in parts["boxes"]:
-            box.set_facecolor(f"C{k}")
-            box.set_alpha(0.6)
-        ax.plot([], [], color=f"C{k}", lw=6, alpha=0.6, label=METHOD_NAMES[method])
-    ax.set_xticks(np.arange(len(names)), names)
-    ax.set_ylabel("% of the oracle")
-    ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8, ncol=2)
+    grouped_boxes(axes[0], names, {METHOD_NAMES[m]: [100 * finite([_ratio(_value(r, m), r["oracle"]["best"]) for r
+                                                                     in runs if r["condition"] == c]) for c in names]
+                                    for m in METHODS})
+    axes[0].set_ylabel("% of the oracle")
+    _save(plt, fig, path)
+
+
+def plot_sources(runs: list[dict[str, Any]], path: Path) -> None:
+    """IT&E's performance (m) per condition from each source's maps, as grouped box plots."""
+    plt, fig, axes = _figure(1, 9.0, 4.0)
+    names = list(dict.fromkeys(r["condition"] for r in runs))
+    sources = list(dict.fromkeys(r["source"] for r in runs))
+    grouped_boxes(axes[0], names, {source: [finite([_value(r, "ite") for r in runs if r["condition"] == c and
+                                                     r["source"] == source]) for c in names] for source in sources})
+    axes[0].set_ylabel("IT&E: forward displacement in 5 s (m)")
     _save(plt, fig, path)
 
 
@@ -453,8 +542,12 @@ def write_report(protocol: Protocol) -> dict[str, Any]:
         plot_curves(doc, out / CURVES_FIGURE)
         files.append(str(out / CURVES_FIGURE))
     if runs:
-        plot_trials(runs, doc["adaptation"]["order"], out / TRIALS_FIGURE)
-        plot_performance(runs, doc["adaptation"]["order"], out / PERFORMANCE_FIGURE)
+        reference = [r for r in runs if r["source"] == doc["sources"]["reference"]]
+        plot_trials(reference, doc["adaptation"]["order"], out / TRIALS_FIGURE)
+        plot_performance(reference, doc["adaptation"]["order"], out / PERFORMANCE_FIGURE)
         files += [str(out / TRIALS_FIGURE), str(out / PERFORMANCE_FIGURE)]
+    if doc["sources"]["sources"] and runs:
+        plot_sources(runs, out / SOURCES_FIGURE)
+        files.append(str(out / SOURCES_FIGURE))
     return {"files": files, "doc": doc}
 

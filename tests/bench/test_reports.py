@@ -110,7 +110,11 @@ def test_transferability_findings_follow_the_results() -> None:
     same["B"]["with_transferability"].update(errors_cm=list(wo["errors_cm"]), median_error_cm=wo["median_error_cm"])
     assert "the repertoire is not closer, but not significantly more accurate" in _tbr(same)
 
-    rows = copy.deepcopy(data)
-    for k, row in rows["C"]["conditions"].items():
-        row["ite"]["best_5s_m"] = row["t_resilience"]["best_5s_m"] + (0.5 if k in ("C3", "C5") else -0.5)
-    assert "IT&E's beats T-Resilience's on C3 and C5" in _tbr(rows)
+    rows = copy.deepcopy(data)  # IT&E clearly ahead on C3 and C5, behind elsewhere, in every run
+    for run in rows["C"]["runs"]:
+        run["ite"]["best_5s_m"] = run["t_resilience"]["best_5s_m"] + (0.5 if run["condition"] in ("C3", "C5") else -0.5)
+    text = _tbr(rows)
+    assert "walks significantly further than IT&E's on C1, C2, C4 and C6 and less far on C3 and C5" in text
+    one = copy.deepcopy(rows)  # one run per condition cannot show a difference
+    one["C"]["runs"] = [r for r in one["C"]["runs"] if r["run"] == 0]
+    assert "further than IT&E's on no condition and less far on no condition" in _tbr(one)

@@ -12,7 +12,7 @@ import pytest
 
 from tools import cli
 from tools import protocol as protocols
-from tools.protocol_report import DAMAGED, _adaptation_section, discussion
+from tools.protocol_report import DAMAGED, _adaptation_section, _sources_section, discussion
 
 SMOKE = Path(__file__).resolve().parents[2] / "bench" / "protocol" / "smoke.toml"
 SHIPPED = SMOKE.with_name("hexapod.toml")
@@ -90,7 +90,8 @@ def test_a_missing_protocol_file_says_so(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
-    """The smoke protocol run once (two 60-evaluation maps, 2 conditions x 2 runs, in two processes)."""
+    """The smoke protocol run once (three 60-evaluation maps; 2 conditions x 2 runs from the thesis-operator
+    map and 1 x 2 from the body-orientation map; in two processes)."""
     out = tmp_path_factory.mktemp("smoke")
     code = cli.main(["experiment", "run", str(SMOKE), "--out", str(out), "--workers", "2", "--no-progress"])
     assert code == 0
@@ -102,7 +103,7 @@ def _lines(out: Path) -> list[dict]:
 
 
 def test_every_unit_runs_each_method_with_its_own_budget(smoke):
-    runs = _lines(smoke)
+    runs = [r for r in _lines(smoke) if "hexapod-duty" in r["map"]]
     assert sorted((r["condition"], r["run"]) for r in runs) == [("C1", 0), ("C1", 1), ("C4:2", 0), ("C4:2", 1)]
     for r in runs:
         m = r["methods"]
@@ -116,11 +117,32 @@ def test_every_unit_runs_each_method_with_its_own_budget(smoke):
     assert robots[(0, "C1")] == robots[(0, "C4:2")] != robots[(1, "C1")]
 
 
+def _pairs(runs: list[dict]) -> dict:
+    return {(r["condition"], r["run"]): (r["robot"], r["seed"]) for r in runs}
+
+
+def test_every_source_adapts_on_the_same_robots_with_the_same_trial_seeds(smoke):
+    runs = protocols.results(protocols.load(SMOKE, smoke))
+    duty = [r for r in runs if r["source"] == "hexapod-duty/thesis"]
+    orientation = [r for r in runs if r["source"] == "hexapod-orientation/thesis"]
+    assert [(r["condition"], r["run"]) for r in orientation] == [("C4:2", 0), ("C4:2", 1)]
+    assert all("hexapod-orientation-thesis-seed1" in r["map"] for r in orientation)
+    assert _pairs(orientation).items() <= _pairs(duty).items()
+    assert orientation[0]["methods"]["ite"]["log"] != duty[-2]["methods"]["ite"]["log"]  # other maps, other gaits
+    # a second operator of [adaptation] is one more source, paired the same way, with keys of its own
+    both = protocols.load(_config(smoke, SMOKE.read_text().replace('variations = ["thesis"]',
+                                                                   'variations = ["thesis", "random"]')), smoke)
+    every = protocols.units(both)
+    random_units = [u for u in every if u.source == "hexapod-duty/random"]
+    assert len(every) == 10 and len({u.key for u in every}) == 10
+    assert {(u.condition, u.run): (u.robot, u.seed) for u in random_units} == _pairs(duty)
+
+
 def test_a_rerun_does_nothing_and_a_crash_loses_only_the_unit_being_written(smoke, tmp_path, capsys):
     out = tmp_path / "copy"
     shutil.copytree(smoke, out)
     code, doc, _ = _run(capsys, "experiment", "run", str(SMOKE), "--out", str(out), "--workers", "1")
-    assert code == 0 and doc["ran"] == 0 and doc["already"] == 4
+    assert code == 0 and doc["ran"] == 0 and doc["already"] == 6
     assert all(not m["ran"] for m in doc["maps"])
     lines = (out / "runs.jsonl").read_text().splitlines()
     lost = json.loads(lines[-1])
@@ -135,24 +157,28 @@ def test_a_rerun_does_nothing_and_a_crash_loses_only_the_unit_being_written(smok
 
 def test_status_counts_the_units_and_a_changed_setting_makes_them_new(smoke, tmp_path, capsys):
     code, doc, _ = _run(capsys, "experiment", "status", str(SMOKE), "--out", str(smoke))
-    assert code == 0 and doc["done"] == doc["units"] == 4 and doc["eta_s"] == 0
+    assert code == 0 and doc["done"] == doc["units"] == 6 and doc["eta_s"] == 0
     changed = _config(tmp_path, SMOKE.read_text().replace("oracle_top = 3", "oracle_top = 4"))
     plan = protocols.load(changed, smoke)
-    assert protocols.results(plan) == [] and len(protocols.units(plan)) == 4
-    noisier = _config(tmp_path, SMOKE.read_text() + "noise = 0.00025\n")
+    assert protocols.results(plan) == [] and len(protocols.units(plan)) == 6
+    noisier = _config(tmp_path, SMOKE.read_text().replace("settle = 0.2", "settle = 0.2\nnoise = 0.00025"))
     assert protocols.results(protocols.load(noisier, smoke)) == []
-    explicit_default = _config(tmp_path, SMOKE.read_text() + "noise = 0.0\n")
-    assert len(protocols.results(protocols.load(explicit_default, smoke))) == 4
+    explicit_default = _config(tmp_path, SMOKE.read_text().replace("settle = 0.2", "settle = 0.2\nnoise = 0.0"))
+    assert len(protocols.results(protocols.load(explicit_default, smoke))) == 6
 
 
 def test_the_report_is_written_from_the_data_and_regenerates_identically(smoke, capsys):
     code, doc, _ = _run(capsys, "experiment", "report", str(SMOKE), "--out", str(smoke))
     assert code == 0
     names = {Path(f).name for f in doc["report"]}
-    assert {"report.json", "report.md", "maps-curves.png", "trials.png", "performance.png"} <= names
+    assert {"report.json", "report.md", "maps-curves.png", "trials.png", "performance.png", "sources.png"} <= names
     first = (smoke / "report.md").read_text()
     report = json.loads((smoke / "report.json").read_text())
     assert report["adaptation"]["runs"] == 4 and report["adaptation"]["order"] == ["C1", "C4:2", DAMAGED]
+    orientation = report["sources"]["sources"]["hexapod-orientation/thesis"]
+    assert orientation["order"] == ["C4:2"] and orientation["conditions"]["C4:2"]["paired"] == 2
+    assert orientation["maps"]["evaluations"]["n"] == 1
+    assert "### IT&E from other maps" in first and "`hexapod-orientation/thesis`" in first
     assert report["thesis"]["trials"]["C1"] == [3.0, 2.0, 5.0]
     assert "| C1 |" in first and "3 [2; 5]" in first and "## Discussion" in first
     _run(capsys, "experiment", "report", str(SMOKE), "--out", str(smoke))
@@ -166,7 +192,7 @@ def test_maps_stage_resumes_a_map_to_a_larger_budget(smoke, tmp_path, capsys):
     code, doc, err = _run(capsys, "experiment", "run", str(bigger), "--out", str(out), "--workers", "1",
                           "--only", "maps")
     assert code == 0, err
-    assert [m["evaluations"] for m in doc["maps"]] == [80, 80]
+    assert [m["evaluations"] for m in doc["maps"]] == [80, 80, 80]
     assert protocols.results(protocols.load(bigger, out)) == []  # the units of the old maps are stale
 
 
@@ -187,7 +213,7 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     assert all(t["greater"]["significant"] and not t["less"]["significant"] for t in damaged["tests"].values())
     assert damaged["ite"]["vs_intact"]["median"] == pytest.approx(0.835)
     doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"adaptation": {"variations": ["thesis"]}},
-           "adaptation": section}
+           "adaptation": section, "sources": {"reference": "hexapod-duty/thesis", "sources": {}}}
     assert any(line.startswith(f"{DAMAGED}: IT&E beats best elite") for line in discussion(_json(doc)))
 
     tied = [_unit("C4:0", r, 0.5 + 0.01 * (-1) ** r, 0.5) for r in range(8)]
@@ -199,6 +225,33 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     beaten = [_unit("C4:0", r, 0.3 + 0.01 * r, 0.6) for r in range(8)]
     doc["adaptation"] = _adaptation_section(beaten, ["C4:0"])
     assert any(line.startswith("C4:0: IT&E does worse than best elite") for line in discussion(_json(doc)))
+
+
+def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_path):
+    config = _config(tmp_path, SMOKE.read_text().replace('conditions = ["C4:2"]', 'conditions = ["C1", "C4:2"]'))
+    plan = protocols.load(config, tmp_path)
+
+    def runs(gain: float) -> list[dict]:
+        out = []
+        for source in ("hexapod-duty/thesis", "hexapod-orientation/thesis"):
+            for r in range(8):
+                for condition in ("C1", "C4:2"):
+                    unit = _unit(condition, r, 0.5 + 0.01 * r + (gain if "orientation" in source else 0), 0.2)
+                    out.append({**unit, "source": source, "robot": r})
+        return out
+
+    def lines(gain: float) -> list[str]:
+        return discussion(_json({"maps": {"operators": {}, "tests": {}}, "adaptation": _adaptation_section([], []),
+                                 "protocol": {"adaptation": {"variations": ["thesis"]}},
+                                 "sources": _sources_section(plan, runs(gain))}))
+
+    section = _sources_section(plan, runs(0.1))["sources"]["hexapod-orientation/thesis"]
+    assert section["order"] == ["C1", "C4:2"]  # one damaged condition: nothing pooled
+    assert section["conditions"]["C4:2"]["paired"] == 8
+    assert any(line.startswith("C4:2: IT&E from `hexapod-orientation/thesis` maps walks further") for line in lines(0.1))
+    assert any("walks less far" in line for line in lines(-0.1))
+    tied = [line for line in lines(0.0) if "hexapod-orientation" in line]
+    assert len(tied) == 2 and all("no significant difference" in line for line in tied)
 
 
 def _json(doc: dict) -> dict:
