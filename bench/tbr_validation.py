@@ -106,84 +106,109 @@ def map_elites_endpoint(evals: int, seed: int, nthread: int) -> tuple[Repertoire
     return rep, points
 
 
-ALGORITHMS_A = ("MAP-Elites", "TBR-Evolution", "NS", "NSLC", "per-target")
+A_NAMES = ("MAP-Elites", "TBR-Evolution", "NS", "NSLC", "nearest", "orientation")
+A_MEASURES = {"controllers": "controllers", "sparseness_cm": "sparseness (cm)",
+              "orientation_error_deg": "orientation error (deg)"}
 
 
 def part_a(args: argparse.Namespace, results: dict[str, Any]) -> None:
-    """Each algorithm's repertoire goes to ``--cache`` so that a subset can be rerun and still be plotted."""
+    """Every algorithm once per seed (``--seeds`` seeds from ``--seed``), each seed saved as it ends; a rerun
+    with the same settings runs only the seeds still missing. The first seed's repertoires go to ``--cache``
+    for the figure of the archives."""
     evals, pop = args.evals, args.pop_size
-    gens = evals // pop - 1
+    settings = {"evaluations": evals, "pop_size": pop, "generations": evals // pop - 1, "target_pop": args.target_pop,
+                "targets_count": args.targets, "settings": {k: getattr(TBRConfig(), k) for k in ("k", "rho", "tau")}}
+    old = results.get("A", {})
+    runs = old.get("runs", {}) if {k: old.get(k) for k in settings} == settings else {}
+    out: dict[str, Any] = {**settings, "seed": args.seed, "runs": runs}
+    results["A"] = out
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    out: dict[str, Any] = results.get("A") or {}
-    if not args.algorithms:  # replot what the cache and the results file hold
-        evals = out.get("evaluations", evals)
-    elif out.get("evaluations") != evals:
-        out = {}
-    out.update(evaluations=evals, pop_size=pop, generations=evals // pop - 1, seed=args.seed,
-               target_pop=args.target_pop, settings={k: getattr(TBRConfig(), k) for k in ("k", "rho", "tau")})
-    for key in ("curves", "final", "populations"):
-        out.setdefault(key, {})
-    todo = args.algorithms
-    if "MAP-Elites" in todo:
-        log(f"A: MAP-Elites, {evals} evaluations")
-        rep, out["curves"]["MAP-Elites"] = map_elites_endpoint(evals, args.seed, args.nthread)
-        rep.save(cache / "A-MAP-Elites.npz")
-    for name, variant in (("TBR-Evolution", "tbr-sim"), ("NS", "ns"), ("NSLC", "nslc")):
-        if name not in todo:
+    for seed in range(args.seed, args.seed + args.seeds):
+        if str(seed) in runs:
             continue
-        log(f"A: {name}, {gens} generations of {pop}")
-        res = run_variant(variant, simulator(args.nthread), pop_size=pop, generations=gens, seed=args.seed,
-                          record_every=max(1, gens // 15))
-        res.repertoire.save(cache / f"A-{name}.npz")
-        out["curves"][name] = curve(res.history)
-        last = res.history[-1]
-        out["populations"][name] = {"sparseness_cm": last.population_sparseness_cm,
-                                    "orientation_error_deg": last.population_orientation_error_deg}
-    if "per-target" in todo:
-        targets = kmeans_targets(args.targets, seed=args.seed)
-        log(f"A: per-target controls, {args.targets} targets")
-        ctl = per_target_controls(simulator(args.nthread), targets, evals, pop_size=args.target_pop, seed=args.seed,
-                                  record_every=5)
-        ctl.nearest.save(cache / "A-nearest.npz")
-        ctl.orientation.save(cache / "A-orientation.npz")
-        out["curves"]["nearest"] = curve(ctl.history["nearest"])
-        out["curves"]["orientation"] = curve(ctl.history["orientation"])
-        out["targets"] = targets
-    names = ("MAP-Elites", "TBR-Evolution", "NS", "NSLC", "nearest", "orientation")
-    reps = {n: Repertoire.load(cache / f"A-{n}.npz") for n in names if (cache / f"A-{n}.npz").is_file()}
-    out["final"] = {k: final(v) for k, v in reps.items()}
-    out["curves"] = {n: out["curves"][n] for n in names if n in out["curves"]}
-    results["A"] = out
+        start = time.perf_counter()
+        runs[str(seed)] = {**_part_a_seed(args, seed, cache if seed == args.seed else None),
+                           "wall_s": time.perf_counter() - start}
+        save_results(results, args)
+    out["runs"] = {k: runs[k] for k in sorted(runs, key=int)}
+    reps = {n: Repertoire.load(cache / f"A-{n}.npz") for n in A_NAMES if (cache / f"A-{n}.npz").is_file()}
     plot_part_a(reps, out, Path(args.out))
 
 
+def _part_a_seed(args: argparse.Namespace, seed: int, cache: Path | None) -> dict[str, Any]:
+    """One seed of part A: every algorithm's final measures, curves and (TBR, NS, NSLC) population."""
+    evals, pop = args.evals, args.pop_size
+    gens = evals // pop - 1
+    reps: dict[str, Repertoire] = {}
+    curves: dict[str, Any] = {}
+    populations: dict[str, Any] = {}
+    log(f"A: seed {seed}: MAP-Elites, {evals} evaluations")
+    reps["MAP-Elites"], curves["MAP-Elites"] = map_elites_endpoint(evals, seed, args.nthread)
+    for name, variant in (("TBR-Evolution", "tbr-sim"), ("NS", "ns"), ("NSLC", "nslc")):
+        log(f"A: seed {seed}: {name}, {gens} generations of {pop}")
+        res = run_variant(variant, simulator(args.nthread), pop_size=pop, generations=gens, seed=seed,
+                          record_every=max(1, gens // 15))
+        reps[name], curves[name] = res.repertoire, curve(res.history)
+        last = res.history[-1]
+        populations[name] = {"sparseness_cm": last.population_sparseness_cm,
+                             "orientation_error_deg": last.population_orientation_error_deg}
+    targets = kmeans_targets(args.targets, seed=seed)
+    log(f"A: seed {seed}: per-target controls, {args.targets} targets")
+    ctl = per_target_controls(simulator(args.nthread), targets, evals, pop_size=args.target_pop, seed=seed,
+                              record_every=5)
+    reps["nearest"], reps["orientation"] = ctl.nearest, ctl.orientation
+    curves["nearest"], curves["orientation"] = curve(ctl.history["nearest"]), curve(ctl.history["orientation"])
+    if cache is not None:
+        for name, rep in reps.items():
+            rep.save(cache / f"A-{name}.npz")
+    return {"final": {n: final(reps[n]) for n in A_NAMES}, "curves": curves, "populations": populations,
+            "targets": targets}
+
+
+def a_values(a: dict[str, Any], name: str, key: str, part: str = "final") -> list[float]:
+    """One measure of one algorithm (or of its population), one value per seed."""
+    return [float(r[part][name][key]) for r in a["runs"].values() if name in r[part]]
+
+
+def a_curve(a: dict[str, Any], name: str, key: str) -> tuple[np.ndarray, np.ndarray]:
+    """The median curve over seeds (at the first seed's evaluation counts)."""
+    curves = [r["curves"][name] for r in a["runs"].values() if name in r["curves"]]
+    x = np.asarray(curves[0]["evaluations"], dtype=float)
+    y = np.asarray([np.interp(x, c["evaluations"], c[key]) for c in curves])
+    return x, np.median(y, axis=0)
+
+
 def plot_part_a(reps: dict[str, Repertoire], out: dict[str, Any], where: Path) -> None:
+    """The first seed's archives (when the cache has them) and the median curves over seeds."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 3, figsize=(15, 9))
-    for ax, (name, rep) in zip(axes.ravel(), reps.items(), strict=False):
-        s = rep.summary()
-        draw_repertoire(ax, rep, title=f"{name}: {s['controllers']} controllers, {s['sparseness_cm']:.2f} cm, "
-                                       f"{s['orientation_error_deg']:.1f} deg")
-        ax.set_xlim(-0.8, 0.8)
-        ax.set_ylim(-0.6, 0.6)
-    fig.suptitle(f"Repertoires after {out['evaluations']} evaluations (endpoints after 3 s; solid: final "
-                 "orientation, dashed: desired)")
-    fig.tight_layout()
-    fig.savefig(where / "transferability-repertoires.png", dpi=110)
-    plt.close(fig)
+    if reps:
+        fig, axes = plt.subplots(2, 3, figsize=(15, 9))
+        for ax, (name, rep) in zip(axes.ravel(), reps.items(), strict=False):
+            s = rep.summary()
+            draw_repertoire(ax, rep, title=f"{name}: {s['controllers']} controllers, {s['sparseness_cm']:.2f} cm, "
+                                           f"{s['orientation_error_deg']:.1f} deg")
+            ax.set_xlim(-0.8, 0.8)
+            ax.set_ylim(-0.6, 0.6)
+        fig.suptitle(f"Repertoires of seed {out['seed']} after {out['evaluations']} evaluations (endpoints after 3 s; "
+                     "solid: final orientation, dashed: desired)")
+        fig.tight_layout()
+        fig.savefig(where / "transferability-repertoires.png", dpi=110)
+        plt.close(fig)
 
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    for name, c in out["curves"].items():
-        for ax, key in zip(axes, ("controllers", "sparseness_cm", "orientation_error_deg"), strict=True):
-            ax.plot(c["evaluations"], c[key], label=name)
-    for ax, label in zip(axes, ("controllers", "sparseness (cm)", "orientation error (deg)"), strict=True):
+    for name in A_NAMES:
+        if not a_values(out, name, "controllers"):
+            continue
+        for ax, key in zip(axes, A_MEASURES, strict=True):
+            ax.plot(*a_curve(out, name, key), label=name)
+    for ax, label in zip(axes, A_MEASURES.values(), strict=True):
         ax.set_xlabel("evaluations")
-        ax.set_ylabel(label)
+        ax.set_ylabel(f"{label}, median of {len(out['runs'])} seeds")
     axes[1].set_yscale("log")
     axes[0].legend(fontsize=8)
     fig.tight_layout()
@@ -322,6 +347,8 @@ def _part_c_run(args: argparse.Namespace, damage: Any, gap: str | None, seed: in
 
 # The original's published results (spec 3.3 and 5; the per-target sparseness: thesis 3.2, Fig. 3.7).
 THESIS_EVALUATIONS = 1_000_000  # per simulated repertoire
+THESIS_RUNS = 40  # replicates of the MAP-Elites vs TBR-Evolution comparison (thesis 3.3.2.1)
+THESIS_P = 1e-13  # its rank-sum tests of sparseness and orientation error
 THESIS_ENDPOINT = {  # after 1 M evaluations, median of 40 runs
     "MAP-Elites": {"controllers": 1271, "sparseness_cm": 1.74, "orientation_error_deg": 0.06},
     "TBR-Evolution": {"controllers": 468.5, "sparseness_cm": 2.10, "orientation_error_deg": 1.83},
@@ -348,16 +375,39 @@ def _names(names: list[str]) -> str:
     return ", ".join(names[:-1]) + f" and {names[-1]}" if len(names) > 1 else "".join(names)
 
 
+A_PAIRS = (("TBR-Evolution", "MAP-Elites"), ("TBR-Evolution", "NS"), ("TBR-Evolution", "NSLC"))
+
+
+def a_test(a: dict[str, Any], x: str, y: str, key: str, part: str = "final") -> dict[str, dict[str, Any]]:
+    """``x`` against ``y`` over seeds (Mann-Whitney, as the thesis' rank-sum tests), higher then lower."""
+    vx, vy = a_values(a, x, key, part), a_values(a, y, key, part)
+    return {side: compare(vx, vy, paired=False, alternative=side).to_json() for side in ("greater", "less")}
+
+
 def table_a(a: dict[str, Any]) -> list[str]:
-    lines = [f"Simulation only, {a['evaluations']} evaluations each (population {a['pop_size']}, "
-             f"{a['generations']} generations):", "",
-             "| algorithm | controllers | sparseness (cm) | orientation error (deg) |", "|---|---|---|---|"]
-    for name, row in a["final"].items():
-        lines.append(f"| {name} | {row['controllers']} | {_f(row['sparseness_cm'])} | "
-                     f"{_f(row['orientation_error_deg'])} |")
-    for name, row in a.get("populations", {}).items():
-        lines.append(f"| {name} population | {a['pop_size']} | {_f(row['sparseness_cm'])} | "
-                     f"{_f(row['orientation_error_deg'])} |")
+    seeds = len(a["runs"])
+    lines = [f"Simulation only, {a['evaluations']:,} evaluations each (population {a['pop_size']}, "
+             f"{a['generations']} generations), {seeds} seed{'s' * (seeds != 1)} per algorithm; median [5th; 95th "
+             "percentile] over seeds:", "",
+             "| algorithm | seeds | controllers | sparseness (cm) | orientation error (deg) |", "|---|---|---|---|---|"]
+    for name in A_NAMES:
+        values = {k: describe(a_values(a, name, k)) for k in A_MEASURES}
+        if values["controllers"]["n"]:
+            lines.append(f"| {name} | {values['controllers']['n']} | {_m(values['controllers'], 0)} | "
+                         f"{_m(values['sparseness_cm'])} | {_m(values['orientation_error_deg'])} |")
+    for name in ("TBR-Evolution", "NS", "NSLC"):
+        values = {k: describe(a_values(a, name, k, "populations")) for k in ("sparseness_cm", "orientation_error_deg")}
+        if values["sparseness_cm"]["n"]:
+            lines.append(f"| {name} population | {values['sparseness_cm']['n']} | {a['pop_size']} | "
+                         f"{_m(values['sparseness_cm'])} | {_m(values['orientation_error_deg'])} |")
+    for name, row in THESIS_ENDPOINT.items():
+        lines.append(f"| thesis: {name} ({THESIS_EVALUATIONS / 1e6:g} M evaluations) | {THESIS_RUNS} | "
+                     f"{row['controllers']:g} | {row['sparseness_cm']:g} | {row['orientation_error_deg']:g} |")
+    lines += ["", f"Rank tests over seeds (Mann-Whitney, one-sided: higher, then lower; `*` below {SIGNIFICANCE:g}):", "",
+              "| comparison | controllers | sparseness | orientation error |", "|---|---|---|---|"]
+    for x, y in A_PAIRS:
+        tests = [a_test(a, x, y, k) for k in A_MEASURES]
+        lines.append(f"| {x} vs {y} | " + " | ".join(f"{_pv(t['greater'])}, {_pv(t['less'])}" for t in tests) + " |")
     return lines + [""]
 
 
@@ -489,58 +539,71 @@ def _crossing(first: dict[str, list], second: dict[str, list], key: str) -> int 
     return int(first["evaluations"][above[-1] + 1])
 
 
+def _than(test: dict[str, dict[str, Any]], higher: str, lower: str) -> str:
+    """``higher`` or ``lower`` where a one-sided test says so, else that no difference is shown; with its p."""
+    for side, word in (("greater", higher), ("less", lower)):
+        if test[side]["significant"]:
+            return f"{word} (p = {test[side]['p']:.2g})"
+    p = min(t["p"] for t in test.values() if t["p"] is not None) if any(t["p"] is not None for t in test.values()) else 1
+    return f"not significantly {higher} or {lower} (p = {p:.2g})"
+
+
 def findings_a(a: dict[str, Any]) -> list[str]:
-    """Part A compared with the thesis; every figure and direction from the results."""
-    f, pops, curves = a["final"], a.get("populations", {}), a.get("curves", {})
-    lines: list[str] = []
-    if {"MAP-Elites", "TBR-Evolution", "NS", "NSLC"} <= f.keys():
-        tbr, me, ns, nslc = (f[k] for k in ("TBR-Evolution", "MAP-Elites", "NS", "NSLC"))
-        err = {k: v["orientation_error_deg"] for k, v in f.items()}
-        below = err["TBR-Evolution"] < min(err["NS"], err["NSLC"])
-        text = (f"- Orientation: TBR-Evolution ends with an orientation error of {err['TBR-Evolution']:.1f} deg, "
-                f"{'below' if below else 'not below'} novelty search ({err['NS']:.1f}) and NS with local "
-                f"competition ({err['NSLC']:.1f})"
-                + (", whose add-only archives keep the first behaviour found at each place where TBR-Evolution's "
-                   "replaces it by a better-oriented one." if below else "."))
-        if "NS" in pops and "NSLC" in pops:
-            p_ns, p_nslc = pops["NS"]["orientation_error_deg"], pops["NSLC"]["orientation_error_deg"]
-            text += (f" NSLC's population is {'better' if p_nslc < p_ns else 'worse'} oriented than NS's "
-                     f"({p_nslc:.1f} vs {p_ns:.1f} deg).")
-        thesis = {k: v["orientation_error_deg"] for k, v in THESIS_ENDPOINT.items()}
-        text += (f" MAP-Elites ends {'better' if err['MAP-Elites'] < err['TBR-Evolution'] else 'worse'} oriented "
-                 f"than TBR-Evolution ({err['MAP-Elites']:.1f} vs {err['TBR-Evolution']:.1f} deg; the thesis after "
-                 f"{THESIS_EVALUATIONS / 1e6:g} M evaluations: {thesis['MAP-Elites']:g} vs {thesis['TBR-Evolution']:g})")
-        crossing = (_crossing(curves["MAP-Elites"], curves["TBR-Evolution"], "orientation_error_deg")
-                    if {"MAP-Elites", "TBR-Evolution"} <= curves.keys() else None)
-        text += (f", but only from about {crossing:,} evaluations on: before that TBR-Evolution's error is the "
-                 "lower one (curves)." if crossing else ".")
-        lines.append(text)
-        lines.append(f"- Coverage: novelty search ends with {'more' if ns['controllers'] > tbr['controllers'] else 'no more'} "
-                     f"controllers than TBR-Evolution ({ns['controllers']:,} vs {tbr['controllers']:,}); the thesis "
-                     f"observed that \"{THESIS_NS_QUOTE}\".")
-        t_me, t_tbr = THESIS_ENDPOINT["MAP-Elites"], THESIS_ENDPOINT["TBR-Evolution"]
-        agrees = ((tbr["controllers"] < me["controllers"]) == (t_tbr["controllers"] < t_me["controllers"])
+    """Part A compared with the thesis; every figure is a median over seeds and every direction a rank test."""
+    if not a["runs"]:
+        return ["- No seed has finished yet."]
+    med = {n: {k: float(np.median(a_values(a, n, k))) for k in A_MEASURES} for n in A_NAMES
+           if a_values(a, n, "controllers")}
+    err = {n: v["orientation_error_deg"] for n, v in med.items()}
+    vs_ns, vs_nslc = (a_test(a, "TBR-Evolution", n, "orientation_error_deg") for n in ("NS", "NSLC"))
+    lines = [f"- Orientation: TBR-Evolution ends with a median orientation error of {err['TBR-Evolution']:.1f} deg; "
+             f"it is {_than(vs_ns, 'higher', 'lower')} than novelty search's ({err['NS']:.1f}) and "
+             f"{_than(vs_nslc, 'higher', 'lower')} than NS with local competition's ({err['NSLC']:.1f})"
+             + (": their add-only archives keep the first behaviour found at each place, where TBR-Evolution's "
+                "replaces it by a better-oriented one." if vs_ns["less"]["significant"] and vs_nslc["less"]["significant"]
+                else ".")]
+    pops = {n: float(np.median(a_values(a, n, "orientation_error_deg", "populations"))) for n in ("NS", "NSLC")}
+    lines[-1] += (f" NSLC's population is {_than(a_test(a, 'NSLC', 'NS', 'orientation_error_deg', 'populations'), 'worse', 'better')} "
+                  f"oriented than NS's ({pops['NSLC']:.1f} vs {pops['NS']:.1f} deg).")
+    thesis = THESIS_ENDPOINT
+    x, y = a_curve(a, "MAP-Elites", "orientation_error_deg"), a_curve(a, "TBR-Evolution", "orientation_error_deg")
+    crossing = _crossing({"evaluations": list(x[0]), "e": list(x[1])}, {"evaluations": list(y[0]), "e": list(y[1])}, "e")
+    lines.append(
+        f"- MAP-Elites against TBR-Evolution: its orientation error is "
+        f"{_than(a_test(a, 'MAP-Elites', 'TBR-Evolution', 'orientation_error_deg'), 'higher', 'lower')} "
+        f"({err['MAP-Elites']:.1f} vs {err['TBR-Evolution']:.1f} deg; the thesis after {THESIS_EVALUATIONS / 1e6:g} M "
+        f"evaluations: {thesis['MAP-Elites']['orientation_error_deg']:g} vs "
+        f"{thesis['TBR-Evolution']['orientation_error_deg']:g} over {THESIS_RUNS} runs, p = {THESIS_P:g})"
+        + (f"; the median curves cross at about {crossing:,} evaluations, before which TBR-Evolution's error is the "
+           "lower one." if crossing else "."))
+    me, tbr = med["MAP-Elites"], med["TBR-Evolution"]
+    t_me, t_tbr = thesis["MAP-Elites"], thesis["TBR-Evolution"]
+    more = a_test(a, "TBR-Evolution", "MAP-Elites", "controllers")
+    denser = a_test(a, "TBR-Evolution", "MAP-Elites", "sparseness_cm")
+    same_order = ((tbr["controllers"] < me["controllers"]) == (t_tbr["controllers"] < t_me["controllers"])
                   and (tbr["sparseness_cm"] < me["sparseness_cm"]) == (t_tbr["sparseness_cm"] < t_me["sparseness_cm"]))
-        lines.append(
-            f"- Density: TBR-Evolution ends with {'more' if tbr['controllers'] > me['controllers'] else 'fewer'} "
-            f"controllers ({tbr['controllers']:,} vs {me['controllers']:,}) and a "
-            f"{'lower' if tbr['sparseness_cm'] < me['sparseness_cm'] else 'higher'} sparseness "
-            f"({tbr['sparseness_cm']:.2f} vs {me['sparseness_cm']:.2f} cm) than MAP-Elites after {a['evaluations']:,} "
-            f"evaluations ({100 * a['evaluations'] / THESIS_EVALUATIONS:g}% of the thesis budget); the thesis found "
-            f"{t_tbr['controllers']:,} vs {t_me['controllers']:,} controllers and {t_tbr['sparseness_cm']:.2f} vs "
-            f"{t_me['sparseness_cm']:.2f} cm"
-            + (", the same order." if agrees else
-               f", the opposite order: what sets the size of each archive is in `{CHOICES}`."))
-    if {"nearest", "orientation"} <= f.keys():
-        near, orient = f["nearest"], f["orientation"]
-        lowest = orient["orientation_error_deg"] <= min(v["orientation_error_deg"] for v in f.values())
-        lines.append(
-            f"- The \"orientation\" control reaches {'the lowest' if lowest else 'an'} orientation error "
-            f"({orient['orientation_error_deg']:.1f} deg) but only on its {len(a.get('targets', []))} targets; "
-            f"\"nearest\" ends at {near['orientation_error_deg']:.1f} deg. Their sparseness ({near['sparseness_cm']:.1f} "
-            f"and {orient['sparseness_cm']:.1f} cm) is set by their target count; the thesis' "
-            f"{THESIS_PER_TARGET['targets']} targets gave {THESIS_PER_TARGET['nearest_sparseness_cm']:g} and "
-            f"{THESIS_PER_TARGET['orientation_sparseness_cm']:g} cm.")
+    lines.append(
+        f"- Density: TBR-Evolution ends with {_than(more, 'more', 'fewer')} controllers than MAP-Elites "
+        f"({tbr['controllers']:,.0f} vs {me['controllers']:,.0f}) and a sparseness "
+        f"{_than(denser, 'higher', 'lower')} ({tbr['sparseness_cm']:.2f} vs {me['sparseness_cm']:.2f} cm) after "
+        f"{a['evaluations']:,} evaluations ({100 * a['evaluations'] / THESIS_EVALUATIONS:g}% of the thesis budget); the "
+        f"thesis found {t_tbr['controllers']:,} vs {t_me['controllers']:,} controllers and {t_tbr['sparseness_cm']:.2f} "
+        f"vs {t_me['sparseness_cm']:.2f} cm"
+        + (": our medians are in the same order." if same_order else
+           f": our medians are in the opposite order; what sets the size of each archive is in `{CHOICES}`."))
+    ns = a_test(a, "NS", "TBR-Evolution", "controllers")
+    lines.append(f"- Coverage: novelty search ends with {_than(ns, 'more', 'fewer')} controllers than TBR-Evolution "
+                 f"({med['NS']['controllers']:,.0f} vs {tbr['controllers']:,.0f}); the thesis observed that "
+                 f"\"{THESIS_NS_QUOTE}\".")
+    near, orient = med["nearest"], med["orientation"]
+    lowest = orient["orientation_error_deg"] <= min(err.values())
+    lines.append(
+        f"- The \"orientation\" control reaches {'the lowest' if lowest else 'an'} median orientation error "
+        f"({orient['orientation_error_deg']:.1f} deg) but only on its {a['targets_count']} targets; \"nearest\" ends at "
+        f"{near['orientation_error_deg']:.1f} deg. Their sparseness ({near['sparseness_cm']:.1f} and "
+        f"{orient['sparseness_cm']:.1f} cm) is set by their target count; the thesis' {THESIS_PER_TARGET['targets']} "
+        f"targets gave {THESIS_PER_TARGET['nearest_sparseness_cm']:g} and "
+        f"{THESIS_PER_TARGET['orientation_sparseness_cm']:g} cm.")
     return lines
 
 
@@ -654,7 +717,8 @@ def _command(results: dict[str, Any]) -> str:
     """The command that reruns the stored parts with the stored settings."""
     a, b, c = results.get("A", {}), results.get("B", {}), results.get("C", {})
     flags = [("--evals", a.get("evaluations") or b.get("evaluations")), ("--pop-size", a.get("pop_size")),
-             ("--targets", len(a["targets"]) if "targets" in a else None), ("--target-pop", a.get("target_pop")),
+             ("--targets", a.get("targets_count")), ("--target-pop", a.get("target_pop")),
+             ("--seeds", len(a["runs"]) if a.get("runs") else None),
              ("--reality-gap", b.get("reality_gap")), ("--transfer-every", b.get("transfer_every")),
              ("--budget", c.get("budget")), ("--tres-pop", c.get("pop_size")),
              ("--runs", 1 + max((r["run"] for r in c.get("runs", [])), default=-1) or None),
@@ -695,7 +759,7 @@ def setup(results: dict[str, Any]) -> list[str]:
             f"- MAP-Elites: the endpoint map of spec 3.3 ({task.bins[0]} x {task.bins[1]} cells over {span[0]:g} m x "
             f"{span[1]:g} m, {task.initial_batch} random then batches of {task.batch_size}), same "
             f"{a['evaluations']:,} evaluations.",
-            f"- Per-target controls: {len(a.get('targets', []))} k-means targets in the region of interest (thesis: "
+            f"- Per-target controls: {a['targets_count']} k-means targets in the region of interest (thesis: "
             f"{THESIS_PER_TARGET['targets']}), one NSGA-II each minimising (distance to target, orientation error)"
             + (f", population {a['target_pop']}" if "target_pop" in a else "")
             + f", the {a['evaluations']:,} evaluations split evenly; \"nearest\" keeps the Pareto-front controller "
@@ -745,9 +809,10 @@ def report(results: dict[str, Any]) -> str:
         text += ["## A. Simulation only: MAP-Elites vs TBR-Evolution vs NS vs NSLC vs the per-target controls", "",
                  *table_a(a), "![repertoires](transferability-repertoires.png)", "",
                  "![curves](transferability-curves.png)", "",
-                 f"*Figures: the archives after {a['evaluations']:,} evaluations (as thesis Figs. 3.4, 3.5, 3.14: dots "
-                 "are endpoints, solid lines the final orientation, dashed the desired one) and the curves of "
-                 "controllers, sparseness and orientation error against evaluations (as Figs. 3.7 and 3.15).*", "",
+                 f"*Figures: the archives of seed {a['seed']} after {a['evaluations']:,} evaluations (as thesis Figs. 3.4, 3.5, 3.14: dots "
+                 "are endpoints, solid lines the final orientation, dashed the desired one) and the "
+                 "median curves over seeds of controllers, sparseness and orientation error against evaluations (as Figs. 3.7 "
+                 "and 3.15).*", "",
                  *findings_a(a), ""]
     if "B" in results:
         b = results["B"]
@@ -808,9 +873,8 @@ def main() -> int:
     p.add_argument("--tres-pop", type=int, default=20)
     p.add_argument("--tres-generations", type=int, default=100)
     p.add_argument("--duty-map", default="sim/maps/hexapod-duty.npz")
-    p.add_argument("--algorithms", nargs="*", choices=ALGORITHMS_A, default=list(ALGORITHMS_A),
-                   help="which searches of part A to (re)run; the others are read from --cache (none: replot)")
-    p.add_argument("--cache", default="/tmp/tbr-validation", help="repertoires of part A, for the plots")
+    p.add_argument("--seeds", type=int, default=5, help="independent runs of every algorithm (A)")
+    p.add_argument("--cache", default="/tmp/tbr-validation", help="the first seed's repertoires of part A, for the plot")
     p.add_argument("--tables", action="store_true", help="print the report's tables from the results and exit")
     p.add_argument("--from-json", type=Path, metavar="FILE",
                    help="run nothing: rewrite --out's transferability-report.md from a results file")
