@@ -350,13 +350,18 @@ def _sources_part(doc: dict[str, Any]) -> list[str]:
                          _cell(r["vs_oracle"], 0, 100), f"{_p(t['performance']['greater'])}, {_p(t['performance']['less'])}",
                          f"{_p(t['trials']['less'])}, {_p(t['trials']['greater'])}"])
     reference = sources["reference"]
+    if not rows:
+        return ["### IT&E from other maps", "", f"No run from {', '.join(f'`{n}`' for n in sources['sources'])} has "
+                "finished yet.", ""]
+    orientation = any(src["task"].endswith("-orientation") for src in sources["sources"].values())
     return ["### IT&E from other maps", "",
             f"IT&E from each other source against IT&E from the `{reference}` maps above, on the same real robots "
             "(the same map seed, run, condition and trial seed; `runs (paired)`). Maps: how many, their coverage "
             "and best elite. `% of oracle` is against the source's own estimated oracle (its top elites on the "
             "damaged simulator, measured on the robot). `p`: Wilcoxon signed-rank, one-sided; performance "
-            f"higher, then lower than from `{reference}`; trials fewer, then more. The thesis shows its "
-            "body-orientation runs (C1 and C3, 8 maps x 5 runs) in Fig. 4.9b without numbers in its text.", "",
+            f"higher, then lower than from `{reference}`; trials fewer, then more."
+            + (" The thesis shows its body-orientation runs (C1 and C3, 8 maps x 5 runs) in Fig. 4.9b without "
+               "numbers in its text." if orientation else ""), "",
             markdown_table(["source", "maps (coverage, best)", "condition", "runs (paired)", "trials",
                             f"trials from `{reference}`", "IT&E (m)", f"IT&E from `{reference}` (m)", "% of oracle",
                             "p further, less far", "p fewer, more trials"], rows),
