@@ -82,12 +82,18 @@ def run_episode(robot: Robot, controller: Callable[[float], np.ndarray], duratio
 
 
 def hold_pose(robot: Robot, pose: np.ndarray, seconds: float, period: float = DEFAULT_PERIOD) -> None:
-    """Command ``pose`` every ``period`` for ``seconds`` of robot time (nothing for ``seconds <= 0``)."""
+    """Command ``pose`` every ``period`` for ``seconds`` of robot time (nothing for ``seconds <= 0``).
+
+    The ticks are counted before the first one: a clock that moves in whole simulation steps may stop a
+    rounding error short of ``now + seconds`` (3.2 + 0.2 s is 3.4000000000000004), and a loop that waited
+    for the clock to pass that end would command the pose for ever."""
+    if seconds <= 0:
+        return
     clock = robot.clock
-    end = clock.now() + seconds
-    while clock.now() < end:
+    start = clock.now()
+    for k in range(1, math.ceil(seconds / period - 1e-9) + 1):
         robot.write_positions(pose)
-        clock.sleep_until(min(end, clock.now() + period))
+        clock.sleep_until(start + min(seconds, k * period))
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from controllers import (
     run_episode,
     tick_schedule,
 )
+from controllers.episode import hold_pose
 from controllers.hexapod import sample_index
 from hal.description import shipped
 from hal.robot import Robot
@@ -143,3 +144,32 @@ def test_episode_runs_on_any_robot_through_the_safety_layer():
     np.testing.assert_allclose(traj.joint_positions[3], ctrl(0.3))
     assert np.isnan(traj.poses).all()  # no odometry on this robot
     assert traj.sensed == {}
+
+
+class SteppedClock(FakeClock):
+    """Time in whole 1-ms steps, as the simulator's: asked for a time within a rounding error of a step, it
+    stops on that step (which, as a float, may lie just below the time asked for)."""
+
+    def __init__(self, start: float) -> None:
+        super().__init__()
+        self.steps = round(start / 1e-3)
+        self.sleeps = 0
+
+    def now(self) -> float:
+        return self.steps * 1e-3
+
+    def sleep_until(self, t: float) -> None:
+        self.sleeps += 1
+        assert self.sleeps < 10_000, "hold_pose never ends"
+        self.steps = max(self.steps, math.ceil(t / 1e-3 - 1e-9))
+
+
+def test_holding_a_pose_ends_on_a_clock_that_stops_a_rounding_error_short():
+    clock = SteppedClock(3.2)  # 3.2 + 0.2 is 3.4000000000000004, step 3400 is 3.4: never "past the end"
+    desc = shipped("arm")
+    bus = FakeBus(desc.joint_names, clock)
+    robot = Robot.from_description(desc, bus, clock)
+    hold_pose(robot, np.zeros(len(desc.joint_names)), 0.2, 0.01)
+    assert clock.steps == 3400 and len(bus.writes) == 20  # one command per 10-ms tick, then stop
+    hold_pose(robot, np.zeros(len(desc.joint_names)), 0.0)
+    assert len(bus.writes) == 20
