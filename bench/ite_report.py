@@ -42,7 +42,7 @@ from learning.stats import compare_successes, proportion_ci
 from sim.damage import ARM_CONDITIONS
 from tools.common import provenance_text, run_provenance
 from tools.protocol_report import THESIS_MAPS, THESIS_SECONDS, THESIS_TRIALS
-from tools.scenarios import Reach, Walk
+from tools.scenarios import Reach, Walk, reach_targets
 
 ROOT = Path(__file__).resolve().parents[1]
 HEXAPOD_MAP = ROOT / "sim" / "maps" / "hexapod-duty.npz"
@@ -122,19 +122,12 @@ def hexapod_section(args: argparse.Namespace, out: Path, hexapod_map: Any) -> tu
     return rows, figures
 
 
-def arm_targets(count: int, rng: np.random.Generator) -> np.ndarray:
-    """Targets 0.2-0.55 m from the base, in the half-plane the arm faces (y > 0)."""
-    radius = rng.uniform(0.2, 0.55, count)
-    angle = rng.uniform(0.1 * np.pi, 0.9 * np.pi, count)
-    return np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
-
-
 def arm_section(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any]], list[str]]:
     rep = Elites.of(load(ARM_MAP))
     rows: list[dict[str, Any]] = []
     for ci, (name, conditions) in enumerate(ARM_CONDITIONS.items()):
         endpoints = sim.ArmKinematics(conditions).evaluate(rep.params).endpoints
-        targets = arm_targets(args.arm_runs, np.random.default_rng(args.seed + ci))
+        targets = reach_targets(args.arm_runs, np.random.default_rng(args.seed + ci))
         for r, target in enumerate(targets):
             task = Reach(target)
             seed = args.seed + 100 * ci + r

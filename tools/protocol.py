@@ -100,7 +100,7 @@ class AdaptationPlan:
 class DescriptorPlan:
     """``[descriptor]``: IT&E also adapts from maps of another behaviour descriptor, on some conditions, with
     the real robots, seeds and budgets of ``[adaptation]`` (thesis Fig. 4.9: C1 and C3 from body-orientation
-    maps). Its maps are built like ``[maps]``'."""
+    maps). Its maps are built with the settings of ``[maps]``."""
 
     task: str = ""  # a map task of the same robot, e.g. hexapod-orientation ("": none)
     variation: str = "thesis"
@@ -321,20 +321,29 @@ class Unit:
     seed: int  # the methods' and the trials' randomness
     settings: dict[str, Any]
     source: str = ""  # the Source it adapts from (not in the key: the map file names it)
+    target: tuple[float, ...] | None = None  # a reaching robot's target (None: the hexapod walks)
 
     @property
     def key(self) -> str:
         """What identifies a finished unit in ``runs.jsonl``: a changed map, setting or seed is a new unit."""
         digest = hashlib.sha1(json.dumps(self.settings, sort_keys=True).encode()).hexdigest()[:10]
-        return f"{Path(self.map).name}@{self.map_evaluations}/{self.condition}/run{self.run}/s{self.seed}/{digest}"
+        key = f"{Path(self.map).name}@{self.map_evaluations}/{self.condition}/run{self.run}/s{self.seed}/{digest}"
+        return key if self.target is None else key + "/t" + ",".join(f"{v:.4f}" for v in self.target)
+
+
+def reaches(kind: str) -> bool:
+    """Whether the robot's trials reach for a target (the arm) rather than walk (the hexapod)."""
+    return scenarios.scenario(kind).default_target is not None
 
 
 def units(protocol: Protocol) -> list[Unit]:
     """Every adaptation run of the maps that have their evaluations (a map still being built has none yet).
     A map's seed and a run number give one real robot, the same for every condition and every source, and a
-    condition gives the same trial seed in every source: IT&E from two sources is paired robot by robot."""
+    condition gives the same trial seed in every source: IT&E from two sources is paired robot by robot. A
+    reaching robot's run also has its target, drawn from the same seeds."""
     a = protocol.adaptation
     kind = scenarios.task_scenario(protocol.maps.task).kind
+    reach = reaches(kind)
     settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
                 "max_trials": a.max_trials, "settle": a.settle}
     if a.noise:
@@ -356,8 +365,10 @@ def units(protocol: Protocol) -> list[Unit]:
                 c = order.index(condition)
                 for r in range(a.runs):
                     robot = (protocol.seed * 1_000 + map_seed) * 100 + r
+                    target = (tuple(float(v) for v in scenarios.reach_targets(
+                        1, np.random.default_rng([protocol.seed, map_seed, r]))[0]) if reach else None)
                     out.append(Unit(str(path), evaluations, condition, r, robot, robot * 10 + c, settings,
-                                    source.name))
+                                    source.name, target))
     return out
 
 
@@ -390,11 +401,17 @@ def _damage(kind: str, condition: str) -> Any:
 
 
 def sweep(map_file: str, evaluations: int, condition: str) -> np.ndarray:
-    """Every elite of the map on the damaged learning simulator (forward displacement, NaN if invalid)."""
+    """Every elite of the map on the damaged learning simulator: the hexapod's forward displacement (NaN if
+    invalid), the arm's end-effector position."""
     m = _map(map_file, evaluations)
     kind = str(m.metadata.get("robot"))
     task = scenarios.trial_task(kind, m.metadata)
-    return scenarios.batched_oracle(kind, Elites.of(m), _damage(kind, condition), None, task.duration).scores
+    return scenarios.damaged_outcomes(kind, Elites.of(m), _damage(kind, condition), task.duration)
+
+
+def _intact_outcomes(m: mapfile.Map) -> np.ndarray:
+    """C1's table: the map's own performance, or for a reaching robot its end-effector descriptors."""
+    return m.descriptors[:, :2] if reaches(str(m.metadata.get("robot"))) else m.performance
 
 
 def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
@@ -405,7 +422,7 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
     m = _map(unit.map, unit.map_evaluations)
     elites = Elites.of(m)
     kind = str(m.metadata.get("robot"))
-    task = scenarios.trial_task(kind, m.metadata)
+    task = scenarios.trial_task(kind, m.metadata, unit.target)
     config = task.config if s["max_trials"] is None else task.config.with_(max_trials=s["max_trials"])
     if s.get("noise"):
         config = config.with_(noise=s["noise"])
@@ -420,7 +437,7 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
         return _recovery_doc(result)
 
     budget = s["baseline_trials"]
-    best_cell = int(np.argmax(elites.performance))
+    best_cell = int(np.argmax(task.prior(elites)))  # the hexapod's best elite; the arm's nearest to the target
     methods = {
         "ite": on_robot(lambda t: recover(t, elites, task, config=config, seed=unit.seed)),
         "best": on_robot(lambda t: try_cells(t, [best_cell], "best")),
@@ -428,16 +445,26 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
         "zero_prior": on_robot(lambda t: recover(t, elites, task, prior="zero", seed=unit.seed, config=config.with_(
             alpha=None, threshold=None, max_trials=budget))),
     }
-    ranked = np.argsort(-np.nan_to_num(np.asarray(ranking, dtype=float), nan=-np.inf), kind="stable")
+    scores = np.asarray(ranking, dtype=float)
+    if unit.target is not None:  # end-effector positions: minus the distance to the target
+        scores = -np.linalg.norm(scores - np.asarray(unit.target), axis=1)
+    ranked = np.argsort(-np.nan_to_num(scores, nan=-np.inf), kind="stable")
     top = np.sort(ranked[: s["oracle_top"]])
-    measured = scenarios.batched_oracle(kind, elites.subset(top), damage, gap, task.duration).scores
+    if unit.target is None:
+        measured = scenarios.batched_oracle(kind, elites.subset(top), damage, gap, task.duration).scores
+    else:  # the arm has no batched simulator: its candidates are tried one by one on the robot
+        log = on_robot(lambda t: try_cells(t, top.tolist(), "oracle"))["log"]
+        measured = np.asarray([np.nan if v is None else v for _, v, _ in log], dtype=float)
     oracle_best = float(np.nanmax(measured)) if np.isfinite(measured).any() else math.nan
     oracle_cell = int(top[int(np.nanargmax(measured))]) if np.isfinite(measured).any() else None
-    return {"key": unit.key, **asdict(unit), "kind": kind, "gap": gap, "damage": unit.condition,
-            "elites": len(elites), "methods": methods,
-            "oracle": {"best": oracle_best, "cell": oracle_cell, "measured": len(top),
-                       "simulated_best": float(np.nanmax(ranking))},
-            "wall_s": time.perf_counter() - start}
+    doc = {"key": unit.key, **asdict(unit), "kind": kind, "gap": gap, "damage": unit.condition,
+           "elites": len(elites), "methods": methods,
+           "oracle": {"best": oracle_best, "cell": oracle_cell, "measured": len(top),
+                      "simulated_best": float(np.nanmax(scores))},
+           "wall_s": time.perf_counter() - start}
+    if config.threshold is not None:
+        doc["threshold"] = config.threshold  # success: a trial at least this good (the arm: within 5 cm)
+    return doc
 
 
 def _recovery_doc(result: Recovery) -> dict[str, Any]:
@@ -527,14 +554,14 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
 
 
 def sweep_all(protocol: Protocol, todo: Sequence[Unit], pool: cf.Executor | None, progress: bool | None) -> dict:
-    """The damaged simulator's score of every elite, per map and condition the pending units need (C1: the
-    map's own performance), computed once and kept in ``OUT/sweeps``."""
+    """The damaged simulator's outcome of every elite, per map and condition the pending units need (C1: the
+    map's own), computed once and kept in ``OUT/sweeps``."""
     needed = sorted({(u.map, u.map_evaluations, u.condition) for u in todo})
     tables: dict[tuple[str, str], np.ndarray] = {}
     jobs, targets = [], []
     for map_file, evaluations, condition in needed:
         if condition == "C1":
-            tables[(map_file, condition)] = _map(map_file, evaluations).performance
+            tables[(map_file, condition)] = _intact_outcomes(_map(map_file, evaluations))
             continue
         path = protocol.sweep_path(Path(map_file), condition)
         if path.exists():

@@ -19,10 +19,11 @@ import numpy as np
 
 from learning import mapfile
 from learning.metrics import summary
-from learning.stats import SIGNIFICANCE, compare, describe, finite
+from learning.stats import SIGNIFICANCE, compare, compare_successes, describe, finite, proportion_ci
+from tools import scenarios
 from tools.common import markdown_table, to_jsonable
 from tools.plots import grouped_boxes
-from tools.protocol import METHODS, Protocol, Source, results
+from tools.protocol import METHODS, Protocol, Source, reaches, results
 
 # The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
 # and robot seconds of the physical hexapod as median [5th; 95th percentile] over 8 maps x 5 runs, and the
@@ -35,7 +36,10 @@ THESIS_MAPS = {"maps": 8, "evaluations": 40_000_000, "coverage": 0.84, "elites":
 METHOD_NAMES = {"ite": "IT&E", "best": "best elite, no adaptation", "random": "random search",
                 "zero_prior": "BO, zero prior"}
 MEASURES = {"coverage": "coverage", "qd_score": "QD-score", "best": "best elite"}
+THESIS_ARM = {"source": "Cully, Creative Adaptation through Learning, ch. 4 (Fig. 4.9d-f); spec 1.3 and 3.4",
+              "maps": 15, "evaluations": 20_000_000, "conditions": 14, "success_cm": 5.0}
 DAMAGED = "C2-C6"  # the thesis' "five damage conditions"
+ALL = "all"  # every condition of a reaching robot together
 CURVES_FIGURE, TRIALS_FIGURE, PERFORMANCE_FIGURE = "maps-curves.png", "trials.png", "performance.png"
 SOURCES_FIGURE = "sources.png"
 
@@ -91,16 +95,18 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Everything the page shows, from the maps and the finished units ``runs`` (``protocol.results``)."""
     finals = map_finals(protocol)
     reference = protocol.sources[0].name
-    return {"protocol": {"name": protocol.name, "source": str(protocol.source), "maps": vars(protocol.maps),
-                         "adaptation": vars(protocol.adaptation)},
+    kind = scenarios.task_scenario(protocol.maps.task).kind
+    mine = [r for r in runs if r["source"] == reference]
+    return {"protocol": {"name": protocol.name, "source": str(protocol.source), "kind": kind,
+                         "reaches": reaches(kind), "maps": vars(protocol.maps), "adaptation": vars(protocol.adaptation)},
             "maps": _maps_section(finals, protocol.adaptation.variations[0]),
             "curves": map_curves(protocol),
-            "adaptation": _adaptation_section([r for r in runs if r["source"] == reference],
-                                              protocol.adaptation.conditions),
+            "adaptation": (_reach_section(mine) if reaches(kind) else
+                           _adaptation_section(mine, protocol.adaptation.conditions)),
             "sources": _sources_section(protocol, runs),
             "provenance": _provenance(protocol),
             "thesis": {"source": THESIS_SOURCE, "trials": THESIS_TRIALS, "seconds": THESIS_SECONDS,
-                       "maps": THESIS_MAPS}}
+                       "maps": THESIS_MAPS} if not reaches(kind) else THESIS_ARM}
 
 
 def _provenance(protocol: Protocol) -> list[dict[str, Any]]:
@@ -163,6 +169,40 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
         ite = [_value(r, "ite") for r in group]
         row["tests"] = {method: _both_ways(ite, [_value(r, method) for r in group], paired=True)
                         for method in METHODS if method != "ite"}
+        rows[name] = row
+    return {"order": list(rows), "conditions": rows, "runs": len(runs)}
+
+
+def _success(run: dict[str, Any], method: str) -> bool:
+    """Whether a method's best trial met the run's success threshold (the arm: within 5 cm)."""
+    best = run["methods"][method]["best"]
+    return best is not None and best >= run["threshold"]
+
+
+def _reach_section(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per condition and over all of them: each method's successes with their exact interval, trials and
+    final distance; the estimated oracle's successes; IT&E against each baseline (exact McNemar test on the
+    paired runs)."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in runs:
+        groups.setdefault(r["condition"], []).append(r)
+    if len(groups) > 1:
+        groups[ALL] = list(runs)
+    rows = {}
+    for name, group in groups.items():
+        n = len(group)
+        oracle = sum(r["oracle"]["best"] is not None and r["oracle"]["best"] >= r["threshold"] for r in group)
+        row: dict[str, Any] = {"runs": n, "maps": len({r["map"] for r in group}),
+                               "oracle": {"successes": oracle, "ci": proportion_ci(oracle, n)}}
+        for method in METHODS:
+            wins = sum(_success(r, method) for r in group)
+            row[method] = {"successes": wins, "ci": proportion_ci(wins, n),
+                           "trials": describe([r["methods"][method]["trials"] for r in group]),
+                           "distance_cm": describe([None if r["methods"][method]["best"] is None else
+                                                    -100 * r["methods"][method]["best"] for r in group])}
+        ite = [_success(r, "ite") for r in group]
+        row["tests"] = {m: compare_successes(ite, [_success(r, m) for r in group]).to_json()
+                        for m in METHODS if m != "ite"}
         rows[name] = row
     return {"order": list(rows), "conditions": rows, "runs": len(runs)}
 
@@ -249,13 +289,14 @@ def _p(test: dict[str, Any]) -> str:
 def render(doc: dict[str, Any]) -> str:
     """The page, from :func:`analyse`'s document only."""
     p = doc["protocol"]
-    lines = [f"# Protocol {p['name']}: damage recovery on the hexapod, with statistics", "",
+    lines = [f"# Protocol {p['name']}: damage recovery on the {p['kind']}, with statistics", "",
              f"Generated by `adapt experiment report {p['source']}` from the protocol's data (its maps and "
              "`runs.jsonl`); every number below is in `report.json`. Medians with [5th; 95th percentile] over "
              "runs and maps as the thesis reports them; `CI` is a bootstrap 95% interval of the median; `p` is "
-             f"a one-sided rank test, `*` below {SIGNIFICANCE:g}. Thesis: {THESIS_SOURCE}.", ""]
+             f"a one-sided rank test, `*` below {SIGNIFICANCE:g}. Thesis: "
+             f"{THESIS_ARM['source'] if p['reaches'] else THESIS_SOURCE}.", ""]
     lines += _maps_part(doc)
-    lines += _adaptation_part(doc)
+    lines += _reach_part(doc) if p["reaches"] else _adaptation_part(doc)
     lines += _sources_part(doc)
     lines += ["## Discussion", ""] + [f"- {s}" for s in discussion(doc)] + [""]
     lines += ["## Provenance", ""]
@@ -272,9 +313,11 @@ def render(doc: dict[str, Any]) -> str:
 
 def _maps_part(doc: dict[str, Any]) -> list[str]:
     maps, plan = doc["maps"], doc["protocol"]["maps"]
+    thesis = THESIS_ARM if doc["protocol"]["reaches"] else THESIS_MAPS
+    unit = "" if doc["protocol"]["reaches"] else " (m)"
     lines = ["## Maps", "",
              f"{_count(len(plan['seeds']), 'independent map')} per operator of the {plan['task']} task, {plan['evaluations']:,} evaluations "
-             f"each (thesis: {THESIS_MAPS['maps']} maps of about {THESIS_MAPS['evaluations']:,}). Median [5th; 95th "
+             f"each (thesis: {thesis['maps']} maps of about {thesis['evaluations']:,}). Median [5th; 95th "
              "percentile] over seeds; `p` tests each operator against the adapted-from one (Mann-Whitney, "
              "one-sided: higher, then lower).", ""]
     rows = []
@@ -284,9 +327,11 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
                      _cell(d["best"], 2), _cell(d["mean"], 2),
                      " / ".join(_p(tests[k]["greater"]) + ", " + _p(tests[k]["less"]) for k in
                                 ("coverage", "qd_score", "best")) if tests else "reference"])
-    lo, hi = THESIS_MAPS["best_m"]
-    rows.append(["the thesis' maps", str(THESIS_MAPS["maps"]), f"~{100 * THESIS_MAPS['coverage']:.0f}", "-", f"{lo:g}-{hi:g}", "-", "-"])
-    lines.append(markdown_table(["operator", "maps", "coverage %", "QD-score", "best (m)", "mean (m)",
+    if not doc["protocol"]["reaches"]:
+        lo, hi = THESIS_MAPS["best_m"]
+        rows.append(["the thesis' maps", str(THESIS_MAPS["maps"]), f"~{100 * THESIS_MAPS['coverage']:.0f}", "-",
+                     f"{lo:g}-{hi:g}", "-", "-"])
+    lines.append(markdown_table(["operator", "maps", "coverage %", "QD-score", f"best{unit}", f"mean{unit}",
                                  "p coverage / QD / best (higher, lower)"], rows))
     smallest = min((d["evaluations"]["n"] for d in maps["operators"].values()), default=0)
     if smallest and smallest <= 3:
@@ -333,6 +378,38 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _rate(d: dict[str, Any], n: int) -> str:
+    lo, hi = d["ci"]
+    return "-" if not n else f"{d['successes']}/{n} ({100 * lo:.0f}-{100 * hi:.0f}%)"
+
+
+def _reach_part(doc: dict[str, Any]) -> list[str]:
+    a, plan = doc["adaptation"], doc["protocol"]["adaptation"]
+    rows = []
+    for name in a["order"]:
+        r = a["conditions"][name]
+        rows.append([name, f"{r['runs']} ({_count(r['maps'], 'map')})", _rate(r["oracle"], r["runs"])]
+                    + [_rate(r[m], r["runs"]) for m in METHODS]
+                    + [_cell(r["ite"]["trials"], 0), _cell(r["ite"]["distance_cm"])]
+                    + [_p(r["tests"][m]) for m in METHODS if m != "ite"])
+    return ["## Adaptation", "",
+            f"{a['runs']} runs: every map of the `{plan['variations'][0]}` operator, {plan['runs']} targets per map "
+            f"and condition (0.2-0.55 m from the base, drawn from the map's seed and the run), each run on its own "
+            f"real robot (reality gap severity {plan['severity']:g}; one robot per map and run, damaged in each "
+            f"condition). Trials are episodes through the HAL after {plan['settle']:g} s at the neutral pose. A run "
+            f"succeeds when a trial ends within {THESIS_ARM['success_cm']:g} cm of the target (the thesis' "
+            f"criterion); IT&E stops there or after its trial cap. Budgets: the elite the map puts nearest the "
+            f"target 1 trial, random search and BO with a zero prior {plan['baseline_trials']} trials each. The "
+            f"oracle is estimated: the {plan['oracle_top']} elites the damaged kinematics put nearest the target, "
+            "tried on the run's real robot. Successes with their exact (Clopper-Pearson) 95% interval; `p`: IT&E "
+            "succeeds more often than the baseline (exact one-sided McNemar test on the paired runs).", "",
+            markdown_table(["condition", "runs", "oracle"] + [METHOD_NAMES[m] for m in METHODS]
+                           + ["IT&E trials", "IT&E distance (cm)"]
+                           + [f"p vs {METHOD_NAMES[m]}" for m in METHODS if m != "ite"], rows),
+            "", f"![IT&E trials per condition]({TRIALS_FIGURE})", "",
+            f"![successes per condition and method]({PERFORMANCE_FIGURE})", ""]
+
+
 def _sources_part(doc: dict[str, Any]) -> list[str]:
     sources = doc["sources"]
     if not sources["sources"]:
@@ -373,7 +450,7 @@ def discussion(doc: dict[str, Any]) -> list[str]:
     out = []
     maps = doc["maps"]["operators"]
     reference = doc["protocol"]["adaptation"]["variations"][0]
-    if reference in maps:
+    if reference in maps and not doc["protocol"]["reaches"]:
         cov = maps[reference]["coverage"]["median"]
         best = maps[reference]["best"]["median"]
         evaluations = maps[reference]["evaluations"]["median"]
@@ -389,6 +466,34 @@ def discussion(doc: dict[str, Any]) -> list[str]:
                    f"is worse than `{reference}` on {', '.join(worse)}" if worse else
                    f"shows no significant difference from `{reference}`")
         out.append(f"Operator `{variation}` {verdict} (Mann-Whitney over seeds).")
+    out += _reach_discussion(doc) if doc["protocol"]["reaches"] else _walk_discussion(doc)
+    return out + _sources_discussion(doc)
+
+
+def _reach_discussion(doc: dict[str, Any]) -> list[str]:
+    """A reaching robot: how often IT&E and each baseline succeed, and which differences a test supports."""
+    a = doc["adaptation"]
+    name = ALL if ALL in a["conditions"] else (a["order"][0] if a["order"] else None)
+    if name is None:
+        return []
+    r = a["conditions"][name]
+    n = r["runs"]
+    out = [f"{name}: IT&E succeeds in {_rate(r['ite'], n)} of the runs within "
+           f"{_count(r['ite']['trials']['median'], 'trial')} (median), the estimated oracle in "
+           f"{_rate(r['oracle'], n)}; the thesis' physical arm was tested on {THESIS_ARM['conditions']} conditions "
+           f"with {THESIS_ARM['maps']} maps each, success within {THESIS_ARM['success_cm']:g} cm."]
+    beaten = [METHOD_NAMES[m] for m, t in r["tests"].items() if t["significant"]]
+    not_beaten = [METHOD_NAMES[m] for m, t in r["tests"].items() if not t["significant"]]
+    text = f"{name}: IT&E succeeds significantly more often than {', '.join(beaten) or 'no baseline'}"
+    if not_beaten:
+        text += f"; not significantly more often than {', '.join(not_beaten)}"
+    out.append(text + " (exact McNemar).")
+    return out
+
+
+def _walk_discussion(doc: dict[str, Any]) -> list[str]:
+    """The hexapod: trials against the thesis' physical robot, the share of the oracle, the baselines."""
+    out = []
     conditions = doc["adaptation"]["conditions"]
     for name in ("C1", DAMAGED):
         key = next((c for c in doc["adaptation"]["order"] if c.split(":")[0] == name or c == name), None)
@@ -427,6 +532,14 @@ def discussion(doc: dict[str, Any]) -> list[str]:
             if not_beaten:
                 text += f"; no significant difference from {', '.join(not_beaten)}"
             out.append(text + ".")
+    return out
+
+
+def _sources_discussion(doc: dict[str, Any]) -> list[str]:
+    """IT&E from each other source against the reference source, where the paired tests say so."""
+    out = []
+    reaching = doc["protocol"]["reaches"]
+    unit, scale = (" cm", -100.0) if reaching else (" m", 1.0)
     reference = doc["sources"]["reference"]
     for name, src in doc["sources"]["sources"].items():
         for condition in src["order"]:
@@ -434,14 +547,16 @@ def discussion(doc: dict[str, Any]) -> list[str]:
             t = r["tests"]
             if r["ite"]["median"] is None or r["reference_ite"]["median"] is None:
                 continue
-            further = ("walks further than" if t["performance"]["greater"]["significant"] else
-                       "walks less far than" if t["performance"]["less"]["significant"] else
+            better, worse = ("ends nearer the target than", "ends farther from the target than") if reaching else (
+                "walks further than", "walks less far than")
+            further = (better if t["performance"]["greater"]["significant"] else
+                       worse if t["performance"]["less"]["significant"] else
                        "shows no significant difference in performance from")
             trials = ("; it needs fewer trials" if t["trials"]["less"]["significant"] else
                       "; it needs more trials" if t["trials"]["greater"]["significant"] else "")
             p = min(t["performance"]["greater"]["p"] or 1.0, t["performance"]["less"]["p"] or 1.0)
             out.append(f"{condition}: IT&E from `{name}` maps {further} from `{reference}` (median "
-                       f"{r['ite']['median']:.2f} m against {r['reference_ite']['median']:.2f} m over "
+                       f"{scale * r['ite']['median']:.2f}{unit} against {scale * r['reference_ite']['median']:.2f}{unit} over "
                        f"{_count(r['paired'], 'paired run')}, p = {p:.2g}){trials}.")
     return out
 
@@ -477,37 +592,64 @@ def plot_curves(doc: dict[str, Any], path: Path) -> None:
             y = scale * np.asarray([c[key][:length] for c in curves], dtype=float)
             (line,) = ax.plot(x, np.median(y, axis=0), label=f"{variation} ({len(curves)} seeds)")
             ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
-    for ax, title in zip(axes, ("coverage (%)", "QD-score", "best elite (m in 5 s)"), strict=True):
+    reaching = doc["protocol"]["reaches"]
+    for ax, title in zip(axes, ("coverage (%)", "QD-score", "best elite" if reaching else "best elite (m in 5 s)"),
+                         strict=True):
         ax.set_xlabel("evaluations")
         ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
         ax.set_title(title)
         ax.grid(alpha=0.3)
-    axes[0].axhline(100 * THESIS_MAPS["coverage"], color="0.5", ls="--", label="thesis (40 M evaluations)")
-    axes[2].axhspan(*THESIS_MAPS["best_m"], color="0.8", alpha=0.5, label="thesis (40 M evaluations)")
+    if not reaching:
+        axes[0].axhline(100 * THESIS_MAPS["coverage"], color="0.5", ls="--", label="thesis (40 M evaluations)")
+        axes[2].axhspan(*THESIS_MAPS["best_m"], color="0.8", alpha=0.5, label="thesis (40 M evaluations)")
     axes[0].legend(fontsize=8)
     axes[2].legend(fontsize=8)
     _save(plt, fig, path)
 
 
-def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path) -> None:
+def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path, thesis_stars: bool = True) -> None:
     """IT&E trials per condition as box plots (the thesis' Fig. 4.9c), the thesis' median as a star."""
-    plt, fig, axes = _figure(1, 6.5, 3.8)
+    names = [c for c in order if c not in (DAMAGED, ALL)]
+    plt, fig, axes = _figure(1, max(6.5, 0.75 * len(names)), 3.8)
     ax = axes[0]
-    names = [c for c in order if c != DAMAGED]
     data = [[r["methods"]["ite"]["trials"] for r in runs if r["condition"] == c] for c in names]
     ax.boxplot(data)
-    ax.set_xticks(np.arange(1, len(names) + 1), names)
-    label = "thesis' median (C2-C5: over the five damage conditions)"
-    for i, name in enumerate(names, start=1):
-        key = name.split(":")[0]
-        thesis = THESIS_TRIALS.get(key, THESIS_TRIALS[DAMAGED])
-        ax.plot([i], [thesis[0]], marker="*", color="goldenrod", ms=11, ls="none", label=label)
-        label = None
+    ax.set_xticks(np.arange(1, len(names) + 1), names, rotation=0 if len(names) <= 8 else 45, ha="center"
+                  if len(names) <= 8 else "right")
+    highest = max([max(d) for d in data if d], default=1)
+    if thesis_stars:
+        label = "thesis' median (C2-C5: over the five damage conditions)"
+        for i, name in enumerate(names, start=1):
+            thesis = THESIS_TRIALS.get(name.split(":")[0], THESIS_TRIALS[DAMAGED])
+            ax.plot([i], [thesis[0]], marker="*", color="goldenrod", ms=11, ls="none", label=label)
+            label = None
+        highest = max(highest, THESIS_TRIALS[DAMAGED][0])
+        ax.legend(fontsize=8, loc="upper left")
     ax.set_ylabel("IT&E trials")
     ax.grid(alpha=0.3, axis="y")
-    highest = max([max(d) for d in data if d] + [THESIS_TRIALS[DAMAGED][0]])
     ax.set_ylim(0, highest + 3)  # room for the legend above the boxes
-    ax.legend(fontsize=8, loc="upper left")
+    _save(plt, fig, path)
+
+
+def plot_successes(doc: dict[str, Any], path: Path) -> None:
+    """Each method's success rate per condition, with its exact 95% interval (a reaching robot)."""
+    a = doc["adaptation"]
+    names = [c for c in a["order"] if c != ALL]
+    plt, fig, axes = _figure(1, max(9.0, 0.8 * len(names)), 4.0)
+    ax = axes[0]
+    width = 0.8 / len(METHODS)
+    for k, method in enumerate(METHODS):
+        rows = [a["conditions"][c] for c in names]
+        rate = np.asarray([100 * r[method]["successes"] / r["runs"] for r in rows])
+        low = rate - np.asarray([100 * r[method]["ci"][0] for r in rows])
+        high = np.asarray([100 * r[method]["ci"][1] for r in rows]) - rate
+        ax.bar(np.arange(len(names)) + (k - (len(METHODS) - 1) / 2) * width, rate, width * 0.9,
+               yerr=[low, high], capsize=2, color=f"C{k}", alpha=0.7, label=METHOD_NAMES[method])
+    ax.set_xticks(np.arange(len(names)), names, rotation=45, ha="right")
+    ax.set_ylabel(f"% of runs within {THESIS_ARM['success_cm']:g} cm")
+    ax.set_ylim(0, 105)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8, ncol=2)
     _save(plt, fig, path)
 
 
@@ -522,14 +664,16 @@ def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Pat
     _save(plt, fig, path)
 
 
-def plot_sources(runs: list[dict[str, Any]], path: Path) -> None:
-    """IT&E's performance (m) per condition from each source's maps, as grouped box plots."""
+def plot_sources(runs: list[dict[str, Any]], path: Path, reaching: bool = False) -> None:
+    """IT&E's performance per condition from each source's maps, as grouped box plots."""
     plt, fig, axes = _figure(1, 9.0, 4.0)
     names = list(dict.fromkeys(r["condition"] for r in runs))
     sources = list(dict.fromkeys(r["source"] for r in runs))
-    grouped_boxes(axes[0], names, {source: [finite([_value(r, "ite") for r in runs if r["condition"] == c and
-                                                     r["source"] == source]) for c in names] for source in sources})
-    axes[0].set_ylabel("IT&E: forward displacement in 5 s (m)")
+    scale = -100.0 if reaching else 1.0
+    grouped_boxes(axes[0], names, {source: [scale * finite([_value(r, "ite") for r in runs if r["condition"] == c
+                                                             and r["source"] == source]) for c in names]
+                                   for source in sources})
+    axes[0].set_ylabel("IT&E: distance to the target (cm)" if reaching else "IT&E: forward displacement in 5 s (m)")
     _save(plt, fig, path)
 
 
@@ -546,13 +690,17 @@ def write_report(protocol: Protocol) -> dict[str, Any]:
     if doc["curves"]:
         plot_curves(doc, out / CURVES_FIGURE)
         files.append(str(out / CURVES_FIGURE))
+    reaching = doc["protocol"]["reaches"]
     if runs:
         reference = [r for r in runs if r["source"] == doc["sources"]["reference"]]
-        plot_trials(reference, doc["adaptation"]["order"], out / TRIALS_FIGURE)
-        plot_performance(reference, doc["adaptation"]["order"], out / PERFORMANCE_FIGURE)
+        plot_trials(reference, doc["adaptation"]["order"], out / TRIALS_FIGURE, thesis_stars=not reaching)
+        if reaching:
+            plot_successes(doc, out / PERFORMANCE_FIGURE)
+        else:
+            plot_performance(reference, doc["adaptation"]["order"], out / PERFORMANCE_FIGURE)
         files += [str(out / TRIALS_FIGURE), str(out / PERFORMANCE_FIGURE)]
     if doc["sources"]["sources"] and runs:
-        plot_sources(runs, out / SOURCES_FIGURE)
+        plot_sources(runs, out / SOURCES_FIGURE, reaching)
         files.append(str(out / SOURCES_FIGURE))
     return {"files": files, "doc": doc}
 

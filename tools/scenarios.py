@@ -298,6 +298,23 @@ def batched_oracle(kind: str, elites: Elites, damage: Any, reality_gap: Gap, dur
         simulator.close()
 
 
+def damaged_outcomes(kind: str, elites: Elites, damage: Any, duration: float) -> np.ndarray:
+    """What the damaged learning simulator gives for every elite: the hexapod's forward displacement (n,),
+    the arm's end-effector position (n, 2) on its damaged kinematics."""
+    if kind == "arm":
+        import sim
+
+        return np.asarray(sim.ArmKinematics(damage).evaluate(elites.params).endpoints, dtype=float)[:, :2]
+    return batched_oracle(kind, elites, damage, None, duration).scores
+
+
+def reach_targets(count: int, rng: np.random.Generator) -> np.ndarray:
+    """Arm targets 0.2-0.55 m from the base, in the half-plane the arm faces (y > 0)."""
+    radius = rng.uniform(0.2, 0.55, count)
+    angle = rng.uniform(0.1 * np.pi, 0.9 * np.pi, count)
+    return np.column_stack([radius * np.cos(angle), radius * np.sin(angle)])
+
+
 def select(elites: Elites, count: int, seed: int) -> tuple[Elites, np.ndarray]:
     """A seeded subset of ``count`` elites that keeps the map's best (all of them when ``count`` is 0)."""
     n = len(elites)

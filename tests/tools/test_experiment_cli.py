@@ -8,6 +8,7 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tools import cli
@@ -196,6 +197,51 @@ def test_maps_stage_resumes_a_map_to_a_larger_budget(smoke, tmp_path, capsys):
     assert protocols.results(protocols.load(bigger, out)) == []  # the units of the old maps are stale
 
 
+ARM = """
+name = "arm-smoke"
+seed = 2
+[maps]
+task = "arm"
+seeds = [1]
+evaluations = 1500
+checkpoint_every = 500
+[adaptation]
+conditions = ["stuck2", "offset2+stuck5"]
+runs = 2
+baseline_trials = 3
+oracle_top = 3
+max_trials = 4
+settle = 0.2
+"""
+
+
+def test_the_arm_reaches_for_the_same_target_in_every_condition_and_succeeds_within_5_cm(tmp_path, capsys):
+    shipped = protocols.load(SHIPPED.with_name("arm.toml"))
+    assert len(shipped.adaptation.conditions) == 14  # the thesis' 14 arm conditions
+    assert shipped.out == SHIPPED.parents[2] / "docs" / "protocol-arm"
+    config = _config(tmp_path, ARM)
+    code, doc, err = _run(capsys, "experiment", "run", str(config), "--out", str(tmp_path / "out"), "--workers", "1",
+                          "--no-progress")
+    assert code == 0, err
+    runs = protocols.results(protocols.load(config, tmp_path / "out"))
+    assert len(runs) == 4 and all(r["threshold"] == -0.05 for r in runs)
+    targets = {(r["condition"], r["run"]): tuple(r["target"]) for r in runs}
+    assert targets[("stuck2", 0)] == targets[("offset2+stuck5", 0)]  # the same target on the same robot
+    assert targets[("stuck2", 0)] != targets[("stuck2", 1)]
+    for r in runs:
+        assert 0.2 <= np.hypot(*r["target"]) <= 0.55
+        assert r["methods"]["best"]["trials"] == 1 and r["methods"]["random"]["trials"] == 3
+        assert r["oracle"]["measured"] == 3 and r["oracle"]["best"] <= 0  # minus a distance
+    code, _, err = _run(capsys, "experiment", "report", str(config), "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    page = (tmp_path / "out" / "report.md").read_text()
+    assert "damage recovery on the arm" in page and "within 5 cm of the target" in page
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    row = report["adaptation"]["conditions"]["all"]
+    assert row["runs"] == 4 and row["ite"]["successes"] == sum(r["methods"]["ite"]["best"] >= -0.05 for r in runs)
+    assert row["tests"]["random"]["test"] == "mcnemar"
+
+
 # --- the report's statistics on made-up runs ------------------------------------------------------
 
 
@@ -212,7 +258,7 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     damaged = section["conditions"][DAMAGED]
     assert all(t["greater"]["significant"] and not t["less"]["significant"] for t in damaged["tests"].values())
     assert damaged["ite"]["vs_intact"]["median"] == pytest.approx(0.835)
-    doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"adaptation": {"variations": ["thesis"]}},
+    doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"reaches": False, "adaptation": {"variations": ["thesis"]}},
            "adaptation": section, "sources": {"reference": "hexapod-duty/thesis", "sources": {}}}
     assert any(line.startswith(f"{DAMAGED}: IT&E beats best elite") for line in discussion(_json(doc)))
 
@@ -242,7 +288,7 @@ def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_pa
 
     def lines(gain: float) -> list[str]:
         return discussion(_json({"maps": {"operators": {}, "tests": {}}, "adaptation": _adaptation_section([], []),
-                                 "protocol": {"adaptation": {"variations": ["thesis"]}},
+                                 "protocol": {"reaches": False, "adaptation": {"variations": ["thesis"]}},
                                  "sources": _sources_section(plan, runs(gain))}))
 
     section = _sources_section(plan, runs(0.1))["sources"]["hexapod-orientation/thesis"]
