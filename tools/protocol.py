@@ -457,7 +457,7 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
         measured = np.asarray([np.nan if v is None else v for _, v, _ in log], dtype=float)
     oracle_best = float(np.nanmax(measured)) if np.isfinite(measured).any() else math.nan
     oracle_cell = int(top[int(np.nanargmax(measured))]) if np.isfinite(measured).any() else None
-    doc = {"key": unit.key, **asdict(unit), "kind": kind, "gap": gap, "damage": unit.condition,
+    doc = {"key": unit.key, **asdict(unit), "map": Path(unit.map).name, "kind": kind, "gap": gap, "damage": unit.condition,
            "elites": len(elites), "methods": methods,
            "oracle": {"best": oracle_best, "cell": oracle_cell, "measured": len(top),
                       "simulated_best": float(np.nanmax(scores))},
@@ -662,6 +662,6 @@ def status(protocol: Protocol) -> dict[str, Any]:
 
 def results(protocol: Protocol) -> list[dict[str, Any]]:
     """The finished units of the protocol's current maps and settings, in protocol order, each with the
-    name of its source."""
+    name of its source and its map's file name (the maps live in ``OUT/maps``; older units kept a path)."""
     done = finished(protocol)
-    return [{**done[u.key], "source": u.source} for u in units(protocol) if u.key in done]
+    return [{**done[u.key], "map": Path(u.map).name, "source": u.source} for u in units(protocol) if u.key in done]
