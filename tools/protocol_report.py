@@ -482,13 +482,17 @@ def _reach_discussion(doc: dict[str, Any]) -> list[str]:
            f"{_count(r['ite']['trials']['median'], 'trial')} (median), the estimated oracle in "
            f"{_rate(r['oracle'], n)}; the thesis' physical arm was tested on {THESIS_ARM['conditions']} conditions "
            f"with {THESIS_ARM['maps']} maps each, success within {THESIS_ARM['success_cm']:g} cm."]
-    beaten = [METHOD_NAMES[m] for m, t in r["tests"].items() if t["significant"]]
-    not_beaten = [METHOD_NAMES[m] for m, t in r["tests"].items() if not t["significant"]]
-    text = f"{name}: IT&E succeeds significantly more often than {', '.join(beaten) or 'no baseline'}"
-    if not_beaten:
-        text += f"; not significantly more often than {', '.join(not_beaten)}"
-    out.append(text + " (exact McNemar).")
+    out.append(_verdict(name, r["tests"], "succeeds significantly more often than", "",
+                        "not significantly more often than") + " (exact McNemar).")
     return out
+
+
+def _verdict(name: str, tests: dict[str, dict[str, Any]], claim: str, strength: str, otherwise: str) -> str:
+    """"NAME: IT&E <claim> the baselines its one-sided test supports <strength>; <otherwise> the rest"."""
+    beaten = [METHOD_NAMES[m] for m, t in tests.items() if t["significant"]]
+    rest = [METHOD_NAMES[m] for m, t in tests.items() if not t["significant"] and t["n"] > 0]
+    text = f"{name}: IT&E {claim} {', '.join(beaten) or 'no baseline'}{strength}"
+    return text + (f"; {otherwise} {', '.join(rest)}" if rest else "")
 
 
 def _walk_discussion(doc: dict[str, Any]) -> list[str]:
@@ -524,14 +528,9 @@ def _walk_discussion(doc: dict[str, Any]) -> list[str]:
         if worse:
             out.append(f"{name}: IT&E does worse than {', '.join(worse)}.")
     for name in doc["adaptation"]["order"]:
-        tests = {m: t["greater"] for m, t in conditions[name]["tests"].items()}
-        beaten = [METHOD_NAMES[m] for m, t in tests.items() if t["significant"]]
-        not_beaten = [METHOD_NAMES[m] for m, t in tests.items() if not t["significant"] and t["n"] > 0]
         if name == DAMAGED or len(doc["adaptation"]["order"]) <= 2:
-            text = f"{name}: IT&E beats {', '.join(beaten) or 'no baseline'} significantly"
-            if not_beaten:
-                text += f"; no significant difference from {', '.join(not_beaten)}"
-            out.append(text + ".")
+            tests = {m: t["greater"] for m, t in conditions[name]["tests"].items()}
+            out.append(_verdict(name, tests, "beats", " significantly", "no significant difference from") + ".")
     return out
 
 
