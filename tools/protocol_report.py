@@ -550,9 +550,12 @@ def _sources_discussion(doc: dict[str, Any]) -> list[str]:
                 "walks further than", "walks less far than")
             further = (better if t["performance"]["greater"]["significant"] else
                        worse if t["performance"]["less"]["significant"] else
-                       "shows no significant difference in performance from")
+                       "shows no significant difference from IT&E")
             trials = ("; it needs fewer trials" if t["trials"]["less"]["significant"] else
                       "; it needs more trials" if t["trials"]["greater"]["significant"] else "")
+            if further == "shows no significant difference from IT&E" and not trials and condition != DAMAGED \
+                    and len(src["order"]) > 2:
+                continue  # a condition without a difference: the table has it, the pooled line sums it up
             p = min(t["performance"]["greater"]["p"] or 1.0, t["performance"]["less"]["p"] or 1.0)
             out.append(f"{condition}: IT&E from `{name}` maps {further} from `{reference}` (median "
                        f"{scale * r['ite']['median']:.2f}{unit} against {scale * r['reference_ite']['median']:.2f}{unit} over "
