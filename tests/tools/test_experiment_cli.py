@@ -306,15 +306,16 @@ def _json(doc: dict) -> dict:
     return json.loads(json.dumps(to_jsonable(doc)))
 
 
-def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch):
-    """docs/protocol/report.md regenerates from docs/protocol's data with today's report code."""
+@pytest.mark.parametrize("config, folder", [("hexapod.toml", "protocol"), ("arm.toml", "protocol-arm")])
+def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config, folder):
+    """docs/protocol*/report.md regenerates from its folder's data with today's report code."""
     from tools.protocol_report import write_report
 
     repo = SHIPPED.parents[2]
-    shipped = repo / "docs" / "protocol"
-    copy = tmp_path / "protocol"
+    shipped = repo / "docs" / folder
+    copy = tmp_path / folder
     shutil.copytree(shipped, copy)
     monkeypatch.chdir(repo)
-    write_report(protocols.load("bench/protocol/hexapod.toml", copy))
+    write_report(protocols.load(f"bench/protocol/{config}", copy))
     assert (copy / "report.md").read_text() == (shipped / "report.md").read_text()
     assert json.loads((copy / "report.json").read_text()) == json.loads((shipped / "report.json").read_text())
