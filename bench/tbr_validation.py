@@ -688,6 +688,10 @@ def findings_c(c: dict[str, Any]) -> list[str]:
     text += (f", and less far on {_names(beaten)}, where the best intact gait still walks and the tests spent on "
              "early, slow populations and the transferability objective hold the search back" if beaten else
              ", and less far on none")
+    if C_DAMAGED in stats:
+        row = stats[C_DAMAGED]
+        text += (f" (over the damaged conditions {_m(row['t_resilience'])} m against {_m(row['self_model_best'])} m, "
+                 f"p = {row['vs_self_model']['greater']['p']:.2g})")
     lines.append(text + ".")
     evaluations = [r["t_resilience"]["self_model_evaluations"] for r in every]
     lines.append(

@@ -19,7 +19,8 @@ DOCS = Path(__file__).resolve().parents[2] / "docs"
 FIXED = {
     "ite": ("- M-BOA: the thesis values", "- Robot seconds:", "- Statistics:", "Thesis (physical robot",
             "- **Trial-to-trial noise.**"),
-    "tbr": ("- Robot:", "- Measures", "*Distances are forward displacement", "- The two methods search"),
+    "tbr": ("- Robot:", "- Measures", "*Distances are forward displacement", "- The two methods search",
+            "Rank tests over seeds"),
 }
 
 
