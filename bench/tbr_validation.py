@@ -449,6 +449,16 @@ def c_groups(c: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
     return {k: v for k, v in groups.items() if v}
 
 
+def _c_usage(runs: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """What the runs spent on the robot: T-Resilience's tests (and when it found its best), IT&E's trials,
+    the robot seconds of each."""
+    return {"tests": describe([r["t_resilience"]["tests"] for r in runs]),
+            "found_at": describe([r["t_resilience"]["best_found_at_test"] for r in runs]),
+            "tres_seconds": describe([r["t_resilience"]["robot_seconds"] for r in runs]),
+            "trials": describe([r["ite"]["trials"] for r in runs]),
+            "ite_seconds": describe([r["ite"]["robot_seconds"] for r in runs])}
+
+
 def c_statistics(c: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """Per condition: each method's 5-s distance, T-Resilience's tests and IT&E's trials, and paired
     one-sided Wilcoxon tests (the same robot and seed) of T-Resilience against IT&E and against the
@@ -456,12 +466,7 @@ def c_statistics(c: dict[str, Any]) -> dict[str, dict[str, Any]]:
     out = {}
     for name, runs in c_groups(c).items():
         d = {m: [_c_distance(r, m) for r in runs] for m in C_METHODS}
-        out[name] = {"runs": len(runs), **{m: describe(v) for m, v in d.items()},
-                     "tests": describe([r["t_resilience"]["tests"] for r in runs]),
-                     "found_at": describe([r["t_resilience"]["best_found_at_test"] for r in runs]),
-                     "tres_seconds": describe([r["t_resilience"]["robot_seconds"] for r in runs]),
-                     "trials": describe([r["ite"]["trials"] for r in runs]),
-                     "ite_seconds": describe([r["ite"]["robot_seconds"] for r in runs]),
+        out[name] = {"runs": len(runs), **{m: describe(v) for m, v in d.items()}, **_c_usage(runs),
                      "vs_ite": {side: compare(d["t_resilience"], d["ite"], paired=True, alternative=side).to_json()
                                 for side in ("greater", "less")},
                      "vs_self_model": {side: compare(d["t_resilience"], d["self_model_best"], paired=True,
@@ -657,11 +662,7 @@ def findings_c(c: dict[str, Any]) -> list[str]:
     if not stats:
         return ["- No run has finished yet."]
     every = [r for r in c["runs"] if r["condition"] in c["conditions"]]
-    all_rows = {"tests": describe([r["t_resilience"]["tests"] for r in every]),
-                "found_at": describe([r["t_resilience"]["best_found_at_test"] for r in every]),
-                "tres_seconds": describe([r["t_resilience"]["robot_seconds"] for r in every]),
-                "trials": describe([r["ite"]["trials"] for r in every]),
-                "ite_seconds": describe([r["ite"]["robot_seconds"] for r in every])}
+    all_rows = _c_usage(every)
     found = all_rows["found_at"]
     lines = [f"- Real tests used, over all {len(every)} runs: T-Resilience spends {_m(all_rows['tests'], 0)} tests "
              f"({_m(all_rows['tres_seconds'], 0)} s of robot time) and finds its best gait at test {_m(found, 0)}"

@@ -331,11 +331,6 @@ class Unit:
         return key if self.target is None else key + "/t" + ",".join(f"{v:.4f}" for v in self.target)
 
 
-def reaches(kind: str) -> bool:
-    """Whether the robot's trials reach for a target (the arm) rather than walk (the hexapod)."""
-    return scenarios.scenario(kind).default_target is not None
-
-
 def units(protocol: Protocol) -> list[Unit]:
     """Every adaptation run of the maps that have their evaluations (a map still being built has none yet).
     A map's seed and a run number give one real robot, the same for every condition and every source, and a
@@ -343,7 +338,7 @@ def units(protocol: Protocol) -> list[Unit]:
     reaching robot's run also has its target, drawn from the same seeds."""
     a = protocol.adaptation
     kind = scenarios.task_scenario(protocol.maps.task).kind
-    reach = reaches(kind)
+    reach = scenarios.reaches(kind)
     settings = {"severity": a.severity, "baseline_trials": a.baseline_trials, "oracle_top": a.oracle_top,
                 "max_trials": a.max_trials, "settle": a.settle}
     if a.noise:
@@ -411,7 +406,7 @@ def sweep(map_file: str, evaluations: int, condition: str) -> np.ndarray:
 
 def _intact_outcomes(m: mapfile.Map) -> np.ndarray:
     """C1's table: the map's own performance, or for a reaching robot its end-effector descriptors."""
-    return m.descriptors[:, :2] if reaches(str(m.metadata.get("robot"))) else m.performance
+    return m.descriptors[:, :2] if scenarios.reaches(str(m.metadata.get("robot"))) else m.performance
 
 
 def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,7 @@ from learning.stats import SIGNIFICANCE, compare, compare_successes, describe, f
 from tools import scenarios
 from tools.common import markdown_table, to_jsonable
 from tools.plots import grouped_boxes
-from tools.protocol import METHODS, Protocol, Source, reaches, results
+from tools.protocol import METHODS, Protocol, Source, results
 
 # The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
 # and robot seconds of the physical hexapod as median [5th; 95th percentile] over 8 maps x 5 runs, and the
@@ -98,15 +98,15 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     kind = scenarios.task_scenario(protocol.maps.task).kind
     mine = [r for r in runs if r["source"] == reference]
     return {"protocol": {"name": protocol.name, "source": str(protocol.source), "kind": kind,
-                         "reaches": reaches(kind), "maps": vars(protocol.maps), "adaptation": vars(protocol.adaptation)},
+                         "reaches": scenarios.reaches(kind), "maps": vars(protocol.maps), "adaptation": vars(protocol.adaptation)},
             "maps": _maps_section(finals, protocol.adaptation.variations[0]),
             "curves": map_curves(protocol),
-            "adaptation": (_reach_section(mine) if reaches(kind) else
+            "adaptation": (_reach_section(mine) if scenarios.reaches(kind) else
                            _adaptation_section(mine, protocol.adaptation.conditions)),
             "sources": _sources_section(protocol, runs),
             "provenance": _provenance(protocol),
             "thesis": {"source": THESIS_SOURCE, "trials": THESIS_TRIALS, "seconds": THESIS_SECONDS,
-                       "maps": THESIS_MAPS} if not reaches(kind) else THESIS_ARM}
+                       "maps": THESIS_MAPS} if not scenarios.reaches(kind) else THESIS_ARM}
 
 
 def _provenance(protocol: Protocol) -> list[dict[str, Any]]:
@@ -183,13 +183,8 @@ def _reach_section(runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Per condition and over all of them: each method's successes with their exact interval, trials and
     final distance; the estimated oracle's successes; IT&E against each baseline (exact McNemar test on the
     paired runs)."""
-    groups: dict[str, list[dict[str, Any]]] = {}
-    for r in runs:
-        groups.setdefault(r["condition"], []).append(r)
-    if len(groups) > 1:
-        groups[ALL] = list(runs)
     rows = {}
-    for name, group in groups.items():
+    for name, group in _by_condition(runs, 2, ALL, lambda _: True).items():
         n = len(group)
         oracle = sum(r["oracle"]["best"] is not None and r["oracle"]["best"] >= r["threshold"] for r in group)
         row: dict[str, Any] = {"runs": n, "maps": len({r["map"] for r in group}),
@@ -211,15 +206,16 @@ def _damaged(name: str) -> bool:
     return name.split(":")[0] in ("C2", "C3", "C4", "C5", "C6")
 
 
-def _by_condition(runs: list[dict[str, Any]], pool_from: int = 1) -> dict[str, list[dict[str, Any]]]:
-    """The runs per condition in their order, and the damaged ones pooled when there are ``pool_from`` or
-    more damaged conditions."""
+def _by_condition(runs: list[dict[str, Any]], pool_from: int = 1, pool: str = DAMAGED,
+                  member: Callable[[str], bool] = _damaged) -> dict[str, list[dict[str, Any]]]:
+    """The runs per condition in their order, and the ``member`` conditions pooled as ``pool`` when there
+    are ``pool_from`` or more of them."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in runs:
         groups.setdefault(r["condition"], []).append(r)
-    damaged = [c for c in groups if _damaged(c)]
-    if len(damaged) >= pool_from:
-        groups[DAMAGED] = [r for c in damaged for r in groups[c]]
+    pooled = [c for c in groups if member(c)]
+    if len(pooled) >= pool_from:
+        groups[pool] = [r for c in pooled for r in groups[c]]
     return groups
 
 

@@ -298,10 +298,15 @@ def batched_oracle(kind: str, elites: Elites, damage: Any, reality_gap: Gap, dur
         simulator.close()
 
 
+def reaches(kind: str) -> bool:
+    """Whether the robot's trials reach for a target (the arm) rather than walk (the hexapod)."""
+    return scenario(kind).default_target is not None
+
+
 def damaged_outcomes(kind: str, elites: Elites, damage: Any, duration: float) -> np.ndarray:
     """What the damaged learning simulator gives for every elite: the hexapod's forward displacement (n,),
     the arm's end-effector position (n, 2) on its damaged kinematics."""
-    if kind == "arm":
+    if reaches(kind):
         import sim
 
         return np.asarray(sim.ArmKinematics(damage).evaluate(elites.params).endpoints, dtype=float)[:, :2]
