@@ -31,7 +31,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -70,6 +70,7 @@ class MapsPlan:
     seeds: tuple[int, ...] = (1, 2, 3)
     evaluations: int = 15_000
     checkpoint_every: int = 1_000
+    step: int = 0  # > 0: every map this many evaluations further in turn (equal budgets whenever it stops)
     batch: int | None = None
     engine: str = "cpu"  # or "warp" (MuJoCo Warp: a GPU, with a batch in the thousands)
     device: str = ""  # warp: cuda, cuda:N or cpu ("": a GPU if Warp sees one)
@@ -133,9 +134,16 @@ class Protocol:
     maps: MapsPlan = field(default_factory=MapsPlan)
     adaptation: AdaptationPlan = field(default_factory=AdaptationPlan)
     descriptor: DescriptorPlan = field(default_factory=DescriptorPlan)
+    base: Path | None = None  # a variant's base protocol file, whose maps (and their sweeps) it adapts from
+    maps_dir: Path | None = None  # where the maps and sweeps live (None: ``out``)
+
+    @property
+    def shared(self) -> Path:
+        """The folder of the maps and of the damaged simulator's sweeps of them."""
+        return self.maps_dir or self.out
 
     def map_path(self, variation: str, seed: int, task: str | None = None) -> Path:
-        return self.out / "maps" / f"{task or self.maps.task}-{variation}-seed{seed}.npz"
+        return self.shared / "maps" / f"{task or self.maps.task}-{variation}-seed{seed}.npz"
 
     def metrics_path(self, variation: str, seed: int, task: str | None = None) -> Path:
         return self.map_path(variation, seed, task).with_suffix(".metrics.jsonl")
@@ -167,35 +175,62 @@ class Protocol:
         return self.out / "runs.jsonl"
 
     def sweep_path(self, map_path: Path, condition: str) -> Path:
-        return self.out / "sweeps" / f"{map_path.stem}-{condition.replace(':', '-').replace(',', '-')}.npz"
+        return self.shared / "sweeps" / f"{map_path.stem}-{condition.replace(':', '-').replace(',', '-')}.npz"
 
 
 def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     """The protocol in ``path``: unknown keys, wrong types and impossible values are one-line errors that
     name the key. ``out`` (else the file's ``out``, relative to the file, else a folder named after it
-    beside it) is where everything it makes goes."""
+    beside it) is where everything it makes goes. A file with ``base = "OTHER.toml"`` is a variant of that
+    protocol: the same maps, read from (and built into) the base's folder, with the base's ``[adaptation]``
+    and ``[descriptor]`` keys it does not set itself (e.g. another severity of the reality gap)."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise AdaptError(f"cannot read the protocol {path}: {exc.strerror}", "give a protocol file, e.g. "
-                         "bench/protocol/hexapod.toml") from exc
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise AdaptError(f"{path} is not valid TOML ({exc})", "fix the file") from exc
+    data = _read(path)
     source = str(path)
-    _known(source, "", data, ["name", "seed", "out", "maps", "adaptation", "descriptor"])
-    maps = _section(source, "maps", data.get("maps", {}), MapsPlan)
-    adaptation = _section(source, "adaptation", data.get("adaptation", {}), AdaptationPlan)
-    descriptor = _section(source, "descriptor", data.get("descriptor", {}), DescriptorPlan)
+    _known(source, "", data, ["name", "seed", "out", "base", "maps", "adaptation", "descriptor"])
+    base = None
+    if "base" in data:
+        if not isinstance(data["base"], str):
+            raise ConfigurationError(source, "base", data["base"], "a protocol file, relative to this one")
+        if "maps" in data:
+            raise ConfigurationError(source, "maps", "a [maps] section", "none in a variant: it adapts from the "
+                                     "maps of its base", f"change [maps] in {data['base']}, or remove base")
+        base = load(path.parent / data["base"])
+        if base.base is not None:
+            raise ConfigurationError(source, "base", data["base"], "a protocol that is not itself a variant",
+                                     f"use {base.base.name} as the base")
+    maps = _section(source, "maps", data.get("maps", {}), MapsPlan) if base is None else base.maps
+    adaptation = _section(source, "adaptation", data.get("adaptation", {}), AdaptationPlan, base and base.adaptation)
+    descriptor = _section(source, "descriptor", data.get("descriptor", {}), DescriptorPlan, base and base.descriptor)
     _check(source, maps, adaptation, descriptor)
-    seed = data.get("seed", 0)
+    seed = data.get("seed", 0 if base is None else base.seed)
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ConfigurationError(source, "seed", seed, "a whole number >= 0")
     where = out if out is not None else data.get("out")
     folder = Path(where) if where is not None else path.with_suffix("")
     if where is not None and out is None and not folder.is_absolute():
         folder = Path(os.path.normpath(path.parent / folder))
-    return Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation, descriptor)
+    protocol = Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation, descriptor,
+                        None if base is None else base.source, None if base is None else base.out)
+    if base is not None:
+        extra = [b for b in protocol.builds if b not in base.builds]
+        if extra:
+            task, variation, map_seed, evaluations = extra[0]
+            raise ConfigurationError(source, "descriptor", f"{task}-{variation}-seed{map_seed} at {evaluations:,}",
+                                     f"maps that {data['base']} builds", "set them in the base protocol")
+        if protocol.out == base.out:
+            raise ConfigurationError(source, "out", str(folder), f"a folder other than its base's ({base.out})")
+    return protocol
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text())
+    except OSError as exc:
+        raise AdaptError(f"cannot read the protocol {path}: {exc.strerror}", "give a protocol file, e.g. "
+                         "bench/protocol/hexapod.toml") from exc
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise AdaptError(f"{path} is not valid TOML ({exc})", "fix the file") from exc
 
 
 def _known(source: str, prefix: str, data: Mapping[str, Any], allowed: Sequence[str]) -> None:
@@ -209,10 +244,11 @@ def _known(source: str, prefix: str, data: Mapping[str, Any], allowed: Sequence[
 _KINDS = {int: "whole number", float: "number", str: "string", bool: "boolean"}
 
 
-def _section(source: str, name: str, data: Any, plan: type) -> Any:
+def _section(source: str, name: str, data: Any, plan: type, defaults: Any = None) -> Any:
+    """The section ``name`` as a ``plan``: the file's keys over ``defaults`` (else the plan's own)."""
     if not isinstance(data, dict):
         raise ConfigurationError(source, name, data, "a table")
-    defaults = plan()
+    defaults = defaults or plan()
     fields = list(asdict(defaults))
     _known(source, f"{name}.", data, fields)
     values = {}
@@ -236,11 +272,12 @@ def _section(source: str, name: str, data: Any, plan: type) -> Any:
         elif not isinstance(value, type(default)) or isinstance(value, bool) != isinstance(default, bool):
             raise ConfigurationError(source, f"{name}.{key}", value, f"a {_KINDS[type(default)]}")
         values[key] = value
-    return plan(**values)
+    return replace(defaults, **values)
 
 
 def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan, descriptor: DescriptorPlan) -> None:
     for key, value, low in (("maps.evaluations", maps.evaluations, 1), ("maps.checkpoint_every", maps.checkpoint_every, 1),
+                            ("maps.step", maps.step, 0),
                             ("adaptation.runs", adaptation.runs, 1), ("adaptation.baseline_trials",
                                                                       adaptation.baseline_trials, 1),
                             ("adaptation.oracle_top", adaptation.oracle_top, 1),
@@ -528,24 +565,50 @@ def _run_all(pool: cf.Executor | None, jobs: Sequence[tuple[Callable[..., Any], 
 def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None, progress: bool | None,
                log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Every map of ``[maps]`` and ``[descriptor]`` to its evaluations (resuming what exists); what each
-    holds afterwards."""
+    holds afterwards. With ``step``, the maps grow together, ``step`` evaluations at a time, so that a long
+    build stopped at any point leaves them at about equal budgets."""
     plan = protocol.maps
+    tasks: dict[str, Any] = {}  # each task's simulator, built once
+    ran: set[Path] = set()
+    for goal in build_goals(plan.step, max(e for *_, e in protocol.builds)):
+        for task, variation, seed, evaluations in protocol.builds:
+            path = protocol.map_path(variation, seed, task)
+            have = mapfile.load(path).evaluations if path.exists() else 0
+            if have >= evaluations:
+                continue
+            if task not in tasks:
+                tasks[task] = scenarios.map_task(task, **plan.engine_options())
+            made = tasks[task]
+            target = min(evaluations, batch_end(goal, made.initial_batch, plan.batch or made.batch_size))
+            if have >= target:
+                continue
+            log(f"map {path.name}: building to {target:,} of {evaluations:,} evaluations")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            run = MapRun(task, target, seed=seed, batch=plan.batch, variation=variation,
+                         resume=path.exists(), checkpoint_every=plan.checkpoint_every,
+                         metrics=protocol.metrics_path(variation, seed, task), dask=dask, progress=progress,
+                         workers=1 if plan.engine == "warp" and not dask else workers, engine=plan.engine)
+            build_map(path, run, lambda made=made: made)
+            ran.add(path)
     built = []
-    for task, variation, seed, evaluations in protocol.builds:
+    for task, variation, seed, _ in protocol.builds:
         path = protocol.map_path(variation, seed, task)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        have = mapfile.load(path).evaluations if path.exists() else 0
-        if have >= evaluations:
-            built.append({"map": str(path), "evaluations": have, "ran": False})
-            continue
-        log(f"map {path.name}: building to {evaluations} evaluations")
-        run = MapRun(task, evaluations, seed=seed, batch=plan.batch, variation=variation,
-                     resume=path.exists(), checkpoint_every=plan.checkpoint_every,
-                     metrics=protocol.metrics_path(variation, seed, task), dask=dask, progress=progress,
-                     workers=1 if plan.engine == "warp" and not dask else workers, engine=plan.engine)
-        build_map(path, run, lambda task=task: scenarios.map_task(task, **plan.engine_options()))
-        built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations, "ran": True})
+        built.append({"map": str(path), "evaluations": mapfile.load(path).evaluations if path.exists() else 0,
+                      "ran": path in ran})
     return built
+
+
+def build_goals(step: int, evaluations: int) -> list[int]:
+    """The budgets the maps are taken to in turn: every ``step`` up to ``evaluations`` (0: at once)."""
+    return [*range(step, evaluations, step), evaluations] if step else [evaluations]
+
+
+def batch_end(evaluations: int, initial: int, batch: int) -> int:
+    """The first end of a batch at or after ``evaluations`` (the random ones, then whole batches), so that a
+    map built in steps is the map built at once: no batch is cut short and finished later."""
+    if evaluations <= initial:  # the random ones come in batches too, the last one cut to ``initial``
+        return min(initial, -(-evaluations // batch) * batch)
+    return initial + -(-(evaluations - initial) // batch) * batch
 
 
 def sweep_all(protocol: Protocol, todo: Sequence[Unit], pool: cf.Executor | None, progress: bool | None) -> dict:

@@ -98,6 +98,7 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     kind = scenarios.task_scenario(protocol.maps.task).kind
     mine = [r for r in runs if r["source"] == reference]
     return {"protocol": {"name": protocol.name, "source": str(protocol.source), "kind": kind,
+                         **({"base": str(protocol.base)} if protocol.base else {}),
                          "reaches": scenarios.reaches(kind), "maps": vars(protocol.maps), "adaptation": vars(protocol.adaptation)},
             "maps": _maps_section(finals, protocol.adaptation.variations[0]),
             "curves": map_curves(protocol),
@@ -291,6 +292,8 @@ def render(doc: dict[str, Any]) -> str:
              "runs and maps as the thesis reports them; `CI` is a bootstrap 95% interval of the median; `p` is "
              f"a one-sided rank test, `*` below {SIGNIFICANCE:g}. Thesis: "
              f"{THESIS_ARM['source'] if p['reaches'] else THESIS_SOURCE}.", ""]
+    if p.get("base"):
+        lines += [f"A variant of `{p['base']}`: the same maps (below), other adaptation settings.", ""]
     lines += _maps_part(doc)
     lines += _reach_part(doc) if p["reaches"] else _adaptation_part(doc)
     lines += _sources_part(doc)
@@ -353,7 +356,9 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
     lines = ["## Adaptation", "",
              f"{a['runs']} runs: every map of the `{plan['variations'][0]}` operator, {plan['runs']} runs per map and "
              f"condition, each on its own real robot (reality gap severity {plan['severity']:g}; one robot per map "
-             "and run, damaged in each condition). Trials are 5-s episodes through the HAL after "
+             "and run, damaged in each condition). "
+             + (f"The GP's noise variance is {plan['noise']:g} (the thesis': 0.001). " if plan.get("noise") else "")
+             + "Trials are 5-s episodes through the HAL after "
              f"{plan['settle']:g} s at the neutral pose. The oracle is estimated: the {plan['oracle_top']} elites the "
              "damaged learning simulator ranks first, measured on the run's real robot. "
              f"{DAMAGED} pools the damaged conditions, the thesis' five. A condition names its legs (C4:0: leg 0 "

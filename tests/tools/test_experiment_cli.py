@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from learning import mapfile
 from tools import cli
 from tools import protocol as protocols
 from tools.protocol_report import DAMAGED, _adaptation_section, _sources_section, discussion
@@ -195,6 +196,64 @@ def test_maps_stage_resumes_a_map_to_a_larger_budget(smoke, tmp_path, capsys):
     assert code == 0, err
     assert [m["evaluations"] for m in doc["maps"]] == [80, 80, 80]
     assert protocols.results(protocols.load(bigger, out)) == []  # the units of the old maps are stale
+
+
+def _variant(smoke: Path, tmp_path: Path, text: str) -> Path:
+    """A variant of the smoke protocol whose base holds the module's maps."""
+    (tmp_path / "base.toml").write_text(f"out = {str(smoke)!r}\n" + SMOKE.read_text())
+    return _config(tmp_path, 'base = "base.toml"\n' + text)
+
+
+def test_a_variant_adapts_from_its_base_maps_on_the_same_robots(smoke, tmp_path, capsys):
+    variant = _variant(smoke, tmp_path, '[adaptation]\nseverity = 1.5\n[descriptor]\ntask = ""\n')
+    code, doc, err = _run(capsys, "experiment", "run", str(variant), "--only", "adaptation", "--no-progress")
+    assert code == 0, err
+    assert doc["ran"] == 4 and not (tmp_path / "p" / "maps").exists()  # the base's maps, not a copy
+    runs = protocols.results(protocols.load(variant))
+    assert {r["gap"].split(":")[1] for r in runs} == {"1.5"}
+    base = [r for r in _lines(smoke) if "hexapod-duty" in r["map"]]
+    assert _pairs(runs) == _pairs(base)  # the same robots and trial seeds, a larger reality gap
+    assert [r["map"] for r in runs] == [r["map"] for r in base]
+    code, _, err = _run(capsys, "experiment", "report", str(variant))
+    assert code == 0, err
+    page = (tmp_path / "p" / "report.md").read_text()
+    assert "A variant of" in page and "reality gap severity 1.5" in page
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[maps]\nevaluations = 10\n", "maps: expected none in a variant"),
+    ("[descriptor]\nseeds = [4]\n", "descriptor: expected maps that base.toml builds"),
+    ('out = "."\n', "out: expected a folder other than its base's"),
+])
+def test_a_variant_cannot_change_its_maps(smoke, tmp_path, capsys, text, message):
+    text = text.replace('"."', repr(str(smoke)))
+    code, _, err = _run(capsys, "experiment", "status", str(_variant(smoke, tmp_path, text)))
+    assert code == 2 and re.search(message, err), err
+
+
+def test_maps_built_in_steps_grow_together_into_the_maps_built_at_once(tmp_path, capsys):
+    arm = ARM.replace("seeds = [1]", "seeds = [1, 2]")
+    code, once, err = _run(capsys, "experiment", "run", str(_config(tmp_path, arm)), "--out", str(tmp_path / "once"),
+                           "--only", "maps")
+    assert code == 0, err
+    stepped = _config(tmp_path, arm.replace("checkpoint_every = 500", "checkpoint_every = 500\nstep = 500"))
+    code, doc, err = _run(capsys, "experiment", "run", str(stepped), "--out", str(tmp_path / "steps"), "--only", "maps")
+    assert code == 0, err
+    # 400 random evaluations, then batches of 400: the steps end where batches end (800, 1200), then 1500
+    assert re.findall(r"(seed\d)\.npz: building to ([\d,]+)", err) == [
+        ("seed1", "800"), ("seed2", "800"), ("seed1", "1,200"), ("seed2", "1,200"), ("seed1", "1,500"),
+        ("seed2", "1,500")]
+    for a, b in zip(once["maps"], doc["maps"], strict=True):
+        whole, grown = (mapfile.load(m["map"]) for m in (a, b))
+        assert grown.evaluations == whole.evaluations == 1500
+        assert np.array_equal(grown.params, whole.params) and np.array_equal(grown.performance, whole.performance)
+
+
+def test_a_step_ends_where_a_batch_ends():
+    assert [protocols.batch_end(e, 200, 400) for e in (1, 200, 201, 600, 601)] == [200, 200, 600, 600, 1000]
+    assert [protocols.batch_end(e, 200, 20) for e in (1, 20, 21, 199, 250)] == [20, 20, 40, 200, 260]
+    assert protocols.build_goals(0, 1000) == [1000]
+    assert protocols.build_goals(300, 1000) == [300, 600, 900, 1000]
 
 
 ARM = """
