@@ -9,6 +9,7 @@ lies inside this project's interval.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -23,7 +24,7 @@ from learning.stats import SIGNIFICANCE, compare, compare_successes, describe, f
 from tools import scenarios
 from tools.common import markdown_table, to_jsonable
 from tools.plots import grouped_boxes
-from tools.protocol import METHODS, Protocol, Source, results
+from tools.protocol import METHODS, Protocol, Source, load, results
 
 # The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
 # and robot seconds of the physical hexapod as median [5th; 95th percentile] over 8 maps x 5 runs, and the
@@ -41,7 +42,7 @@ THESIS_ARM = {"source": "Cully, Creative Adaptation through Learning, ch. 4 (Fig
 DAMAGED = "C2-C6"  # the thesis' "five damage conditions"
 ALL = "all"  # every condition of a reaching robot together
 CURVES_FIGURE, TRIALS_FIGURE, PERFORMANCE_FIGURE = "maps-curves.png", "trials.png", "performance.png"
-SOURCES_FIGURE = "sources.png"
+SOURCES_FIGURE, BASE_FIGURE = "sources.png", "base.png"
 
 
 # --- data -----------------------------------------------------------------------------------------
@@ -91,20 +92,55 @@ def map_finals(protocol: Protocol, source: Source | None = None) -> dict[str, li
     return finals
 
 
+def maps_at_common_budget(protocol: Protocol) -> tuple[dict[str, list[dict[str, Any]]], int] | None:
+    """While ``[maps]`` is being built: every map as its curve has it at the largest budget all of them have
+    logged, and that budget (None when they are all finished, or one has logged nothing yet)."""
+    maps = [(v, seed) for v in protocol.maps.variations for seed in protocol.maps.seeds]
+    if all(protocol.map_path(v, seed).exists() and mapfile.load(protocol.map_path(v, seed)).evaluations
+           >= protocol.maps.evaluations for v, seed in maps):
+        return None
+    logged = {}
+    for variation, seed in maps:
+        path = protocol.metrics_path(variation, seed)
+        if not path.exists():
+            return None
+        points = {}
+        for line in path.read_text().splitlines():
+            with contextlib.suppress(json.JSONDecodeError):
+                doc = json.loads(line)
+                points[int(doc["evaluations"])] = doc
+        logged[(variation, seed)] = points
+    common = set.intersection(*(set(points) for points in logged.values())) if logged else set()
+    if not common:
+        return None
+    budget = max(common)
+    finals: dict[str, list[dict[str, Any]]] = {}
+    for (variation, seed), points in logged.items():
+        doc = points[budget]
+        finals.setdefault(variation, []).append({"seed": seed, **{key: doc[key] for key in (
+            "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean")}})
+    return finals, budget
+
+
 def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Everything the page shows, from the maps and the finished units ``runs`` (``protocol.results``)."""
-    finals = map_finals(protocol)
+    building = maps_at_common_budget(protocol)
+    finals = map_finals(protocol) if building is None else building[0]
+    maps = _maps_section(finals, protocol.adaptation.variations[0])
+    if building is not None:
+        maps["budget"] = building[1]
     reference = protocol.sources[0].name
     kind = scenarios.task_scenario(protocol.maps.task).kind
     mine = [r for r in runs if r["source"] == reference]
     return {"protocol": {"name": protocol.name, "source": str(protocol.source), "kind": kind,
                          **({"base": str(protocol.base)} if protocol.base else {}),
                          "reaches": scenarios.reaches(kind), "maps": vars(protocol.maps), "adaptation": vars(protocol.adaptation)},
-            "maps": _maps_section(finals, protocol.adaptation.variations[0]),
+            "maps": maps,
             "curves": map_curves(protocol),
             "adaptation": (_reach_section(mine) if scenarios.reaches(kind) else
                            _adaptation_section(mine, protocol.adaptation.conditions)),
             "sources": _sources_section(protocol, runs),
+            "base": _base_section(protocol, runs),
             "provenance": _provenance(protocol),
             "thesis": {"source": THESIS_SOURCE, "trials": THESIS_TRIALS, "seconds": THESIS_SECONDS,
                        "maps": THESIS_MAPS} if not scenarios.reaches(kind) else THESIS_ARM}
@@ -250,6 +286,40 @@ def _sources_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str
     return out
 
 
+def base_runs(protocol: Protocol) -> list[dict[str, Any]]:
+    """A variant's base protocol's finished units (none for a protocol that is not a variant)."""
+    return results(load(protocol.base)) if protocol.base else []
+
+
+def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """A variant against its base, run by run on the same robots (the same source, map seed, run and
+    condition): per source and condition IT&E's performance, share of its oracle and trials, and the best
+    elite without adaptation, here and in the base, with paired Wilcoxon tests."""
+    if protocol.base is None:
+        return {}
+    base = load(protocol.base)
+    changed = {key: [getattr(base.adaptation, key), value] for key, value in vars(protocol.adaptation).items()
+               if key not in ("variations", "seeds", "conditions") and getattr(base.adaptation, key) != value}
+    theirs = {(r["source"], r["robot"], r["condition"]): r for r in base_runs(protocol)}
+    out: dict[str, Any] = {"base": str(protocol.base), "name": base.name, "changed": changed, "sources": {}}
+    for source in protocol.sources:
+        rows = {}
+        mine = [r for r in runs if r["source"] == source.name]
+        for name, group in _by_condition(mine, pool_from=2).items():
+            pairs = [theirs.get((r["source"], r["robot"], r["condition"])) for r in group]
+            row: dict[str, Any] = {"runs": len(group), "paired": sum(t is not None for t in pairs)}
+            for key, value in (("ite", lambda r: _value(r, "ite")), ("best", lambda r: _value(r, "best")),
+                               ("trials", lambda r: r["methods"]["ite"]["trials"]),
+                               ("vs_oracle", lambda r: _ratio(_value(r, "ite"), r["oracle"]["best"]))):
+                here = [value(r) for r in group]
+                there = [None if t is None else value(t) for t in pairs]
+                row[key] = {"here": describe(here), "base": describe(there),
+                            "tests": _both_ways(here, there, paired=True)}
+            rows[name] = row
+        out["sources"][source.name] = {"order": list(rows), "conditions": rows}
+    return out
+
+
 # --- the page -------------------------------------------------------------------------------------
 
 
@@ -297,6 +367,7 @@ def render(doc: dict[str, Any]) -> str:
     lines += _maps_part(doc)
     lines += _reach_part(doc) if p["reaches"] else _adaptation_part(doc)
     lines += _sources_part(doc)
+    lines += _base_part(doc)
     lines += ["## Discussion", ""] + [f"- {s}" for s in discussion(doc)] + [""]
     lines += ["## Provenance", ""]
     seen: dict[tuple[str, str], int] = {}
@@ -319,6 +390,9 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
              f"each (thesis: {thesis['maps']} maps of about {thesis['evaluations']:,}). Median [5th; 95th "
              "percentile] over seeds; `p` tests each operator against the adapted-from one (Mann-Whitney, "
              "one-sided: higher, then lower).", ""]
+    if maps.get("budget"):
+        lines += [f"The maps are still being built: the table compares them at {maps['budget']:,} evaluations, "
+                  "the largest budget every map has reached (from their curves).", ""]
     rows = []
     for variation, d in maps["operators"].items():
         tests = maps["tests"].get(variation)
@@ -446,6 +520,39 @@ def _sources_part(doc: dict[str, Any]) -> list[str]:
             "", f"![IT&E per condition and source]({SOURCES_FIGURE})", ""]
 
 
+def _settings_text(changed: dict[str, list[Any]]) -> str:
+    return ", ".join(f"{key} {b:g} (base: {a:g})" if isinstance(a, float) else f"{key} {b} (base: {a})"
+                     for key, (a, b) in changed.items()) or "the base's settings"
+
+
+def _base_part(doc: dict[str, Any]) -> list[str]:
+    base = doc.get("base")
+    if not base:
+        return []
+    rows = []
+    for name, src in base["sources"].items():
+        for condition in src["order"]:
+            r = src["conditions"][condition]
+            rows.append([f"`{name}`", condition, f"{r['runs']} ({r['paired']})", _cell(r["ite"]["here"], 2),
+                         _cell(r["ite"]["base"], 2),
+                         f"{_p(r['ite']['tests']['greater'])}, {_p(r['ite']['tests']['less'])}",
+                         _cell(r["vs_oracle"]["here"], 0, 100), _cell(r["vs_oracle"]["base"], 0, 100),
+                         _cell(r["trials"]["here"]), _cell(r["trials"]["base"]),
+                         f"{_p(r['trials']['tests']['less'])}, {_p(r['trials']['tests']['greater'])}",
+                         _cell(r["best"]["here"], 2), _cell(r["best"]["base"], 2),
+                         f"{_p(r['best']['tests']['greater'])}, {_p(r['best']['tests']['less'])}"])
+    lines = ["## Against the base protocol", "",
+             f"Every run here against its run in `{base['base']}` ({base['name']}): the same source, map, "
+             f"condition and robot seed, with {_settings_text(base['changed'])}. `p`: Wilcoxon signed-rank, "
+             "one-sided; higher, then lower here than in the base (trials: fewer, then more).", ""]
+    if not rows:
+        return lines + ["No run has finished yet.", ""]
+    unit = "" if doc["protocol"]["reaches"] else " (m)"
+    return lines + [markdown_table(["source", "condition", "runs (paired)", f"IT&E{unit}", f"base{unit}", "p",
+                                    "% of oracle", "base", "trials", "base", "p", f"best elite{unit}", f"base{unit}",
+                                    "p"], rows), "", f"![IT&E here and in the base, per condition]({BASE_FIGURE})", ""]
+
+
 def discussion(doc: dict[str, Any]) -> list[str]:
     """Where the project matches, beats or falls short of the thesis, from the numbers alone."""
     out = []
@@ -468,7 +575,7 @@ def discussion(doc: dict[str, Any]) -> list[str]:
                    f"shows no significant difference from `{reference}`")
         out.append(f"Operator `{variation}` {verdict} (Mann-Whitney over seeds).")
     out += _reach_discussion(doc) if doc["protocol"]["reaches"] else _walk_discussion(doc)
-    return out + _sources_discussion(doc)
+    return out + _sources_discussion(doc) + _base_discussion(doc)
 
 
 def _reach_discussion(doc: dict[str, Any]) -> list[str]:
@@ -561,6 +668,33 @@ def _sources_discussion(doc: dict[str, Any]) -> list[str]:
             out.append(f"{condition}: IT&E from `{name}` maps {further} from `{reference}` (median "
                        f"{scale * r['ite']['median']:.2f}{unit} against {scale * r['reference_ite']['median']:.2f}{unit} over "
                        f"{_count(r['paired'], 'paired run')}, p = {p:.2g}){trials}.")
+    return out
+
+
+def _base_discussion(doc: dict[str, Any]) -> list[str]:
+    """What the variant's setting changes, from the pooled damaged conditions' paired tests."""
+    base = doc.get("base")
+    if not base or doc["protocol"]["reaches"]:
+        return []
+    out = []
+    for name, src in base["sources"].items():
+        r = src["conditions"].get(DAMAGED)
+        if r is None or not r["paired"]:
+            continue
+
+        def said(d: dict[str, Any], more: str, less: str, same: str) -> str:
+            t = d["tests"]
+            p = min(t["greater"]["p"] or 1.0, t["less"]["p"] or 1.0)
+            verdict = more if t["greater"]["significant"] else less if t["less"]["significant"] else same
+            return (f"{verdict} ({d['here']['median']:.2f} against {d['base']['median']:.2f} m, p = {p:.2g})")
+
+        ite = said(r["ite"], "walks further", "walks less far", "walks as far")
+        best = said(r["best"], "walks further", "walks less far", "walks as far")
+        oracle = r["vs_oracle"]
+        out.append(f"{DAMAGED}, `{name}` maps, {_settings_text(base['changed'])}: IT&E {ite} than on the base's "
+                   f"robots, over {_count(r['paired'], 'paired run')}, reaching "
+                   f"{100 * oracle['here']['median']:.0f}% of its oracle against {100 * oracle['base']['median']:.0f}%; "
+                   f"the best elite without adaptation {best}.")
     return out
 
 
@@ -680,6 +814,21 @@ def plot_sources(runs: list[dict[str, Any]], path: Path, reaching: bool = False)
     _save(plt, fig, path)
 
 
+def plot_base(runs: list[dict[str, Any]], base: list[dict[str, Any]], path: Path, name: str,
+              reaching: bool = False) -> None:
+    """IT&E's performance per condition here and in the base protocol (the reference source's runs)."""
+    plt, fig, axes = _figure(1, 9.0, 4.0)
+    source = runs[0]["source"]
+    names = list(dict.fromkeys(r["condition"] for r in runs if r["source"] == source))
+    scale = -100.0 if reaching else 1.0
+    grouped_boxes(axes[0], names, {label: [scale * finite([_value(r, "ite") for r in group if r["condition"] == c
+                                                           and r["source"] == source]) for c in names]
+                                   for label, group in (("here", runs), (name, base))})
+    axes[0].set_ylabel(f"IT&E from {source}: " + ("distance to the target (cm)" if reaching else
+                                                  "forward displacement in 5 s (m)"))
+    _save(plt, fig, path)
+
+
 def write_report(protocol: Protocol) -> dict[str, Any]:
     """``report.json``, ``report.md`` and the figures in the protocol's folder."""
     runs = results(protocol)
@@ -705,5 +854,8 @@ def write_report(protocol: Protocol) -> dict[str, Any]:
     if doc["sources"]["sources"] and runs:
         plot_sources(runs, out / SOURCES_FIGURE, reaching)
         files.append(str(out / SOURCES_FIGURE))
+    if doc["base"] and runs:
+        plot_base(runs, base_runs(protocol), out / BASE_FIGURE, doc["base"]["name"], reaching)
+        files.append(str(out / BASE_FIGURE))
     return {"files": files, "doc": doc}
 

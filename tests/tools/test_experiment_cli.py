@@ -12,9 +12,17 @@ import numpy as np
 import pytest
 
 from learning import mapfile
+from learning.metrics import summary
 from tools import cli
 from tools import protocol as protocols
-from tools.protocol_report import DAMAGED, _adaptation_section, _sources_section, discussion
+from tools.protocol_report import (
+    DAMAGED,
+    _adaptation_section,
+    _sources_section,
+    discussion,
+    maps_at_common_budget,
+    write_report,
+)
 
 SMOKE = Path(__file__).resolve().parents[2] / "bench" / "protocol" / "smoke.toml"
 SHIPPED = SMOKE.with_name("hexapod.toml")
@@ -218,6 +226,16 @@ def test_a_variant_adapts_from_its_base_maps_on_the_same_robots(smoke, tmp_path,
     assert code == 0, err
     page = (tmp_path / "p" / "report.md").read_text()
     assert "A variant of" in page and "reality gap severity 1.5" in page
+    assert "## Against the base protocol" in page and "severity 1.5 (base: 1)" in page
+    assert (tmp_path / "p" / "base.png").exists()
+    rows = json.loads((tmp_path / "p" / "report.json").read_text())["base"]["sources"]["hexapod-duty/thesis"]
+    here = {(r["condition"], r["run"]): r["methods"]["ite"]["trials"] for r in runs}
+    there = {(r["condition"], r["run"]): r["methods"]["ite"]["trials"] for r in base}
+    for condition in ("C1", "C4:2"):
+        row = rows["conditions"][condition]
+        assert row["runs"] == row["paired"] == 2
+        assert row["trials"]["here"]["median"] == np.median([here[(condition, k)] for k in (0, 1)])
+        assert row["trials"]["base"]["median"] == np.median([there[(condition, k)] for k in (0, 1)])
 
 
 @pytest.mark.parametrize("text, message", [
@@ -247,6 +265,20 @@ def test_maps_built_in_steps_grow_together_into_the_maps_built_at_once(tmp_path,
         whole, grown = (mapfile.load(m["map"]) for m in (a, b))
         assert grown.evaluations == whole.evaluations == 1500
         assert np.array_equal(grown.params, whole.params) and np.array_equal(grown.performance, whole.performance)
+    # stopped before a larger budget, the maps are compared where they all are, as their files have them
+    larger = protocols.load(_config(tmp_path, arm.replace("evaluations = 1500", "evaluations = 3000")), tmp_path / "steps")
+    finals, budget = maps_at_common_budget(larger)
+    assert budget == 1500
+    for m, final in zip(doc["maps"], finals["thesis"], strict=True):
+        saved = mapfile.load(m["map"])
+        assert final == {"seed": final["seed"], "evaluations": 1500, **summary(saved.performance, saved.cell_count,
+                                                                                saved.metadata["qd_offset"])}
+    assert maps_at_common_budget(protocols.load(_config(tmp_path, arm), tmp_path / "steps")) is None  # all done
+    lagging = larger.metrics_path("thesis", 2)
+    lagging.write_text("".join(lagging.read_text().splitlines(keepends=True)[:-1]))
+    assert maps_at_common_budget(larger)[1] == 1200
+    write_report(larger)
+    assert "compares them at 1,200 evaluations" in (tmp_path / "steps" / "report.md").read_text()
 
 
 def test_a_step_ends_where_a_batch_ends():
@@ -368,8 +400,6 @@ def _json(doc: dict) -> dict:
 @pytest.mark.parametrize("config, folder", [("hexapod.toml", "protocol"), ("arm.toml", "protocol-arm")])
 def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config, folder):
     """docs/protocol*/report.md regenerates from its folder's data with today's report code."""
-    from tools.protocol_report import write_report
-
     repo = SHIPPED.parents[2]
     shipped = repo / "docs" / folder
     copy = tmp_path / folder
