@@ -34,7 +34,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.stats import mannwhitneyu
 
 import sim
 from controllers import Hexapod24
@@ -220,62 +219,81 @@ def plot_part_a(reps: dict[str, Repertoire], out: dict[str, Any], where: Path) -
 
 
 def part_b(args: argparse.Namespace, results: dict[str, Any]) -> None:
+    """TBR-Evolution with transferability against TBR-Evolution on the simulator alone, ``--runs`` times: run
+    r is one real robot (the reality gap of seed ``100 * seed + r + 1``, part C's robots, intact) and seeds
+    both searches with seed + r. Each finished run is saved at once; a rerun with the same settings continues
+    after the last one."""
     pop = args.pop_size
-    gens = args.evals // pop - 1
-    gap = args.reality_gap
+    settings = {"evaluations": args.evals, "generations": args.evals // pop - 1, "pop_size": pop,
+                "transfer_every": args.transfer_every, "seed": args.seed, "severity": args.severity}
+    old = results.get("B", {})
+    kept = old.get("runs", []) if {k: old.get(k) for k in settings} == settings else []
+    results["B"] = out = {**settings, "runs": kept}
+    for run in range(len(kept), args.runs):
+        robot = 100 * args.seed + run + 1
+        gap = f"{robot}:{args.severity:g}"
+        log(f"B: run {run} (robot {gap}): TBR with and without transferability, {settings['generations']} generations")
+        start = time.perf_counter()
+        row = _part_b_run(args, gap, robot, args.seed + run, Path(args.out) if run == 0 else None)
+        out["runs"].append({"run": run, "gap": gap, **row, "wall_s": time.perf_counter() - start,
+                            "provenance": run_provenance()})
+        save_results(results, args)
+    plot_part_b(out, Path(args.out))
+
+
+def _part_b_run(args: argparse.Namespace, gap: str, robot: int, seed: int, figures: Path | None) -> dict[str, Any]:
+    """One robot: both repertoires, and their test regions' controllers measured on it. ``figures``: where
+    the first run keeps its repertoire and transferability map."""
+    pop, gens = args.pop_size, args.evals // args.pop_size - 1
 
     def real() -> RobotEpisodes:
-        return RobotEpisodes(lambda: sim.make_robot("hexapod", reality_gap=gap, seed=gap), Hexapod24)
+        return RobotEpisodes(lambda: sim.make_robot("hexapod", reality_gap=gap, seed=robot), Hexapod24)
 
-    out: dict[str, Any] = {"evaluations": args.evals, "generations": gens, "transfer_every": args.transfer_every,
-                           "reality_gap": gap, "seed": args.seed}
-    log(f"B: TBR with transferability, {gens} generations, a transfer every {args.transfer_every}")
-    robot = real()
     res = TBREvolution(simulator(args.nthread), TBRConfig(pop_size=pop, generations=gens,
-                                                          transfer_every=args.transfer_every, seed=args.seed),
-                       robot).run()
+                                                          transfer_every=args.transfer_every, seed=seed),
+                       real()).run()
     rep_t = res.repertoire
-    rep_t.save(Path(args.out) / "transferability-repertoire.npz")
-    log("B: TBR without transferability")
-    rep_s = run_variant("tbr-sim", simulator(args.nthread), pop_size=pop, generations=gens, seed=args.seed).repertoire
-    log("B: testing both repertoires on the reality-gap robot")
+    rep_s = run_variant("tbr-sim", simulator(args.nthread), pop_size=pop, generations=gens, seed=seed).repertoire
     check_t = reality_check(rep_t, real(), by="transferability")
     check_s = reality_check(rep_s, real(), by="quality")
+    if figures is not None:
+        rep_t.save(figures / "transferability-repertoire.npz")
+        plot_transferability_map(rep_t, figures / "transferability-map.png")
     predicted_tested = -rep_t.transferability[check_t.indices]
     good = int(np.sum(rep_t.transferability > -0.15))
-    transfer_errors = -res.transferability.scores()
-    out["with_transferability"] = {
-        **final(rep_t), "transfers": res.transferability.count, "tested": len(check_t.indices),
-        "median_error_cm": 100 * check_t.median_error, "errors_cm": 100 * check_t.errors,
-        "predicted_errors_cm": 100 * predicted_tested,
-        "fraction_within_15cm": float(np.mean(check_t.errors < 0.15)),
-        "predicted_within_15cm": good,
-        "transfers_per_controller": res.transferability.count / good if good else None,
-        "transfers_per_tested_controller": res.transferability.count / max(1, len(check_t.indices)),
-        "median_transfer_error_cm": 100 * float(np.median(transfer_errors)),
-        "prediction_correlation": float(np.corrcoef(predicted_tested, check_t.errors)[0, 1])
-        if len(check_t.errors) > 2 else None,
+    return {
+        "with_transferability": {
+            **final(rep_t), "transfers": res.transferability.count, "tested": len(check_t.indices),
+            "median_error_cm": 100 * check_t.median_error, "errors_cm": 100 * check_t.errors,
+            "predicted_errors_cm": 100 * predicted_tested,
+            "fraction_within_15cm": float(np.mean(check_t.errors < 0.15)),
+            "predicted_within_15cm": good,
+            "transfers_per_controller": res.transferability.count / good if good else None,
+            "transfers_per_tested_controller": res.transferability.count / max(1, len(check_t.indices)),
+            "median_transfer_error_cm": 100 * float(np.median(-res.transferability.scores())),
+            "prediction_correlation": float(np.corrcoef(predicted_tested, check_t.errors)[0, 1])
+            if len(check_t.errors) > 2 else None},
+        "without_transferability": {
+            **final(rep_s), "tested": len(check_s.indices), "median_error_cm": 100 * check_s.median_error,
+            "errors_cm": 100 * check_s.errors, "fraction_within_15cm": float(np.mean(check_s.errors < 0.15))},
     }
-    out["without_transferability"] = {
-        **final(rep_s), "tested": len(check_s.indices), "median_error_cm": 100 * check_s.median_error,
-        "errors_cm": 100 * check_s.errors, "fraction_within_15cm": float(np.mean(check_s.errors < 0.15)),
-    }
-    results["B"] = out
-    plot_transferability_map(rep_t, Path(args.out) / "transferability-map.png")
-    plot_part_b(check_t.errors, check_s.errors, Path(args.out))
 
 
-def plot_part_b(with_t: np.ndarray, without: np.ndarray, where: Path) -> None:
+def plot_part_b(b: dict[str, Any], where: Path) -> None:
+    """The tested controllers' errors on each robot, with and without transferability."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5, 4))
-    ax.boxplot([100 * with_t, 100 * without])
-    ax.set_xticks([1, 2], ["with transferability", "without"])
+    runs = b["runs"]
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(runs) + 2), 4))
+    grouped_boxes(ax, [f"robot {r['gap'].split(':')[0]}" for r in runs],
+                  {label: [np.asarray(r[key]["errors_cm"], dtype=float) for r in runs]
+                   for label, key in (("with transferability", "with_transferability"),
+                                      ("without", "without_transferability"))})
     ax.set_ylabel("|E_sim - E_real| (cm)")
-    ax.set_title("repertoire controllers tested on the reality-gap robot", fontsize=9)
+    ax.set_title("repertoire controllers tested on the reality-gap robots", fontsize=9)
     fig.tight_layout()
     fig.savefig(where / "transferability-accuracy.png", dpi=110)
     plt.close(fig)
@@ -354,7 +372,8 @@ THESIS_ENDPOINT = {  # after 1 M evaluations, median of 40 runs
     "TBR-Evolution": {"controllers": 468.5, "sparseness_cm": 2.10, "orientation_error_deg": 1.83},
 }
 THESIS_PER_TARGET = {"targets": 100, "nearest_sparseness_cm": 3, "orientation_sparseness_cm": 4}
-THESIS_REAL = {"transfers": 60, "tested": 30, "median_error_cm": 13.5, "within_15cm": 217}  # the physical run
+THESIS_REAL = {"transfers": 60, "tested": 30, "median_error_cm": 13.5, "within_15cm": 217,  # the physical run
+               "controllers": 375, "reference_error_cm": 23.4, "reference_p": 0.12}  # thesis 3.2.4 (Fig. 3.11)
 THESIS_NS_QUOTE = "TBR-Evolution tends to slightly reduce the exploration abilities of NS"
 CHOICES = "docs/transferability-choices.md"
 
@@ -411,21 +430,62 @@ def table_a(a: dict[str, Any]) -> list[str]:
     return lines + [""]
 
 
+B_SIDES = {"with_transferability": "with", "without_transferability": "without"}
+
+
+def b_values(b: dict[str, Any], side: str, key: str) -> list[float | None]:
+    """One value per robot of part B."""
+    return [r[side].get(key) for r in b["runs"]]
+
+
+def b_statistics(b: dict[str, Any]) -> dict[str, Any]:
+    """Part B over its robots: each measure's spread per side, and paired Wilcoxon tests over the robots of
+    with against without (one-sided both ways); the pooled tested controllers' errors (Mann-Whitney)."""
+    out: dict[str, Any] = {}
+    for key in ("median_error_cm", "fraction_within_15cm", "controllers", "orientation_error_deg"):
+        w, wo = b_values(b, "with_transferability", key), b_values(b, "without_transferability", key)
+        out[key] = {"with": describe(w), "without": describe(wo),
+                    "tests": {side: compare(w, wo, paired=True, alternative=side).to_json() for side in ("less", "greater")}}
+    for key in ("transfers", "tested", "transfers_per_controller", "prediction_correlation", "median_transfer_error_cm"):
+        out[key] = describe(b_values(b, "with_transferability", key))
+    pooled = {side: [e for r in b["runs"] for e in r[side]["errors_cm"]] for side in B_SIDES}
+    out["pooled"] = {"with": describe(pooled["with_transferability"]), "without": describe(pooled["without_transferability"]),
+                     "less": compare(pooled["with_transferability"], pooled["without_transferability"], paired=False,
+                                     alternative="less").to_json()}
+    return out
+
+
 def table_b(b: dict[str, Any]) -> list[str]:
-    w, wo = b["with_transferability"], b["without_transferability"]
-    return [f"Against the reality-gap robot (seed {b['reality_gap']}), {b['evaluations']} evaluations, a "
-            f"transfer every {b['transfer_every']} generations:", "",
-            "| repertoire | controllers | transfers | tested | median error (cm) | within 15 cm | "
-            "transfers per controller |", "|---|---|---|---|---|---|---|",
-            f"| with transferability | {w['controllers']} | {w['transfers']} | {w['tested']} | "
-            f"{_f(w['median_error_cm'])} | {_f(w['fraction_within_15cm'])} | "
-            f"{_f(w['transfers_per_controller'], 3)} ({w['predicted_within_15cm']} predicted within 15 cm); "
-            f"{_f(w['transfers_per_tested_controller'])} per tested |",
-            f"| without | {wo['controllers']} | 0 | {wo['tested']} | {_f(wo['median_error_cm'])} | "
-            f"{_f(wo['fraction_within_15cm'])} | - |", "",
-            f"Median error of the transferred controllers during the run: {_f(w['median_transfer_error_cm'])} cm; "
-            f"correlation of predicted and measured error on the tested ones: "
-            f"{_f(w['prediction_correlation'])}.", ""]
+    stats = b_statistics(b)
+    rows = []
+    for r in b["runs"]:
+        w, wo = r["with_transferability"], r["without_transferability"]
+        rows.append(f"| {r['gap']} | {w['controllers']} / {wo['controllers']} | {w['transfers']} | "
+                    f"{w['tested']} / {wo['tested']} | {_f(w['median_error_cm'])} | {_f(wo['median_error_cm'])} | "
+                    f"{_f(w['fraction_within_15cm'])} / {_f(wo['fraction_within_15cm'])} | "
+                    f"{_f(w['transfers_per_controller'], 3)} | {_f(w['prediction_correlation'])} |")
+    real = THESIS_REAL
+    n = len(b["runs"])
+    return [f"On {n} reality-gap robot{'s' * (n != 1)} (part C's robots, intact, severity {b['severity']:g}): per robot both "
+            f"searches of {b['evaluations']:,} evaluations, with a transfer every {b['transfer_every']} generations "
+            "or none, then the controllers of each repertoire's test regions measured once on the robot. `with / "
+            "without`: the repertoire with transferability / without; `median [5th; 95th]` over robots.", "",
+            "| robot (gap) | controllers | transfers | tested | median error with (cm) | without (cm) | within 15 cm "
+            "| transfers per usable controller | predicted-measured correlation |",
+            "|---|---|---|---|---|---|---|---|---|", *rows,
+            f"| median over robots | {_m(stats['controllers']['with'], 0)} / {_m(stats['controllers']['without'], 0)} | "
+            f"{_m(stats['transfers'], 0)} | {_m(stats['tested'], 0)} | {_m(stats['median_error_cm']['with'])} | "
+            f"{_m(stats['median_error_cm']['without'])} | {_m(stats['fraction_within_15cm']['with'])} / "
+            f"{_m(stats['fraction_within_15cm']['without'])} | {_m(stats['transfers_per_controller'], 3)} | "
+            f"{_m(stats['prediction_correlation'])} |",
+            f"| thesis (physical robot, 1 run) | {real['controllers']} / - | {real['transfers']} | {real['tested']} / - | "
+            f"{real['median_error_cm']:g} | - | - | {real['transfers'] / real['within_15cm']:.2f} | - |", "",
+            f"p (paired Wilcoxon over robots, with lower / higher than without): median error "
+            f"{_pv(stats['median_error_cm']['tests']['less'])} / {_pv(stats['median_error_cm']['tests']['greater'])}; "
+            f"controllers {_pv(stats['controllers']['tests']['less'])} / {_pv(stats['controllers']['tests']['greater'])}; "
+            f"orientation error {_pv(stats['orientation_error_deg']['tests']['less'])} / "
+            f"{_pv(stats['orientation_error_deg']['tests']['greater'])}. Median error of the transferred controllers "
+            f"during the runs: {_m(stats['median_transfer_error_cm'])} cm.", ""]
 
 
 C_METHODS = {"t_resilience": "T-Resilience", "ite": "IT&E", "self_model_best": "self-model's best gait"}
@@ -613,43 +673,51 @@ def findings_a(a: dict[str, Any]) -> list[str]:
 
 
 def findings_b(b: dict[str, Any]) -> list[str]:
-    """Part B compared with the thesis' physical run."""
-    w, wo = b["with_transferability"], b["without_transferability"]
-    real = THESIS_REAL
-    ok_w, ok_wo = round(w["fraction_within_15cm"] * w["tested"]), round(wo["fraction_within_15cm"] * wo["tested"])
-    closer = w["median_error_cm"] < wo["median_error_cm"]
+    """Part B over its robots, with the tests behind every difference, beside the thesis' physical run."""
+    if not b["runs"]:
+        return []
+    stats, real = b_statistics(b), THESIS_REAL
+    err, n = stats["median_error_cm"], len(b["runs"])
+    closer = err["with"]["median"] < err["without"]["median"]
+    p = err["tests"]["less"]["p"]
+    verdict = ("closer" if err["tests"]["less"]["significant"] else
+               "closer in the median, but not significantly" if closer else "not closer")
+    pooled = stats["pooled"]
     lines = [
-        f"- With {w['transfers']} transfers the repertoire's selected controllers land {w['median_error_cm']:.1f} cm "
-        f"(median) from where the simulator put them, against {wo['median_error_cm']:.1f} cm for the repertoire "
-        f"evolved without transfers (the thesis: {real['median_error_cm']:g} cm with {real['transfers']} transfers "
-        "on the real robot).",
-        f"- {w['predicted_within_15cm']:,} of the repertoire's {w['controllers']:,} controllers are predicted within "
-        f"15 cm, and {ok_w} of the {w['tested']} tested are within 15 cm ({ok_wo} of {wo['tested']} without "
-        f"transferability). Transfers per usable controller: {w['transfers']} / {w['predicted_within_15cm']:,} = "
-        f"{_f(w['transfers_per_controller'], 3)} (thesis: {real['transfers']} / {real['within_15cm']} = "
-        f"{real['transfers'] / real['within_15cm']:.2f}); per tested controller {w['transfers']} / {w['tested']} = "
-        f"{w['transfers_per_tested_controller']:.1f} (thesis: {real['transfers']} / {real['tested']} = "
-        f"{real['transfers'] / real['tested']:g}).",
+        f"- Over {n} robot{'s' * (n != 1)} the controllers chosen from the repertoire with transferability land "
+        f"{err['with']['median']:.1f} cm (median of the robots' medians) from where the simulator put them, "
+        f"against {err['without']['median']:.1f} cm for the repertoire evolved without transfers: {verdict} "
+        f"(paired Wilcoxon over robots, one-sided, p = {p:.2g}; all {pooled['with']['n']} and "
+        f"{pooled['without']['n']} tested controllers pooled, Mann-Whitney p = {pooled['less']['p']:.2g}). The "
+        f"thesis: {real['median_error_cm']:g} cm with {real['transfers']} transfers on its physical robot; its "
+        f"reference experiment (the transferability approach per target, at the same {real['transfers'] // real['tested']} "
+        f"transfers per controller) {real['reference_error_cm']:g} cm, p = {real['reference_p']:g}.",
     ]
-    r = w.get("prediction_correlation")
-    costs = []
-    if w["orientation_error_deg"] > wo["orientation_error_deg"]:
-        costs.append(f"orientation ({w['orientation_error_deg']:.1f} vs {wo['orientation_error_deg']:.1f} deg)")
-    if w["controllers"] < wo["controllers"]:
-        costs.append(f"density ({w['controllers']:,} vs {wo['controllers']:,} controllers)")
-    text = ""
+    ok_w = sum(round(r["with_transferability"]["fraction_within_15cm"] * r["with_transferability"]["tested"]) for r in b["runs"])
+    ok_wo = sum(round(r["without_transferability"]["fraction_within_15cm"] * r["without_transferability"]["tested"])
+                for r in b["runs"])
+    tested = [sum(r[side]["tested"] for r in b["runs"]) for side in B_SIDES]
+    lines.append(f"- {ok_w} of the {tested[0]} tested controllers are within 15 cm with transferability, {ok_wo} of "
+                 f"{tested[1]} without. Transfers per usable controller (predicted within 15 cm): "
+                 f"{_m(stats['transfers_per_controller'], 3)} over robots (thesis: {real['transfers']} / "
+                 f"{real['within_15cm']} = {real['transfers'] / real['within_15cm']:.2f}).")
+    r = stats["prediction_correlation"]["median"]
     if r is not None:
         strength = "weakly" if abs(r) < 0.3 else "moderately" if abs(r) < 0.6 else "well"
-        text = (f"- The model ranks the tested controllers {strength} (correlation {r:.2f} between predicted and "
-                f"measured error, from {w['transfers']} transfers; the odometry noise alone is "
-                f"{100 * sim.reality_gap.ODOMETRY_POSITION_SIGMA:g} cm and {sim.reality_gap.ODOMETRY_YAW_SIGMA:g} rad "
-                "per reading). ")
-    p = mannwhitneyu(w["errors_cm"], wo["errors_cm"], alternative="less").pvalue
-    verdict = ("more accurate" if closer and p < 0.05 else
-               f"{'closer in the median' if closer else 'not closer'}, but not significantly more accurate")
-    text += (f"With transferability the repertoire is {verdict} (one-sided Mann-Whitney U on the tested "
-             f"controllers' errors, p = {p:.3g})" + (f", and pays in {_names(costs)}" if costs else "") + ".")
-    return lines + [text]
+        lines.append(f"- The model ranks the tested controllers {strength} (correlation between predicted and measured "
+                     f"error {_m(stats['prediction_correlation'])} over robots, from "
+                     f"{_m(stats['transfers'], 0)} transfers; the odometry noise alone is "
+                     f"{100 * sim.reality_gap.ODOMETRY_POSITION_SIGMA:g} cm and {sim.reality_gap.ODOMETRY_YAW_SIGMA:g} "
+                     "rad per reading).")
+    costs = []
+    for key, worse, unit in (("controllers", "less", "controllers"), ("orientation_error_deg", "greater", "deg")):
+        d = stats[key]
+        if d["tests"][worse]["significant"]:
+            costs.append(f"{'density' if key == 'controllers' else 'orientation'} ({d['with']['median']:.1f} against "
+                         f"{d['without']['median']:.1f} {unit}, p = {d['tests'][worse]['p']:.2g})")
+    lines.append("- With transferability the repertoire pays " + (f"in {_names(costs)}" if costs else
+                 "nothing significant in density or orientation") + " (paired Wilcoxon over robots).")
+    return lines
 
 
 def _winners(stats: dict[str, dict[str, Any]], key: str, side: str) -> list[str]:
@@ -708,7 +776,14 @@ def _provenance_text(results: dict[str, Any]) -> str:
     parts, older = [], []
     for part in "ABC":
         p = results.get(part, {}).get("provenance")
-        if isinstance(p, dict):
+        runs: dict[str, list[str]] = {}  # the runs of a resumed part, by what they ran on
+        for r in results.get(part, {}).get("runs", []) if part == "B" else []:
+            if isinstance(r.get("provenance"), dict):
+                runs.setdefault(provenance_text(r["provenance"]), []).append(str(r["run"]))
+        if len(runs) > 1:
+            parts.append(f"part {part} ran on " + "; ".join(f"{text} (run{'s' * (len(rs) > 1)} {', '.join(rs)})"
+                                                         for text, rs in runs.items()))
+        elif isinstance(p, dict):
             parts.append(f"part {part} ran on {provenance_text(p)}")
         elif part in results and "provenance" in results:
             older.append(part)
@@ -724,10 +799,10 @@ def _command(results: dict[str, Any]) -> str:
     flags = [("--evals", a.get("evaluations") or b.get("evaluations")), ("--pop-size", a.get("pop_size")),
              ("--targets", a.get("targets_count")), ("--target-pop", a.get("target_pop")),
              ("--seeds", len(a["runs"]) if a.get("runs") else None),
-             ("--reality-gap", b.get("reality_gap")), ("--transfer-every", b.get("transfer_every")),
+             ("--transfer-every", b.get("transfer_every")),
              ("--budget", c.get("budget")), ("--tres-pop", c.get("pop_size")),
-             ("--runs", 1 + max((r["run"] for r in c.get("runs", [])), default=-1) or None),
-             ("--severity", c.get("severity")),
+             ("--runs", max(len(b.get("runs", [])), 1 + max((r["run"] for r in c.get("runs", [])), default=-1)) or None),
+             ("--severity", c.get("severity", b.get("severity"))),
              ("--tres-generations", c.get("generations")), ("--seed", a.get("seed", b.get("seed", c.get("seed"))))]
     parts = " ".join(p for p in "ABC" if p in results)
     return (f".venv/bin/python bench/tbr_validation.py --parts {parts} --out docs "
@@ -770,9 +845,11 @@ def setup(results: dict[str, Any]) -> list[str]:
             + f", the {a['evaluations']:,} evaluations split evenly; \"nearest\" keeps the Pareto-front controller "
             "closest to each target, \"orientation\" the best-oriented one near it (`per_target.per_target_controls`)."]
     if "B" in results:
-        lines.append(f"- The \"real\" robot of part B: `sim.make_robot(\"hexapod\", reality_gap={results['B']['reality_gap']})` "
-                     "(friction, masses, servo gains, backlash, latency and odometry noise perturbed, "
-                     "`sim.RealityGap`), driven through the HAL (`controllers.run_episode`), one episode per transfer.")
+        b = results["B"]
+        lines.append(f"- The \"real\" robots of part B: `sim.make_robot(\"hexapod\", reality_gap=\"SEED:{b['severity']:g}\")` "
+                     "with SEED = 100 x seed + run + 1, part C's robots undamaged (friction, masses, servo gains, "
+                     "backlash, latency and odometry noise perturbed, `sim.RealityGap`), driven through the HAL "
+                     "(`controllers.run_episode`), one episode per transfer. Run r seeds both searches with seed + r.")
     if "C" in results:
         c = results["C"]
         robot = (f"the reality-gap robot of seed 100 x seed + run + 1 at severity {c['severity']:g} "
@@ -821,13 +898,13 @@ def report(results: dict[str, Any]) -> str:
                  *findings_a(a), ""]
     if "B" in results:
         b = results["B"]
-        text += ["## B. Against the reality-gap robot: TBR with vs without transferability", "", *table_b(b),
+        text += ["## B. Against reality-gap robots: TBR with vs without transferability", "", *table_b(b),
                  "![transferability map](transferability-map.png) ![accuracy](transferability-accuracy.png)", "",
-                 "*Left: transferability map (as Fig. 3.10, centre): for each point, the predicted |E_sim - E_real| "
-                 "of the nearest controller; squares are the transferred controllers. Right: errors of the "
-                 f"{b['with_transferability']['tested']} and {b['without_transferability']['tested']} controllers "
-                 "selected in the test regions (`reality_check.evaluation_regions`; best T^ per region with transferability, "
-                 "best quality per region without), each run once on the reality-gap robot through the HAL.*", "",
+                 "*Left: transferability map of the first robot (as Fig. 3.10, centre): "
+                 "for each point, the predicted |E_sim - E_real| of the nearest controller; squares are the transferred "
+                 "controllers. Right: per robot, the errors of the controllers selected in the test regions "
+                 "(`reality_check.evaluation_regions`; best T^ per region with transferability, best quality per "
+                 "region without), each run once on the robot through the HAL.*", "",
                  *findings_b(b), ""]
     if "C" in results:
         text += ["## C. T-Resilience vs IT&E per damage condition", "", *table_c(results["C"]),
@@ -869,12 +946,11 @@ def main() -> int:
     p.add_argument("--pop-size", type=int, default=50, help="population of TBR, NS, NSLC")
     p.add_argument("--targets", type=int, default=10, help="targets of the per-target controls")
     p.add_argument("--target-pop", type=int, default=10, help="population of each per-target NSGA-II")
-    p.add_argument("--reality-gap", type=int, default=1, help="seed of the reality-gap robot (B)")
     p.add_argument("--transfer-every", type=int, default=6, help="generations between transfers (B)")
     p.add_argument("--conditions", nargs="+", default=["C1", "C2", "C3", "C4", "C5", "C6"])
     p.add_argument("--budget", type=int, default=25, help="T-Resilience tests on the robot (C)")
-    p.add_argument("--runs", type=int, default=5, help="runs per condition, each on its own real robot (C)")
-    p.add_argument("--severity", type=float, default=1.0, help="reality-gap severity of part C's robots (0: none)")
+    p.add_argument("--runs", type=int, default=5, help="runs of B and per condition of C, each on its own real robot")
+    p.add_argument("--severity", type=float, default=1.0, help="reality-gap severity of the robots of B and C (C: 0, none)")
     p.add_argument("--tres-pop", type=int, default=20)
     p.add_argument("--tres-generations", type=int, default=100)
     p.add_argument("--duty-map", default="sim/maps/hexapod-duty.npz")
@@ -899,8 +975,8 @@ def main() -> int:
         t0 = time.perf_counter()
         {"A": part_a, "B": part_b, "C": part_c}[part](args, results)
         results[part]["provenance"] = run_provenance()
-        results.setdefault("seconds", {})[part] = (time.perf_counter() - t0 if part != "C" else  # C resumes
-                                                   sum(r["wall_s"] for r in results["C"]["runs"]))
+        results.setdefault("seconds", {})[part] = (time.perf_counter() - t0 if part == "A" else  # B, C resume
+                                                   sum(r["wall_s"] for r in results[part]["runs"]))
         save_results(results, args)
     log(f"done in {time.perf_counter() - started:.0f} s; wrote {path} and {write_report(json.loads(path.read_text()), where)}")
     return 0 if all(math.isfinite(v) for v in results.get("seconds", {}).values()) else 1

@@ -20,7 +20,7 @@ FIXED = {
     "ite": ("- M-BOA: the thesis values", "- Robot seconds:", "- Statistics:", "Thesis (physical robot",
             "- **Trial-to-trial noise.**"),
     "tbr": ("- Robot:", "- Measures", "*Distances are forward displacement", "- The two methods search",
-            "Rank tests over seeds"),
+            "Rank tests over seeds", "*Left: transferability map"),
 }
 
 
@@ -100,16 +100,25 @@ def test_transferability_findings_follow_the_results() -> None:
     """The findings are computed from the stored numbers: the B claim needs its rank test, the C winners
     are the conditions whose recovered distances say so."""
     data = _load("transferability-results.json")
-    w, wo = data["B"]["with_transferability"], data["B"]["without_transferability"]
-    assert f"land {w['median_error_cm']:.1f} cm" in _tbr(data)
+    runs = data["B"]["runs"]
+    assert f"against {runs[0]['without_transferability']['median_error_cm']:.1f} cm" in _tbr(data) or len(runs) > 1
 
-    clear = copy.deepcopy(data)  # every tested controller of the repertoire 10x closer: significant
-    clear["B"]["with_transferability"]["errors_cm"] = [e / 10 for e in wo["errors_cm"]]
-    clear["B"]["with_transferability"]["median_error_cm"] = wo["median_error_cm"] / 10
-    assert "the repertoire is more accurate (one-sided Mann-Whitney" in _tbr(clear)
-    same = copy.deepcopy(data)  # the same errors: no claim
-    same["B"]["with_transferability"].update(errors_cm=list(wo["errors_cm"]), median_error_cm=wo["median_error_cm"])
-    assert "the repertoire is not closer, but not significantly more accurate" in _tbr(same)
+    clear = copy.deepcopy(data)  # on 5 robots every tested controller 10x closer with transferability: significant
+    clear["B"]["runs"] = [copy.deepcopy(runs[0]) for _ in range(5)]
+    for k, run in enumerate(clear["B"]["runs"]):
+        wo = run["without_transferability"]
+        wo["median_error_cm"] += k
+        run["with_transferability"].update(errors_cm=[e / 10 for e in wo["errors_cm"]],
+                                           median_error_cm=wo["median_error_cm"] / 10)
+    assert ": closer (paired Wilcoxon over robots, one-sided, p = 0.031" in _tbr(clear)
+    few = copy.deepcopy(clear)  # one robot cannot show it, however large the difference
+    few["B"]["runs"] = few["B"]["runs"][:1]
+    assert "closer in the median, but not significantly (paired Wilcoxon over robots, one-sided, p = 0.5" in _tbr(few)
+    same = copy.deepcopy(clear)  # the same errors: no claim
+    for run in same["B"]["runs"]:
+        wo = run["without_transferability"]
+        run["with_transferability"].update(errors_cm=list(wo["errors_cm"]), median_error_cm=wo["median_error_cm"])
+    assert ": not closer (paired Wilcoxon" in _tbr(same)
 
     rows = copy.deepcopy(data)  # IT&E clearly ahead on C3 and C5, behind elsewhere, in every run
     for run in rows["C"]["runs"]:
