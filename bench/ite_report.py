@@ -462,8 +462,10 @@ def render(saved: dict[str, Any]) -> str:
         "",
     ]
     if arm:
-        text += [f"## Arm ({len({r['condition'] for r in arm})} conditions)", "", *arm_table(arm), "",
-                 f"![arm]({ARM_FIGURE})", ""]
+        text += [f"## Arm ({len({r['condition'] for r in arm})} conditions)", "",
+                 "One map, the baselines at IT&E's own trial count; `docs/protocol-arm/report.md` runs the same "
+                 "conditions from several maps on reality-gap arms through the HAL, each baseline with its own "
+                 "budget. This table adds state-based IT&E.", "", *arm_table(arm), "", f"![arm]({ARM_FIGURE})", ""]
     findings = hexapod_findings(info, hexa) + arm_findings(arm)
     if findings:
         text += ["## Discussion", "", *findings, ""]
