@@ -43,7 +43,12 @@ from learning.archive import Elites
 from learning.experiments import recover_on_robot
 from learning.map_elites import MapElites
 from learning.metrics import mean_orientation_error, sparseness
-from learning.per_target import kmeans_targets, per_target_controls
+from learning.per_target import (
+    REFERENCE_TARGET,
+    kmeans_targets,
+    per_target_controls,
+    transferability_reference,
+)
 from learning.reality_check import reality_check
 from learning.repertoire import Repertoire
 from learning.stats import SIGNIFICANCE, compare, describe
@@ -229,6 +234,10 @@ def part_b(args: argparse.Namespace, results: dict[str, Any]) -> None:
     old = results.get("B", {})
     kept = old.get("runs", []) if {k: old.get(k) for k in settings} == settings else []
     results["B"] = out = {**settings, "runs": kept}
+    reference = {"transfers": list(args.reference_transfers), "target": list(REFERENCE_TARGET), "max_error": 0.10}
+    old_reference = old.get("reference", {}) if kept else {}
+    out["reference"] = {**reference, "runs": old_reference.get("runs", []) if {
+        k: old_reference.get(k) for k in reference} == reference else []}
     for run in range(len(kept), args.runs):
         robot = 100 * args.seed + run + 1
         gap = f"{robot}:{args.severity:g}"
@@ -239,6 +248,33 @@ def part_b(args: argparse.Namespace, results: dict[str, Any]) -> None:
                             "provenance": run_provenance()})
         save_results(results, args)
     plot_part_b(out, Path(args.out))
+    done = {(r["run"], r["transfers"]) for r in out["reference"]["runs"]}
+    for run in range(args.runs):
+        for transfers in args.reference_transfers:
+            if (run, transfers) in done:
+                continue
+            robot = 100 * args.seed + run + 1
+            gap = f"{robot}:{args.severity:g}"
+            log(f"B: reference experiment, run {run} (robot {gap}), {transfers} transfers")
+            start = time.perf_counter()
+            ref = transferability_reference(simulator(args.nthread), _b_robot(gap, robot), np.asarray(REFERENCE_TARGET),
+                                            transfers, TBRConfig(pop_size=pop, transfer_every=args.transfer_every,
+                                                                 seed=args.seed + run))
+            real = _b_robot(gap, robot)(ref.params)
+            measured = real.endpoint if real.valid else np.full(2, np.nan)
+            out["reference"]["runs"].append({
+                "run": run, "gap": gap, "transfers": transfers, "generations": ref.generations,
+                "evaluations": ref.evaluations, "trusted": ref.trusted, "distance_cm": 100 * ref.distance,
+                "predicted_error_cm": 100 * ref.predicted_error,
+                "error_cm": 100 * float(np.linalg.norm(ref.simulated - measured)),
+                "real_distance_cm": 100 * float(np.linalg.norm(measured - np.asarray(REFERENCE_TARGET))),
+                "wall_s": time.perf_counter() - start, "provenance": run_provenance()})
+            save_results(results, args)
+
+
+def _b_robot(gap: str, robot: int) -> RobotEpisodes:
+    """Part B's real robot: the reality gap ``gap``, odometry noise seeded by ``robot``."""
+    return RobotEpisodes(lambda: sim.make_robot("hexapod", reality_gap=gap, seed=robot), Hexapod24)
 
 
 def _part_b_run(args: argparse.Namespace, gap: str, robot: int, seed: int, figures: Path | None) -> dict[str, Any]:
@@ -247,7 +283,7 @@ def _part_b_run(args: argparse.Namespace, gap: str, robot: int, seed: int, figur
     pop, gens = args.pop_size, args.evals // args.pop_size - 1
 
     def real() -> RobotEpisodes:
-        return RobotEpisodes(lambda: sim.make_robot("hexapod", reality_gap=gap, seed=robot), Hexapod24)
+        return _b_robot(gap, robot)
 
     res = TBREvolution(simulator(args.nthread), TBRConfig(pop_size=pop, generations=gens,
                                                           transfer_every=args.transfer_every, seed=seed),
@@ -374,6 +410,9 @@ THESIS_ENDPOINT = {  # after 1 M evaluations, median of 40 runs
 THESIS_PER_TARGET = {"targets": 100, "nearest_sparseness_cm": 3, "orientation_sparseness_cm": 4}
 THESIS_REAL = {"transfers": 60, "tested": 30, "median_error_cm": 13.5, "within_15cm": 217,  # the physical run
                "controllers": 375, "reference_error_cm": 23.4, "reference_p": 0.12}  # thesis 3.2.4 (Fig. 3.11)
+# The reference experiment's median accuracy (cm) and the rank-sum p against TBR-Evolution's 13.5 cm, by
+# transfers per controller (thesis 3.2.4: 2 at TBR-Evolution's ratio, 8 and 14, 20).
+THESIS_REFERENCE = {2: (23.4, 0.12), 8: (15.6, 0.23), 14: (10.6, 0.35), 20: (4.5, 0.06)}
 THESIS_NS_QUOTE = "TBR-Evolution tends to slightly reduce the exploration abilities of NS"
 CHOICES = "docs/transferability-choices.md"
 
@@ -486,6 +525,67 @@ def table_b(b: dict[str, Any]) -> list[str]:
             f"orientation error {_pv(stats['orientation_error_deg']['tests']['less'])} / "
             f"{_pv(stats['orientation_error_deg']['tests']['greater'])}. Median error of the transferred controllers "
             f"during the runs: {_m(stats['median_transfer_error_cm'])} cm.", ""]
+
+
+def reference_statistics(b: dict[str, Any]) -> dict[int, dict[str, Any]]:
+    """The reference experiment per transfers per controller: its controllers' errors on the robots, against
+    every tested controller of TBR-Evolution's repertoires (Mann-Whitney, one-sided both ways)."""
+    ours = [e for r in b["runs"] for e in r["with_transferability"]["errors_cm"]]
+    out = {}
+    for k in b.get("reference", {}).get("transfers", []):
+        runs = [r for r in b["reference"]["runs"] if r["transfers"] == k]
+        if not runs:
+            continue
+        errors = [r["error_cm"] for r in runs]
+        out[k] = {"robots": len(runs), "error_cm": describe(errors), "trusted": sum(r["trusted"] for r in runs),
+                  "distance_cm": describe([r["distance_cm"] for r in runs]),
+                  "real_distance_cm": describe([r["real_distance_cm"] for r in runs]),
+                  "tbr_better": compare(ours, errors, paired=False, alternative="less").to_json(),
+                  "reference_better": compare(ours, errors, paired=False, alternative="greater").to_json()}
+    return out
+
+
+def table_reference(b: dict[str, Any]) -> list[str]:
+    stats = reference_statistics(b)
+    if not stats:
+        return []
+    ref = b["reference"]
+    rows = [f"| {k} | {d['robots']} | {_m(d['error_cm'], 1)} | {d['trusted']} of {d['robots']} | "
+            f"{_m(d['distance_cm'], 1)} | {_m(d['real_distance_cm'], 1)} | {_pv(d['tbr_better'])}, "
+            f"{_pv(d['reference_better'])} | " + (f"{THESIS_REFERENCE[k][0]:g} (p = {THESIS_REFERENCE[k][1]:g})"
+                                                   if k in THESIS_REFERENCE else "-") + " |"
+            for k, d in stats.items()]
+    target = ref["target"]
+    return [f"The thesis' reference experiment (3.2.4) on the same robots: NSGA-II with the transferability approach "
+            f"learns one controller for the target {target[0]:g} m forward, {-target[1]:g} m to the right "
+            f"(distance to it, T^ and orientation error; k transfers over k x {b['transfer_every']} generations, "
+            f"TBR-Evolution's frequency, population {b['pop_size']}); the controller kept is the closest to the "
+            f"target among those T^ predicts within {100 * ref['max_error']:g} cm, measured once on the robot. "
+            "`p`: TBR-Evolution's tested controllers (all robots) more accurate, then less accurate than the "
+            "reference's (Mann-Whitney, one-sided); the thesis compares them with its 13.5 cm the same way.", "",
+            "| transfers per controller | robots | error (cm) | trusted by T^ | from the target, simulated (cm) | "
+            "from the target, on the robot (cm) | p | thesis (cm) |", "|---|---|---|---|---|---|---|---|", *rows, ""]
+
+
+def findings_reference(b: dict[str, Any]) -> list[str]:
+    stats = reference_statistics(b)
+    ours = [e for r in b["runs"] for e in r["with_transferability"]["errors_cm"]]
+    if not stats or not ours:
+        return []
+    tbr = float(np.median(ours))
+    ratio = float(np.median([r["with_transferability"]["transfers_per_tested_controller"] for r in b["runs"]]))
+    controllers = float(np.median([r["with_transferability"]["controllers"] for r in b["runs"]]))
+    parts = []
+    for k, d in stats.items():
+        verdict = ("TBR-Evolution's are more accurate" if d["tbr_better"]["significant"] else
+                   "the reference's are more accurate" if d["reference_better"]["significant"] else
+                   "no significant difference")
+        p = min(d["tbr_better"]["p"], d["reference_better"]["p"])
+        parts.append(f"with {k} transfer{'s' * (k != 1)} per controller {d['error_cm']['median']:.1f} cm against {tbr:.1f} cm, "
+                     f"{verdict} (p = {p:.2g})")
+    return ["- The reference experiment, one controller per run: " + "; ".join(parts) + ". TBR-Evolution spends "
+            f"{ratio:.1f} transfers per tested controller and yields {controllers:,.0f} controllers per run (median). The thesis: "
+            + ", ".join(f"{THESIS_REFERENCE[k][0]:g} cm at {k}" for k in THESIS_REFERENCE) + " against 13.5 cm."]
 
 
 C_METHODS = {"t_resilience": "T-Resilience", "ite": "IT&E", "self_model_best": "self-model's best gait"}
@@ -906,6 +1006,8 @@ def report(results: dict[str, Any]) -> str:
                  "(`reality_check.evaluation_regions`; best T^ per region with transferability, best quality per "
                  "region without), each run once on the robot through the HAL.*", "",
                  *findings_b(b), ""]
+        if reference_statistics(b):
+            text += [*table_reference(b), *findings_reference(b), ""]
     if "C" in results:
         text += ["## C. T-Resilience vs IT&E per damage condition", "", *table_c(results["C"]),
                  "![T-Resilience, IT&E and the self-model's best gait per condition](transferability-recovery.png)", "",
@@ -947,6 +1049,8 @@ def main() -> int:
     p.add_argument("--targets", type=int, default=10, help="targets of the per-target controls")
     p.add_argument("--target-pop", type=int, default=10, help="population of each per-target NSGA-II")
     p.add_argument("--transfer-every", type=int, default=6, help="generations between transfers (B)")
+    p.add_argument("--reference-transfers", type=int, nargs="*", default=[2, 8, 14, 20],
+                   help="transfers per controller of the reference experiment, one run each per robot (B; thesis 3.2.4)")
     p.add_argument("--conditions", nargs="+", default=["C1", "C2", "C3", "C4", "C5", "C6"])
     p.add_argument("--budget", type=int, default=25, help="T-Resilience tests on the robot (C)")
     p.add_argument("--runs", type=int, default=5, help="runs of B and per condition of C, each on its own real robot")

@@ -1,5 +1,7 @@
 """Per-target controls ("nearest" and "orientation", thesis 3.2.2.5): a repertoire built by one NSGA-II
-per target endpoint, to compare with TBR-Evolution's, which evolves all its controllers at once."""
+per target endpoint, to compare with TBR-Evolution's, which evolves all its controllers at once; and the
+thesis' reference experiment on the robot (3.2.4): one controller for one target, learned with the
+transferability approach."""
 
 from __future__ import annotations
 
@@ -13,7 +15,11 @@ from learning import nsga2
 from learning.metrics import mean_orientation_error, roi_grid, sparseness
 from learning.repertoire import Repertoire
 from learning.tasks import orientation_error
-from learning.tbr import EndpointSimulator, Individuals, ProgressFn, Snapshot
+from learning.tbr import EndpointSimulator, Individuals, ProgressFn, Snapshot, TBRConfig, transfer_uniform
+from learning.transferability import NuSVRModel, RealRobot, Transfer, Transferability, TransferSchedule
+
+REFERENCE_TARGET = (0.4, -0.3)
+"""The reference experiment's target (thesis 3.2.4): 0.4 m forward, 0.3 m to the right."""
 
 
 def kmeans_targets(n: int = 100, seed: int = 0, spacing: float = 0.01) -> np.ndarray:
@@ -112,3 +118,64 @@ def per_target_controls(simulator: EndpointSimulator, targets: np.ndarray, evalu
 
     return ControlResult(targets, as_repertoire(near, "nearest"), as_repertoire(orient, "orientation"), history,
                          spent[0])
+
+
+@dataclass
+class Reference:
+    """The reference experiment's controller: where simulation puts it, what T^ predicts for it, and the
+    run that found it."""
+
+    params: np.ndarray
+    simulated: np.ndarray  # its endpoint in simulation
+    distance: float  # from the target, in simulation (m)
+    predicted_error: float  # -T^: the predicted |E_sim - E_real| (m)
+    trusted: bool  # predicted within ``max_error``; False: no final controller was, the closest is kept
+    transfers: list[Transfer]
+    generations: int
+    evaluations: int
+
+
+def transferability_reference(simulator: EndpointSimulator, robot: RealRobot, target: np.ndarray,
+                              transfers: int, config: TBRConfig | None = None, max_error: float = 0.10) -> Reference:
+    """One controller for ``target`` by NSGA-II with the transferability approach (thesis 3.2.4): minimise
+    the distance to the target and the orientation error, maximise T^; a transfer every
+    ``config.transfer_every`` generations (TBR-Evolution's frequency), ``transfers`` of them, so the run
+    lasts ``transfers x transfer_every`` generations. A transfer runs a uniformly drawn valid controller of
+    parents and children, as in TBR-Evolution. The controller returned is the final population's closest
+    to the target in simulation among those T^ predicts within ``max_error`` (10 cm, thesis)."""
+    if transfers < 1:
+        raise ValueError(f"the reference experiment needs at least one transfer, got {transfers}")
+    cfg = config or TBRConfig()
+    target = np.asarray(target, dtype=float)
+    rng = np.random.default_rng(cfg.seed)
+    model = Transferability(NuSVRModel())
+    schedule = TransferSchedule(every=cfg.transfer_every, budget=transfers)
+    generations = transfers * cfg.transfer_every
+    spent = [0]
+
+    def simulate(params: np.ndarray) -> Individuals:
+        spent[0] += len(params)
+        return Individuals.simulate(simulator, params)
+
+    def predicted(ind: Individuals) -> np.ndarray:
+        return model.predict(ind.contacts.astype(float)) if model.count else np.zeros(len(ind))
+
+    def objectives(ind: Individuals) -> np.ndarray:
+        f = np.column_stack([-np.linalg.norm(ind.endpoint - target, axis=1), predicted(ind),
+                             -orientation_error(ind.endpoint, ind.yaw)])
+        f[~ind.valid] = -1e6  # invalid runs: dominated by every valid one
+        return f
+
+    pop = simulate(cfg.breeding.random(cfg.pop_size, cfg.dim, rng))
+    for g in range(generations):
+        ranking = nsga2.rank_population(objectives(pop), pop.params, cfg.diversity)
+        merged = pop.concat(simulate(nsga2.offspring(pop.params, ranking, cfg.pop_size, cfg.breeding, rng)))
+        if schedule.due(g, model.count):
+            transfer_uniform(merged, robot, model, rng, g)
+        pop = merged.take(nsga2.select_survivors(objectives(merged), cfg.pop_size, merged.params, cfg.diversity))
+    error = -predicted(pop)
+    distance = np.where(pop.valid, np.linalg.norm(pop.endpoint - target, axis=1), np.inf)
+    trusted = pop.valid & (error < max_error)
+    pick = int(np.argmin(np.where(trusted, distance, np.inf))) if trusted.any() else int(np.argmin(distance))
+    return Reference(pop.params[pick].copy(), pop.endpoint[pick].copy(), float(distance[pick]), float(error[pick]),
+                     bool(trusted[pick]), model.transfers, generations, spent[0])

@@ -102,6 +102,22 @@ class Individuals:
             mine[i] = theirs[j]
 
 
+def transfer_uniform(pool: Individuals, robot: RealRobot, transferability: Transferability,
+                     rng: np.random.Generator, generation: int) -> Transfer | None:
+    """Run a uniformly drawn valid controller of ``pool`` on the robot, record the transfer and refit T^
+    (None when no controller is valid)."""
+    candidates = np.flatnonzero(pool.valid)
+    if candidates.size == 0:
+        return None
+    i = int(rng.choice(candidates))
+    out = robot(pool.params[i])
+    measured = np.asarray(out.endpoint if out.valid else np.full(2, np.nan), dtype=float)
+    t = Transfer(pool.params[i].copy(), pool.contacts[i].astype(float), pool.endpoint[i].copy(), measured,
+                 transferability_score(pool.endpoint[i], measured), generation, out)
+    transferability.add(t)
+    return t
+
+
 # --- configuration ---------------------------------------------------------------------------------------
 
 OBJECTIVES = ("novelty", "quality", "transferability")
@@ -235,17 +251,7 @@ class TBREvolution:
 
     def transfer_one(self, pool: Individuals, generation: int) -> Transfer | None:
         """TransferabilityUpdate: run a uniformly drawn valid controller on the robot and refit T^."""
-        candidates = np.flatnonzero(pool.valid)
-        if candidates.size == 0 or self.robot is None:
-            return None
-        i = int(self.rng.choice(candidates))
-        out = self.robot(pool.params[i])
-        measured = out.endpoint if out.valid else np.full(2, np.nan)
-        t = Transfer(pool.params[i].copy(), pool.contacts[i].astype(float), pool.endpoint[i].copy(),
-                     np.asarray(measured, dtype=float), transferability_score(pool.endpoint[i], measured),
-                     generation, out)
-        self.transfer.add(t)
-        return t
+        return None if self.robot is None else transfer_uniform(pool, self.robot, self.transfer, self.rng, generation)
 
     def manage_archive(self, archive: Individuals, archive_t: np.ndarray, merged: Individuals,
                        candidates: np.ndarray, merged_t: np.ndarray) -> tuple[Individuals, np.ndarray]:

@@ -120,6 +120,18 @@ def test_transferability_findings_follow_the_results() -> None:
         run["with_transferability"].update(errors_cm=list(wo["errors_cm"]), median_error_cm=wo["median_error_cm"])
     assert ": not closer (paired Wilcoxon" in _tbr(same)
 
+    ref = copy.deepcopy(clear)  # the reference experiment's controllers far off on every robot
+    worst = max(e for r in ref["B"]["runs"] for e in r["with_transferability"]["errors_cm"])
+    ref["B"]["reference"] = {"transfers": [2], "target": [0.4, -0.3], "max_error": 0.1, "runs": [
+        {"run": k, "gap": f"{k + 1}:1", "transfers": 2, "trusted": True, "distance_cm": 5.0, "real_distance_cm": 20.0,
+         "error_cm": 10 * worst + k} for k in range(5)]}
+    text = _tbr(ref)
+    assert "| 2 | 5 |" in text and "23.4 (p = 0.12)" in text
+    assert f"with 2 transfers per controller {10 * worst + 2:.1f} cm" in text and "TBR-Evolution's are more accurate" in text
+    for run in ref["B"]["reference"]["runs"]:
+        run["error_cm"] = worst / 1000
+    assert "the reference's are more accurate" in _tbr(ref)
+
     rows = copy.deepcopy(data)  # IT&E clearly ahead on C3 and C5, behind elsewhere, in every run
     for run in rows["C"]["runs"]:
         run["ite"]["best_5s_m"] = run["t_resilience"]["best_5s_m"] + (0.5 if run["condition"] in ("C3", "C5") else -0.5)

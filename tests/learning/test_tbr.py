@@ -10,7 +10,7 @@ import pytest
 from hal.errors import ConfigurationError
 from learning import mapfile
 from learning.metrics import in_roi
-from learning.per_target import kmeans_targets, per_target_controls
+from learning.per_target import kmeans_targets, per_target_controls, transferability_reference
 from learning.reality_check import evaluation_regions, reality_check, select_for_test
 from learning.repertoire import Repertoire
 from learning.tasks import orientation_error
@@ -187,6 +187,31 @@ def test_per_target_controls_reach_their_targets():
     assert len(res.orientation) <= 3
     assert res.orientation.orientation_error.mean() <= res.nearest.orientation_error.mean() + 1e-12
     assert len(res.history["nearest"]) == 3
+
+
+def test_the_reference_experiment_learns_one_transferable_controller():
+    """Thesis 3.2.4: NSGA-II with the transferability approach for one target. With more transfers T^ knows
+    the gap (leg 0's contacts), so the controller it trusts reproduces on the robot."""
+    target = np.array([0.25, 0.1])
+    errors = {}
+    for transfers in (2, 12):
+        for seed in range(4):
+            robot, sim = FakeGapRobot(), FakeEndpointSim()
+            ref = transferability_reference(sim, robot, target, transfers, TBRConfig(pop_size=30, transfer_every=5,
+                                                                                   seed=seed))
+            assert robot.runs == len(ref.transfers) == transfers
+            assert ref.generations == 5 * transfers and ref.evaluations == sim.evaluations == 30 * (ref.generations + 1)
+            assert np.isclose(ref.distance, np.linalg.norm(ref.simulated - target))
+            true = float(FakeGapRobot().error_of(ref.params[None])[0])
+            errors.setdefault(transfers, []).append(true)
+            if transfers == 12:
+                assert ref.trusted and ref.predicted_error < 0.10 and abs(ref.predicted_error - true) < 0.03
+    assert np.median(errors[12]) < 0.5 * np.median(errors[2])
+    cfg = TBRConfig(pop_size=30, transfer_every=5, seed=7)
+    first, second = (transferability_reference(FakeEndpointSim(), FakeGapRobot(), target, 2, cfg) for _ in range(2))
+    assert np.array_equal(first.params, second.params)  # seeded
+    with pytest.raises(ValueError, match="at least one transfer"):
+        transferability_reference(FakeEndpointSim(), FakeGapRobot(), target, 0, cfg)
 
 
 def test_a_map_elites_endpoint_map_reads_as_a_repertoire(tmp_path):
