@@ -815,8 +815,8 @@ def findings_b(b: dict[str, Any]) -> list[str]:
         if d["tests"][worse]["significant"]:
             costs.append(f"{'density' if key == 'controllers' else 'orientation'} ({d['with']['median']:.1f} against "
                          f"{d['without']['median']:.1f} {unit}, p = {d['tests'][worse]['p']:.2g})")
-    lines.append("- With transferability the repertoire pays " + (f"in {_names(costs)}" if costs else
-                 "nothing significant in density or orientation") + " (paired Wilcoxon over robots).")
+    lines.append("- With transferability the repertoire pays (paired Wilcoxon over robots) " + (
+        f"in {_names(costs)}." if costs else "nothing significant in density or orientation."))
     return lines
 
 

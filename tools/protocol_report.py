@@ -690,11 +690,14 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
 
         ite = said(r["ite"], "walks further", "walks less far", "walks as far")
         best = said(r["best"], "walks further", "walks less far", "walks as far")
-        oracle = r["vs_oracle"]
+        oracle, t = r["vs_oracle"], r["vs_oracle"]["tests"]
+        share = ("a larger share" if t["greater"]["significant"] else "a smaller share" if t["less"]["significant"]
+                 else "no significantly different share")
         out.append(f"{DAMAGED}, `{name}` maps, {_settings_text(base['changed'])}: IT&E {ite} than on the base's "
-                   f"robots, over {_count(r['paired'], 'paired run')}, reaching "
-                   f"{100 * oracle['here']['median']:.0f}% of its oracle against {100 * oracle['base']['median']:.0f}%; "
-                   f"the best elite without adaptation {best}.")
+                   f"robots, over {_count(r['paired'], 'paired run')}, and reaches {share} of its oracle "
+                   f"({100 * oracle['here']['median']:.0f}% against {100 * oracle['base']['median']:.0f}%, p = "
+                   f"{min(t['greater']['p'] or 1.0, t['less']['p'] or 1.0):.2g}); the best elite without adaptation "
+                   f"{best}.")
     return out
 
 

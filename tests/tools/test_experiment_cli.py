@@ -397,7 +397,8 @@ def _json(doc: dict) -> dict:
     return json.loads(json.dumps(to_jsonable(doc)))
 
 
-@pytest.mark.parametrize("config, folder", [("hexapod.toml", "protocol"), ("arm.toml", "protocol-arm")])
+@pytest.mark.parametrize("config, folder", [("hexapod.toml", "protocol"), ("arm.toml", "protocol-arm"),
+                                            ("hexapod-severity.toml", "protocol-severity")])
 def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config, folder):
     """docs/protocol*/report.md regenerates from its folder's data with today's report code."""
     repo = SHIPPED.parents[2]
