@@ -291,6 +291,11 @@ def base_runs(protocol: Protocol) -> list[dict[str, Any]]:
     return results(load(protocol.base)) if protocol.base else []
 
 
+def _cells(run: dict[str, Any]) -> list[int]:
+    """The cells IT&E tried, in order."""
+    return [trial[0] for trial in run["methods"]["ite"]["log"]]
+
+
 def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """A variant against its base, run by run on the same robots (the same source, map seed, run and
     condition): per source and condition IT&E's performance, share of its oracle and trials, and the best
@@ -307,7 +312,9 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
         mine = [r for r in runs if r["source"] == source.name]
         for name, group in _by_condition(mine, pool_from=2).items():
             pairs = [theirs.get((r["source"], r["robot"], r["condition"])) for r in group]
-            row: dict[str, Any] = {"runs": len(group), "paired": sum(t is not None for t in pairs)}
+            row: dict[str, Any] = {"runs": len(group), "paired": sum(t is not None for t in pairs),
+                                   "same_trials": sum(t is not None and _cells(r) == _cells(t)
+                                                      for r, t in zip(group, pairs, strict=True))}
             for key, value in (("ite", lambda r: _value(r, "ite")), ("best", lambda r: _value(r, "best")),
                                ("trials", lambda r: r["methods"]["ite"]["trials"]),
                                ("vs_oracle", lambda r: _ratio(_value(r, "ite"), r["oracle"]["best"]))):
@@ -521,8 +528,13 @@ def _sources_part(doc: dict[str, Any]) -> list[str]:
 
 
 def _settings_text(changed: dict[str, list[Any]]) -> str:
-    return ", ".join(f"{key} {b:g} (base: {a:g})" if isinstance(a, float) else f"{key} {b} (base: {a})"
-                     for key, (a, b) in changed.items()) or "the base's settings"
+    def shown(key: str, value: Any) -> str:
+        if key == "noise" and not value:
+            return "the task's"  # 0 keeps the task's GP noise
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    return ", ".join(f"{key} {shown(key, b)} (base: {shown(key, a)})" for key, (a, b) in changed.items()) \
+        or "the base's settings"
 
 
 def _base_part(doc: dict[str, Any]) -> list[str]:
@@ -533,7 +545,8 @@ def _base_part(doc: dict[str, Any]) -> list[str]:
     for name, src in base["sources"].items():
         for condition in src["order"]:
             r = src["conditions"][condition]
-            rows.append([f"`{name}`", condition, f"{r['runs']} ({r['paired']})", _cell(r["ite"]["here"], 2),
+            rows.append([f"`{name}`", condition, f"{r['runs']} ({r['paired']}, {r['same_trials']})",
+                         _cell(r["ite"]["here"], 2),
                          _cell(r["ite"]["base"], 2),
                          f"{_p(r['ite']['tests']['greater'])}, {_p(r['ite']['tests']['less'])}",
                          _cell(r["vs_oracle"]["here"], 0, 100), _cell(r["vs_oracle"]["base"], 0, 100),
@@ -543,12 +556,14 @@ def _base_part(doc: dict[str, Any]) -> list[str]:
                          f"{_p(r['best']['tests']['greater'])}, {_p(r['best']['tests']['less'])}"])
     lines = ["## Against the base protocol", "",
              f"Every run here against its run in `{base['base']}` ({base['name']}): the same source, map, "
-             f"condition and robot seed, with {_settings_text(base['changed'])}. `p`: Wilcoxon signed-rank, "
-             "one-sided; higher, then lower here than in the base (trials: fewer, then more).", ""]
+             f"condition and robot seed, with {_settings_text(base['changed'])}. `runs (paired, same trials)`: "
+             "the runs, those with a run in the base, and those where IT&E tried the same elites in the same "
+             "order as there. `p`: Wilcoxon signed-rank, one-sided; higher, then lower here than in the base "
+             "(trials: fewer, then more).", ""]
     if not rows:
         return lines + ["No run has finished yet.", ""]
     unit = "" if doc["protocol"]["reaches"] else " (m)"
-    return lines + [markdown_table(["source", "condition", "runs (paired)", f"IT&E{unit}", f"base{unit}", "p",
+    return lines + [markdown_table(["source", "condition", "runs (paired, same trials)", f"IT&E{unit}", f"base{unit}", "p",
                                     "% of oracle", "base", "trials", "base", "p", f"best elite{unit}", f"base{unit}",
                                     "p"], rows), "", f"![IT&E here and in the base, per condition]({BASE_FIGURE})", ""]
 
@@ -682,19 +697,21 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
         if r is None or not r["paired"]:
             continue
 
-        def said(d: dict[str, Any], more: str, less: str, same: str) -> str:
+        def said(d: dict[str, Any], where: str) -> str:
             t = d["tests"]
             p = min(t["greater"]["p"] or 1.0, t["less"]["p"] or 1.0)
-            verdict = more if t["greater"]["significant"] else less if t["less"]["significant"] else same
-            return (f"{verdict} ({d['here']['median']:.2f} against {d['base']['median']:.2f} m, p = {p:.2g})")
+            verdict = ("walks further than" if t["greater"]["significant"] else "walks less far than"
+                       if t["less"]["significant"] else "walks as far as")
+            return f"{verdict} {where} ({d['here']['median']:.2f} against {d['base']['median']:.2f} m, p = {p:.2g})"
 
-        ite = said(r["ite"], "walks further", "walks less far", "walks as far")
-        best = said(r["best"], "walks further", "walks less far", "walks as far")
+        ite = said(r["ite"], "on the base's robots")
+        best = said(r["best"], "there")
         oracle, t = r["vs_oracle"], r["vs_oracle"]["tests"]
         share = ("a larger share" if t["greater"]["significant"] else "a smaller share" if t["less"]["significant"]
                  else "no significantly different share")
-        out.append(f"{DAMAGED}, `{name}` maps, {_settings_text(base['changed'])}: IT&E {ite} than on the base's "
-                   f"robots, over {_count(r['paired'], 'paired run')}, and reaches {share} of its oracle "
+        out.append(f"{DAMAGED}, `{name}` maps, {_settings_text(base['changed'])}: IT&E {ite}, over "
+                   f"{_count(r['paired'], 'paired run')} ({r['same_trials']} with the same trials), "
+                   f"and reaches {share} of its oracle "
                    f"({100 * oracle['here']['median']:.0f}% against {100 * oracle['base']['median']:.0f}%, p = "
                    f"{min(t['greater']['p'] or 1.0, t['less']['p'] or 1.0):.2g}); the best elite without adaptation "
                    f"{best}.")
