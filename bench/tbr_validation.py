@@ -678,6 +678,12 @@ def plot_part_c(c: dict[str, Any], where: Path) -> None:
     plt.close(fig)
 
 
+def stored_seconds(part: dict[str, Any]) -> float:
+    """The wall time of a resumed part's stored runs (part B's reference experiment included)."""
+    runs = part["runs"] + part.get("reference", {}).get("runs", [])
+    return float(sum(r["wall_s"] for r in runs))
+
+
 def wall_time(results: dict[str, Any]) -> str:
     return "Wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in results["seconds"].items())
 
@@ -877,12 +883,16 @@ def _provenance_text(results: dict[str, Any]) -> str:
     for part in "ABC":
         p = results.get(part, {}).get("provenance")
         runs: dict[str, list[str]] = {}  # the runs of a resumed part, by what they ran on
-        for r in results.get(part, {}).get("runs", []) if part == "B" else []:
+        b = results.get(part, {}) if part == "B" else {}
+        for r in b.get("runs", []):
             if isinstance(r.get("provenance"), dict):
-                runs.setdefault(provenance_text(r["provenance"]), []).append(str(r["run"]))
+                runs.setdefault(provenance_text(r["provenance"]), []).append(f"run {r['run']}")
+        for text in dict.fromkeys(provenance_text(r["provenance"]) for r in b.get("reference", {}).get("runs", [])
+                                  if isinstance(r.get("provenance"), dict)):
+            runs.setdefault(text, []).append("the reference experiment")
         if len(runs) > 1:
-            parts.append(f"part {part} ran on " + "; ".join(f"{text} (run{'s' * (len(rs) > 1)} {', '.join(rs)})"
-                                                         for text, rs in runs.items()))
+            parts.append(f"part {part} ran on " + "; ".join(f"{text} ({', '.join(labels)})"
+                                                         for text, labels in runs.items()))
         elif isinstance(p, dict):
             parts.append(f"part {part} ran on {provenance_text(p)}")
         elif part in results and "provenance" in results:
@@ -1080,7 +1090,7 @@ def main() -> int:
         {"A": part_a, "B": part_b, "C": part_c}[part](args, results)
         results[part]["provenance"] = run_provenance()
         results.setdefault("seconds", {})[part] = (time.perf_counter() - t0 if part == "A" else  # B, C resume
-                                                   sum(r["wall_s"] for r in results[part]["runs"]))
+                                                   stored_seconds(results[part]))
         save_results(results, args)
     log(f"done in {time.perf_counter() - started:.0f} s; wrote {path} and {write_report(json.loads(path.read_text()), where)}")
     return 0 if all(math.isfinite(v) for v in results.get("seconds", {}).values()) else 1
