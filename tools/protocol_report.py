@@ -305,7 +305,7 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
     base = load(protocol.base)
     changed = {key: [getattr(base.adaptation, key), value] for key, value in vars(protocol.adaptation).items()
                if key not in ("variations", "seeds", "conditions") and getattr(base.adaptation, key) != value}
-    theirs = {(r["source"], r["robot"], r["condition"]): r for r in base_runs(protocol)}
+    theirs = {(r["source"], r["robot"], r["condition"]): r for r in results(base)}
     out: dict[str, Any] = {"base": str(protocol.base), "name": base.name, "changed": changed, "sources": {}}
     for source in protocol.sources:
         rows = {}
@@ -610,6 +610,11 @@ def _reach_discussion(doc: dict[str, Any]) -> list[str]:
     return out
 
 
+def _smaller_p(tests: dict[str, dict[str, Any]]) -> float:
+    """The smaller p of a two-way pair of one-sided tests (1 where a side has none)."""
+    return min(tests["greater"]["p"] or 1.0, tests["less"]["p"] or 1.0)
+
+
 def _verdict(name: str, tests: dict[str, dict[str, Any]], claim: str, strength: str, otherwise: str) -> str:
     """"NAME: IT&E <claim> the baselines its one-sided test supports <strength>; <otherwise> the rest"."""
     beaten = [METHOD_NAMES[m] for m, t in tests.items() if t["significant"]]
@@ -679,7 +684,7 @@ def _sources_discussion(doc: dict[str, Any]) -> list[str]:
             if further == "shows no significant difference from IT&E" and not trials and condition != DAMAGED \
                     and len(src["order"]) > 2:
                 continue  # a condition without a difference: the table has it, the pooled line sums it up
-            p = min(t["performance"]["greater"]["p"] or 1.0, t["performance"]["less"]["p"] or 1.0)
+            p = _smaller_p(t["performance"])
             out.append(f"{condition}: IT&E from `{name}` maps {further} from `{reference}` (median "
                        f"{scale * r['ite']['median']:.2f}{unit} against {scale * r['reference_ite']['median']:.2f}{unit} over "
                        f"{_count(r['paired'], 'paired run')}, p = {p:.2g}){trials}.")
@@ -699,7 +704,7 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
 
         def said(d: dict[str, Any], where: str) -> str:
             t = d["tests"]
-            p = min(t["greater"]["p"] or 1.0, t["less"]["p"] or 1.0)
+            p = _smaller_p(t)
             verdict = ("walks further than" if t["greater"]["significant"] else "walks less far than"
                        if t["less"]["significant"] else "walks as far as")
             return f"{verdict} {where} ({d['here']['median']:.2f} against {d['base']['median']:.2f} m, p = {p:.2g})"
@@ -713,7 +718,7 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
                    f"{_count(r['paired'], 'paired run')} ({r['same_trials']} with the same trials), "
                    f"and reaches {share} of its oracle "
                    f"({100 * oracle['here']['median']:.0f}% against {100 * oracle['base']['median']:.0f}%, p = "
-                   f"{min(t['greater']['p'] or 1.0, t['less']['p'] or 1.0):.2g}); the best elite without adaptation "
+                   f"{_smaller_p(t):.2g}); the best elite without adaptation "
                    f"{best}.")
     return out
 
