@@ -391,6 +391,29 @@ def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_pa
     assert len(tied) == 2 and all("no significant difference" in line for line in tied)
 
 
+def test_a_variant_walks_less_far_than_its_base_only_with_a_significant_paired_test():
+    from learning.stats import describe
+    from tools.protocol_report import _base_discussion, _both_ways
+
+    def lines(shift: float, share: float = 0.0) -> list[str]:
+        base = [0.5 + 0.01 * k for k in range(10)]
+        row = {"runs": 10, "paired": 10, "same_trials": 4}
+        for key, here, there in (("ite", [v + shift for v in base], base), ("best", base, base),
+                                 ("trials", [3] * 10, [3] * 10), ("vs_oracle", [v + share for v in base], base)):
+            row[key] = {"here": describe(here), "base": describe(there), "tests": _both_ways(here, there, paired=True)}
+        section = {"changed": {"severity": [1.0, 1.5]}, "sources": {"hexapod-duty/thesis": {"order": [DAMAGED],
+                                                                                               "conditions": {DAMAGED: row}}}}
+        return _base_discussion(_json({"protocol": {"reaches": False}, "base": section}))
+
+    assert lines(-0.05)[0].startswith(f"{DAMAGED}, `hexapod-duty/thesis` maps, severity 1.5 (base: 1): IT&E walks "
+                                      "less far than on the base's robots")
+    assert "walks further than on the base's robots" in lines(0.05)[0]
+    same = lines(0.0)[0]
+    assert "walks as far as on the base's robots" in same and "no significantly different share" in same
+    assert "(4 with the same trials)" in same and "the best elite without adaptation walks as far as there" in same
+    assert "reaches a smaller share of its oracle" in lines(-0.05, -0.1)[0]
+
+
 def _json(doc: dict) -> dict:
     from tools.common import to_jsonable
 
