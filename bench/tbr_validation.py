@@ -234,13 +234,13 @@ def part_b(args: argparse.Namespace, results: dict[str, Any]) -> None:
     old = results.get("B", {})
     kept = old.get("runs", []) if {k: old.get(k) for k in settings} == settings else []
     results["B"] = out = {**settings, "runs": kept}
-    reference = {"transfers": list(args.reference_transfers), "target": list(REFERENCE_TARGET), "max_error": 0.10}
+    reference = {"target": list(REFERENCE_TARGET), "max_error": 0.10}
     old_reference = old.get("reference", {}) if kept else {}
-    out["reference"] = {**reference, "runs": old_reference.get("runs", []) if {
-        k: old_reference.get(k) for k in reference} == reference else []}
+    same = {k: old_reference.get(k) for k in reference} == reference
+    out["reference"] = {"transfers": list(args.reference_transfers), **reference, "runs": [
+        r for r in old_reference.get("runs", []) if same and r["transfers"] in args.reference_transfers]}
     for run in range(len(kept), args.runs):
-        robot = 100 * args.seed + run + 1
-        gap = f"{robot}:{args.severity:g}"
+        robot, gap = _robot_gap(args, run)
         log(f"B: run {run} (robot {gap}): TBR with and without transferability, {settings['generations']} generations")
         start = time.perf_counter()
         row = _part_b_run(args, gap, robot, args.seed + run, Path(args.out) if run == 0 else None)
@@ -253,8 +253,7 @@ def part_b(args: argparse.Namespace, results: dict[str, Any]) -> None:
         for transfers in args.reference_transfers:
             if (run, transfers) in done:
                 continue
-            robot = 100 * args.seed + run + 1
-            gap = f"{robot}:{args.severity:g}"
+            robot, gap = _robot_gap(args, run)
             log(f"B: reference experiment, run {run} (robot {gap}), {transfers} transfers")
             start = time.perf_counter()
             ref = transferability_reference(simulator(args.nthread), _b_robot(gap, robot), np.asarray(REFERENCE_TARGET),
@@ -270,6 +269,12 @@ def part_b(args: argparse.Namespace, results: dict[str, Any]) -> None:
                 "real_distance_cm": 100 * float(np.linalg.norm(measured - np.asarray(REFERENCE_TARGET))),
                 "wall_s": time.perf_counter() - start, "provenance": run_provenance()})
             save_results(results, args)
+
+
+def _robot_gap(args: argparse.Namespace, run: int) -> tuple[int, str]:
+    """Run ``run``'s robot seed and reality gap, the same in parts B and C."""
+    robot = 100 * args.seed + run + 1
+    return robot, f"{robot}:{args.severity:g}"
 
 
 def _b_robot(gap: str, robot: int) -> RobotEpisodes:
@@ -356,7 +361,7 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
     for cond in args.conditions:
         out["conditions"][cond] = {"legs": list(DEFAULT_LEGS.get(cond, ()))}
     for run in range(args.runs):
-        gap = f"{100 * args.seed + run + 1}:{args.severity:g}" if args.severity > 0 else None
+        gap = _robot_gap(args, run)[1] if args.severity > 0 else None
         for cond in args.conditions:
             if (cond, run) in done:
                 continue
