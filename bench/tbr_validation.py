@@ -287,16 +287,13 @@ def _part_b_run(args: argparse.Namespace, gap: str, robot: int, seed: int, figur
     the first run keeps its repertoire and transferability map."""
     pop, gens = args.pop_size, args.evals // args.pop_size - 1
 
-    def real() -> RobotEpisodes:
-        return _b_robot(gap, robot)
-
     res = TBREvolution(simulator(args.nthread), TBRConfig(pop_size=pop, generations=gens,
                                                           transfer_every=args.transfer_every, seed=seed),
-                       real()).run()
+                       _b_robot(gap, robot)).run()
     rep_t = res.repertoire
     rep_s = run_variant("tbr-sim", simulator(args.nthread), pop_size=pop, generations=gens, seed=seed).repertoire
-    check_t = reality_check(rep_t, real(), by="transferability")
-    check_s = reality_check(rep_s, real(), by="quality")
+    check_t = reality_check(rep_t, _b_robot(gap, robot), by="transferability")
+    check_s = reality_check(rep_s, _b_robot(gap, robot), by="quality")
     if figures is not None:
         rep_t.save(figures / "transferability-repertoire.npz")
         plot_transferability_map(rep_t, figures / "transferability-map.png")
@@ -482,6 +479,11 @@ def b_values(b: dict[str, Any], side: str, key: str) -> list[float | None]:
     return [r[side].get(key) for r in b["runs"]]
 
 
+def tested_errors(b: dict[str, Any], side: str) -> list[float]:
+    """Every tested controller's |E_sim - E_real| (cm) of one side of part B, over all robots."""
+    return [e for r in b["runs"] for e in r[side]["errors_cm"]]
+
+
 def b_statistics(b: dict[str, Any]) -> dict[str, Any]:
     """Part B over its robots: each measure's spread per side, and paired Wilcoxon tests over the robots of
     with against without (one-sided both ways); the pooled tested controllers' errors (Mann-Whitney)."""
@@ -492,7 +494,7 @@ def b_statistics(b: dict[str, Any]) -> dict[str, Any]:
                     "tests": {side: compare(w, wo, paired=True, alternative=side).to_json() for side in ("less", "greater")}}
     for key in ("transfers", "tested", "transfers_per_controller", "prediction_correlation", "median_transfer_error_cm"):
         out[key] = describe(b_values(b, "with_transferability", key))
-    pooled = {side: [e for r in b["runs"] for e in r[side]["errors_cm"]] for side in B_SIDES}
+    pooled = {side: tested_errors(b, side) for side in B_SIDES}
     out["pooled"] = {"with": describe(pooled["with_transferability"]), "without": describe(pooled["without_transferability"]),
                      "less": compare(pooled["with_transferability"], pooled["without_transferability"], paired=False,
                                      alternative="less").to_json()}
@@ -535,7 +537,7 @@ def table_b(b: dict[str, Any]) -> list[str]:
 def reference_statistics(b: dict[str, Any]) -> dict[int, dict[str, Any]]:
     """The reference experiment per transfers per controller: its controllers' errors on the robots, against
     every tested controller of TBR-Evolution's repertoires (Mann-Whitney, one-sided both ways)."""
-    ours = [e for r in b["runs"] for e in r["with_transferability"]["errors_cm"]]
+    ours = tested_errors(b, "with_transferability")
     out = {}
     for k in b.get("reference", {}).get("transfers", []):
         runs = [r for r in b["reference"]["runs"] if r["transfers"] == k]
@@ -574,7 +576,7 @@ def table_reference(b: dict[str, Any]) -> list[str]:
 
 def findings_reference(b: dict[str, Any]) -> list[str]:
     stats = reference_statistics(b)
-    ours = [e for r in b["runs"] for e in r["with_transferability"]["errors_cm"]]
+    ours = tested_errors(b, "with_transferability")
     if not stats or not ours:
         return []
     tbr = float(np.median(ours))
@@ -804,10 +806,9 @@ def findings_b(b: dict[str, Any]) -> list[str]:
         f"reference experiment (the transferability approach per target, at the same {real['transfers'] // real['tested']} "
         f"transfers per controller) {real['reference_error_cm']:g} cm, p = {real['reference_p']:g}.",
     ]
-    ok_w = sum(round(r["with_transferability"]["fraction_within_15cm"] * r["with_transferability"]["tested"]) for r in b["runs"])
-    ok_wo = sum(round(r["without_transferability"]["fraction_within_15cm"] * r["without_transferability"]["tested"])
-                for r in b["runs"])
-    tested = [sum(r[side]["tested"] for r in b["runs"]) for side in B_SIDES]
+    errors = [np.asarray(tested_errors(b, side), dtype=float) for side in B_SIDES]
+    ok_w, ok_wo = (int(np.sum(e < 15)) for e in errors)
+    tested = [e.size for e in errors]
     lines.append(f"- {ok_w} of the {tested[0]} tested controllers are within 15 cm with transferability, {ok_wo} of "
                  f"{tested[1]} without. Transfers per usable controller (predicted within 15 cm): "
                  f"{_m(stats['transfers_per_controller'], 3)} over robots (thesis: {real['transfers']} / "

@@ -217,6 +217,15 @@ def _timing(saved: object) -> Timing | None:
     return timing if all(0 <= getattr(timing, k) < math.inf for k in fields) else None
 
 
+def batch_end(evaluations: int, initial: int, batch_size: int) -> int:
+    """The first end of a batch at or after ``evaluations`` in a run of ``initial`` random candidates, then
+    batches of ``batch_size`` (:meth:`MapElites.next_size`). A run stopped there and resumed is the run made at
+    once: no batch is cut short and finished later."""
+    if evaluations <= initial:  # the random ones come in batches too, the last one cut to ``initial``
+        return min(initial, -(-evaluations // batch_size) * batch_size)
+    return initial + -(-(evaluations - initial) // batch_size) * batch_size
+
+
 def run_metadata(task: Task, driver: MapElites, target: int | None = None) -> dict[str, Any]:
     """What a map file records about its run: the task's metadata plus the driver's counters."""
     meta = task.metadata()

@@ -43,6 +43,7 @@ from learning import mapfile
 from learning.archive import Elites
 from learning.evaluation import DaskOptions, dask_client, process_pool
 from learning.ite import Recovery, RobotTrials, random_search, recover, try_cells
+from learning.map_elites import batch_end
 from learning.progress import progress_bar
 from learning.variation import CHOICES
 from tools import scenarios
@@ -601,14 +602,6 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
 def build_goals(step: int, evaluations: int) -> list[int]:
     """The budgets the maps are taken to in turn: every ``step`` up to ``evaluations`` (0: at once)."""
     return [*range(step, evaluations, step), evaluations] if step else [evaluations]
-
-
-def batch_end(evaluations: int, initial: int, batch: int) -> int:
-    """The first end of a batch at or after ``evaluations`` (the random ones, then whole batches), so that a
-    map built in steps is the map built at once: no batch is cut short and finished later."""
-    if evaluations <= initial:  # the random ones come in batches too, the last one cut to ``initial``
-        return min(initial, -(-evaluations // batch) * batch)
-    return initial + -(-(evaluations - initial) // batch) * batch
 
 
 def sweep_all(protocol: Protocol, todo: Sequence[Unit], pool: cf.Executor | None, progress: bool | None) -> dict:

@@ -56,20 +56,24 @@ def map_curves(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
             path = protocol.metrics_path(variation, seed)
             if not path.exists():
                 continue
-            points: dict[int, dict[str, Any]] = {}
-            for line in path.read_text().splitlines():
-                try:
-                    doc = json.loads(line)
-                except json.JSONDecodeError:
-                    continue
-                if doc.get("evaluations", 0) <= protocol.maps.evaluations:
-                    points[int(doc["evaluations"])] = doc  # a resumed run may log a checkpoint twice
-            curve = [points[e] for e in sorted(points)]
+            points = curve_points(path)
+            curve = [points[e] for e in sorted(points) if e <= protocol.maps.evaluations]
             curves.setdefault(variation, []).append({
                 "seed": seed, "evaluations": [p["evaluations"] for p in curve],
                 "coverage": [p["coverage"] for p in curve], "qd_score": [p["qd_score"] for p in curve],
                 "best": [p["best"] for p in curve]})
     return curves
+
+
+def curve_points(path: Path) -> dict[int, dict[str, Any]]:
+    """A map's curve (its ``.metrics.jsonl``) by evaluations; a resumed run may log a checkpoint twice, and a
+    torn last line is skipped."""
+    points: dict[int, dict[str, Any]] = {}
+    for line in path.read_text().splitlines():
+        with contextlib.suppress(json.JSONDecodeError):
+            doc = json.loads(line)
+            points[int(doc["evaluations"])] = doc
+    return points
 
 
 def map_finals(protocol: Protocol, source: Source | None = None) -> dict[str, list[dict[str, Any]]]:
@@ -104,12 +108,7 @@ def maps_at_common_budget(protocol: Protocol) -> tuple[dict[str, list[dict[str, 
         path = protocol.metrics_path(variation, seed)
         if not path.exists():
             return None
-        points = {}
-        for line in path.read_text().splitlines():
-            with contextlib.suppress(json.JSONDecodeError):
-                doc = json.loads(line)
-                points[int(doc["evaluations"])] = doc
-        logged[(variation, seed)] = points
+        logged[(variation, seed)] = curve_points(path)
     common = set.intersection(*(set(points) for points in logged.values())) if logged else set()
     if not common:
         return None

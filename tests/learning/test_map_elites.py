@@ -17,7 +17,7 @@ import pytest
 
 from learning import mapfile
 from learning.evaluation import Evaluator, ExecutorEvaluator, dask_cluster, local_pool
-from learning.map_elites import Checkpoint, MapElites, run_metadata
+from learning.map_elites import Checkpoint, MapElites, batch_end, run_metadata
 from learning.metrics import archive_summary
 from learning.tasks import ArmTask, HexapodDutyTask
 from tests.learning.test_tasks import FakeArm, FakeHexapod
@@ -115,6 +115,17 @@ def test_joining_a_running_dask_scheduler_by_address():
             assert evaluator.workers == 2
             remote.run(1200, evaluator, progress=False)
     assert _same(serial.archive, remote.archive)
+
+
+@pytest.mark.parametrize("initial, batch", [(200, 400), (200, 20), (400, 400), (1000, 400)])
+def test_batch_end_is_the_first_batch_boundary_the_driver_reaches(initial, batch):
+    task, driver = _arm_driver(0, initial=initial, batch_size=batch)
+    ends = []
+    while driver.evaluations < 3000:  # the driver's own schedule of batch sizes
+        driver.evaluations += driver.next_size()
+        ends.append(driver.evaluations)
+    for e in range(1, ends[-2] + 1, 7):
+        assert batch_end(e, initial, batch) == min(x for x in ends if x >= e)
 
 
 def test_resuming_from_a_saved_state_continues_the_same_run(tmp_path):

@@ -281,9 +281,7 @@ def test_maps_built_in_steps_grow_together_into_the_maps_built_at_once(tmp_path,
     assert "compares them at 1,200 evaluations" in (tmp_path / "steps" / "report.md").read_text()
 
 
-def test_a_step_ends_where_a_batch_ends():
-    assert [protocols.batch_end(e, 200, 400) for e in (1, 200, 201, 600, 601)] == [200, 200, 600, 600, 1000]
-    assert [protocols.batch_end(e, 200, 20) for e in (1, 20, 21, 199, 250)] == [20, 20, 40, 200, 260]
+def test_steps_go_up_to_the_budget():
     assert protocols.build_goals(0, 1000) == [1000]
     assert protocols.build_goals(300, 1000) == [300, 600, 900, 1000]
 
