@@ -7,7 +7,8 @@ an interruption (Ctrl-C, a crash, a larger budget in the file) and it does only 
 from their checkpoints, finished units are kept. ``status CONFIG`` says how far it is and how long the rest
 should take; ``report CONFIG`` writes OUT/report.md, its figures and report.json from the data alone.
 See bench/protocol/hexapod.toml for the keys; ``step = N`` in [maps] grows the maps together (hexapod-million.toml),
-``base = OTHER.toml`` makes a variant on the same maps and robots (hexapod-severity.toml, hexapod-noise.toml).
+``base = OTHER.toml`` makes a variant on the same maps and robots (hexapod-severity.toml, hexapod-noise.toml),
+or with only the budget in its [maps], on the base's maps built further (arm-20m.toml).
 """
 
 from __future__ import annotations

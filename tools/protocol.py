@@ -62,6 +62,9 @@ METHODS = ("ite", "best", "random", "zero_prior")
 # --- the protocol file ----------------------------------------------------------------------------
 
 
+BUDGET_KEYS = ("evaluations", "checkpoint_every", "step")  # what a variant's [maps] may change
+
+
 @dataclass(frozen=True)
 class MapsPlan:
     """``[maps]``: one MAP-Elites run per operator and seed, all of ``evaluations`` evaluations."""
@@ -135,7 +138,8 @@ class Protocol:
     maps: MapsPlan = field(default_factory=MapsPlan)
     adaptation: AdaptationPlan = field(default_factory=AdaptationPlan)
     descriptor: DescriptorPlan = field(default_factory=DescriptorPlan)
-    base: Path | None = None  # a variant's base protocol file, whose maps (and their sweeps) it adapts from
+    base: Path | None = None  # a variant's base protocol file: its robots, and its maps unless the variant sets
+    # their budget
     maps_dir: Path | None = None  # where the maps and sweeps live (None: ``out``)
 
     @property
@@ -184,7 +188,9 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     name the key. ``out`` (else the file's ``out``, relative to the file, else a folder named after it
     beside it) is where everything it makes goes. A file with ``base = "OTHER.toml"`` is a variant of that
     protocol: the same maps, read from (and built into) the base's folder, with the base's ``[adaptation]``
-    and ``[descriptor]`` keys it does not set itself (e.g. another severity of the reality gap)."""
+    and ``[descriptor]`` keys it does not set itself (e.g. another severity of the reality gap). A variant's
+    ``[maps]`` may change only the budget (:data:`BUDGET_KEYS`): it then builds the base's maps, with their
+    seeds, to other evaluations in its own folder and adapts from them on the base's robots."""
     path = Path(path)
     data = _read(path)
     source = str(path)
@@ -193,14 +199,18 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     if "base" in data:
         if not isinstance(data["base"], str):
             raise ConfigurationError(source, "base", data["base"], "a protocol file, relative to this one")
-        if "maps" in data:
-            raise ConfigurationError(source, "maps", "a [maps] section", "none in a variant: it adapts from the "
-                                     "maps of its base", f"change [maps] in {data['base']}, or remove base")
+        other = [key for key in data.get("maps", {}) if key not in BUDGET_KEYS] if isinstance(data.get("maps"), dict) \
+            else []
+        if other:
+            raise ConfigurationError(source, f"maps.{other[0]}", data["maps"][other[0]],
+                                     f"only the budget ({', '.join(BUDGET_KEYS)}) in a variant's [maps]: it builds "
+                                     "the maps of its base", f"change it in {data['base']}, or remove base")
         base = load(path.parent / data["base"])
         if base.base is not None:
             raise ConfigurationError(source, "base", data["base"], "a protocol that is not itself a variant",
                                      f"use {base.base.name} as the base")
-    maps = _section(source, "maps", data.get("maps", {}), MapsPlan) if base is None else base.maps
+    maps = _section(source, "maps", data.get("maps", {}), MapsPlan, base and base.maps)
+    own_maps = base is None or "maps" in data
     adaptation = _section(source, "adaptation", data.get("adaptation", {}), AdaptationPlan, base and base.adaptation)
     descriptor = _section(source, "descriptor", data.get("descriptor", {}), DescriptorPlan, base and base.descriptor)
     _check(source, maps, adaptation, descriptor)
@@ -212,9 +222,13 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     if where is not None and out is None and not folder.is_absolute():
         folder = Path(os.path.normpath(path.parent / folder))
     protocol = Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation, descriptor,
-                        None if base is None else base.source, None if base is None else base.out)
+                        None if base is None else base.source, None if own_maps else base.out)
     if base is not None:
-        extra = [b for b in protocol.builds if b not in base.builds]
+        if own_maps and maps.evaluations == base.maps.evaluations:
+            raise ConfigurationError(source, "maps.evaluations", maps.evaluations, "a budget other than the base's",
+                                     "remove [maps] to adapt from the base's own maps")
+        theirs = {b[:3] if own_maps else b for b in base.builds}
+        extra = [b for b in protocol.builds if (b[:3] if own_maps else b) not in theirs]
         if extra:
             task, variation, map_seed, evaluations = extra[0]
             raise ConfigurationError(source, "descriptor", f"{task}-{variation}-seed{map_seed} at {evaluations:,}",

@@ -209,6 +209,12 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
     return {"order": list(rows), "conditions": rows, "runs": len(runs)}
 
 
+def _distance_cm(run: dict[str, Any], method: str) -> float | None:
+    """A reaching robot's best trial's distance to its target (its performance is minus the distance in m)."""
+    best = _value(run, method)
+    return None if best is None else -100.0 * best
+
+
 def _success(run: dict[str, Any], method: str) -> bool:
     """Whether a method's best trial met the run's success threshold (the arm: within 5 cm)."""
     best = run["methods"][method]["best"]
@@ -229,8 +235,7 @@ def _reach_section(runs: list[dict[str, Any]]) -> dict[str, Any]:
             wins = sum(_success(r, method) for r in group)
             row[method] = {"successes": wins, "ci": proportion_ci(wins, n),
                            "trials": describe([r["methods"][method]["trials"] for r in group]),
-                           "distance_cm": describe([None if r["methods"][method]["best"] is None else
-                                                    -100 * r["methods"][method]["best"] for r in group])}
+                           "distance_cm": describe([_distance_cm(r, method) for r in group])}
         ite = [_success(r, "ite") for r in group]
         row["tests"] = {m: compare_successes(ite, [_success(r, m) for r in group]).to_json()
                         for m in METHODS if m != "ite"}
@@ -303,24 +308,40 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
         return {}
     base = load(protocol.base)
     changed = {key: [getattr(base.adaptation, key), value] for key, value in vars(protocol.adaptation).items()
-               if key not in ("variations", "seeds", "conditions") and getattr(base.adaptation, key) != value}
+               if key not in ("variations", "seeds", "conditions", "runs") and getattr(base.adaptation, key) != value}
+    if protocol.maps.evaluations != base.maps.evaluations:
+        changed["evaluations"] = [base.maps.evaluations, protocol.maps.evaluations]
+    reaching = scenarios.reaches(scenarios.task_scenario(protocol.maps.task).kind)
+    measures: dict[str, Callable[[dict[str, Any]], Any]] = {
+        "ite": lambda r: _value(r, "ite"), "best": lambda r: _value(r, "best"),
+        "trials": lambda r: r["methods"]["ite"]["trials"]}
+    if reaching:  # distances in cm: lower is better
+        measures.update(ite=lambda r: _distance_cm(r, "ite"), best=lambda r: _distance_cm(r, "best"))
+    else:
+        measures["vs_oracle"] = lambda r: _ratio(_value(r, "ite"), r["oracle"]["best"])
     theirs = {(r["source"], r["robot"], r["condition"]): r for r in results(base)}
     out: dict[str, Any] = {"base": str(protocol.base), "name": base.name, "changed": changed, "sources": {}}
     for source in protocol.sources:
         rows = {}
         mine = [r for r in runs if r["source"] == source.name]
-        for name, group in _by_condition(mine, pool_from=2).items():
+        groups = _by_condition(mine, 2, ALL, lambda _: True) if reaching else _by_condition(mine, pool_from=2)
+        for name, group in groups.items():
             pairs = [theirs.get((r["source"], r["robot"], r["condition"])) for r in group]
             row: dict[str, Any] = {"runs": len(group), "paired": sum(t is not None for t in pairs),
                                    "same_trials": sum(t is not None and _cells(r) == _cells(t)
                                                       for r, t in zip(group, pairs, strict=True))}
-            for key, value in (("ite", lambda r: _value(r, "ite")), ("best", lambda r: _value(r, "best")),
-                               ("trials", lambda r: r["methods"]["ite"]["trials"]),
-                               ("vs_oracle", lambda r: _ratio(_value(r, "ite"), r["oracle"]["best"]))):
+            for key, value in measures.items():
                 here = [value(r) for r in group]
                 there = [None if t is None else value(t) for t in pairs]
                 row[key] = {"here": describe(here), "base": describe(there),
                             "tests": _both_ways(here, there, paired=True)}
+            if reaching:
+                both = [(_success(r, "ite"), _success(t, "ite")) for r, t in zip(group, pairs, strict=True)
+                        if t is not None]
+                here_won, there_won = [h for h, _ in both], [t for _, t in both]
+                row["successes"] = {"here": sum(here_won), "base": sum(there_won), "tests": {
+                    "greater": compare_successes(here_won, there_won).to_json(),
+                    "less": compare_successes(there_won, here_won).to_json()}}
             rows[name] = row
         out["sources"][source.name] = {"order": list(rows), "conditions": rows}
     return out
@@ -369,7 +390,10 @@ def render(doc: dict[str, Any]) -> str:
              f"a one-sided rank test, `*` below {SIGNIFICANCE:g}. Thesis: "
              f"{THESIS_ARM['source'] if p['reaches'] else THESIS_SOURCE}.", ""]
     if p.get("base"):
-        lines += [f"A variant of `{p['base']}`: the same maps (below), other adaptation settings.", ""]
+        budget = doc["base"]["changed"].get("evaluations")
+        lines += [f"A variant of `{p['base']}`: " + (f"its maps built to {budget[1]:,} evaluations (below), on the "
+                                                      "same robots." if budget else
+                                                      "the same maps (below), other adaptation settings."), ""]
     lines += _maps_part(doc)
     lines += _reach_part(doc) if p["reaches"] else _adaptation_part(doc)
     lines += _sources_part(doc)
@@ -530,7 +554,9 @@ def _settings_text(changed: dict[str, list[Any]]) -> str:
     def shown(key: str, value: Any) -> str:
         if key == "noise" and not value:
             return "the task's"  # 0 keeps the task's GP noise
-        return f"{value:g}" if isinstance(value, float) else str(value)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return str(value)
+        return f"{value:g}" if isinstance(value, float) else f"{value:,}"
 
     return ", ".join(f"{key} {shown(key, b)} (base: {shown(key, a)})" for key, (a, b) in changed.items()) \
         or "the base's settings"
@@ -540,6 +566,8 @@ def _base_part(doc: dict[str, Any]) -> list[str]:
     base = doc.get("base")
     if not base:
         return []
+    if doc["protocol"]["reaches"]:
+        return _base_reach_part(base)
     rows = []
     for name, src in base["sources"].items():
         for condition in src["order"]:
@@ -553,18 +581,47 @@ def _base_part(doc: dict[str, Any]) -> list[str]:
                          f"{_p(r['trials']['tests']['less'])}, {_p(r['trials']['tests']['greater'])}",
                          _cell(r["best"]["here"], 2), _cell(r["best"]["base"], 2),
                          f"{_p(r['best']['tests']['greater'])}, {_p(r['best']['tests']['less'])}"])
-    lines = ["## Against the base protocol", "",
-             f"Every run here against its run in `{base['base']}` ({base['name']}): the same source, map, "
-             f"condition and robot seed, with {_settings_text(base['changed'])}. `runs (paired, same trials)`: "
-             "the runs, those with a run in the base, and those where IT&E tried the same elites in the same "
-             "order as there. `p`: Wilcoxon signed-rank, one-sided; higher, then lower here than in the base "
-             "(trials: fewer, then more).", ""]
+    lines = _base_intro(base, "higher, then lower here than in the base (trials: fewer, then more)")
     if not rows:
         return lines + ["No run has finished yet.", ""]
-    unit = "" if doc["protocol"]["reaches"] else " (m)"
-    return lines + [markdown_table(["source", "condition", "runs (paired, same trials)", f"IT&E{unit}", f"base{unit}", "p",
-                                    "% of oracle", "base", "trials", "base", "p", f"best elite{unit}", f"base{unit}",
+    return lines + [markdown_table(["source", "condition", "runs (paired, same trials)", "IT&E (m)", "base (m)", "p",
+                                    "% of oracle", "base", "trials", "base", "p", "best elite (m)", "base (m)",
                                     "p"], rows), "", f"![IT&E here and in the base, per condition]({BASE_FIGURE})", ""]
+
+
+def _base_intro(base: dict[str, Any], sides: str) -> list[str]:
+    return ["## Against the base protocol", "",
+            f"Every run here against its run in `{base['base']}` ({base['name']}): the same source, map seed, "
+            f"condition and robot seed, with {_settings_text(base['changed'])}. `runs (paired, same trials)`: "
+            "the runs, those with a run in the base, and those where IT&E tried the same elites in the same "
+            f"order as there. `p`: Wilcoxon signed-rank, one-sided; {sides}.", ""]
+
+
+def _base_reach_part(base: dict[str, Any]) -> list[str]:
+    """A reaching robot's variant against its base: IT&E's successes (exact McNemar), final distance and
+    trials, and the map's nearest elite without adaptation."""
+    rows = []
+    for name, src in base["sources"].items():
+        for condition in src["order"]:
+            r = src["conditions"][condition]
+            won = r["successes"]
+            rows.append([f"`{name}`", condition, f"{r['runs']} ({r['paired']}, {r['same_trials']})",
+                         f"{won['here']}", f"{won['base']}",
+                         f"{_p(won['tests']['greater'])}, {_p(won['tests']['less'])}",
+                         _cell(r["ite"]["here"]), _cell(r["ite"]["base"]),
+                         f"{_p(r['ite']['tests']['less'])}, {_p(r['ite']['tests']['greater'])}",
+                         _cell(r["trials"]["here"], 0), _cell(r["trials"]["base"], 0),
+                         f"{_p(r['trials']['tests']['less'])}, {_p(r['trials']['tests']['greater'])}",
+                         _cell(r["best"]["here"]), _cell(r["best"]["base"]),
+                         f"{_p(r['best']['tests']['less'])}, {_p(r['best']['tests']['greater'])}"])
+    lines = _base_intro(base, "closer, then farther here than in the base (trials: fewer, then more); successes: "
+                        f"IT&E within {THESIS_ARM['success_cm']:g} cm on the paired runs, exact McNemar, more, then fewer here")
+    if not rows:
+        return lines + ["No run has finished yet.", ""]
+    return lines + [markdown_table(["source", "condition", "runs (paired, same trials)", "IT&E successes", "base", "p",
+                                    "IT&E distance (cm)", "base", "p", "trials", "base", "p",
+                                    "nearest elite, no adaptation (cm)", "base", "p"], rows), "",
+                    f"![IT&E here and in the base, per condition]({BASE_FIGURE})", ""]
 
 
 def discussion(doc: dict[str, Any]) -> list[str]:
@@ -693,8 +750,10 @@ def _sources_discussion(doc: dict[str, Any]) -> list[str]:
 def _base_discussion(doc: dict[str, Any]) -> list[str]:
     """What the variant's setting changes, from the pooled damaged conditions' paired tests."""
     base = doc.get("base")
-    if not base or doc["protocol"]["reaches"]:
+    if not base:
         return []
+    if doc["protocol"]["reaches"]:
+        return _base_reach_discussion(base)
     out = []
     for name, src in base["sources"].items():
         r = src["conditions"].get(DAMAGED)
@@ -719,6 +778,33 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
                    f"({100 * oracle['here']['median']:.0f}% against {100 * oracle['base']['median']:.0f}%, p = "
                    f"{_smaller_p(t):.2g}); the best elite without adaptation "
                    f"{best}.")
+    return out
+
+
+def _base_reach_discussion(base: dict[str, Any]) -> list[str]:
+    """A reaching robot's variant: how often IT&E succeeds here and in the base, how close and in how many
+    trials, from the paired tests over all conditions."""
+    out = []
+    for name, src in base["sources"].items():
+        r = src["conditions"].get(ALL)
+        if r is None or not r["paired"]:
+            continue
+        won, t = r["successes"], r["successes"]["tests"]
+        often = ("more often than" if t["greater"]["significant"] else "less often than" if t["less"]["significant"]
+                 else "about as often as")
+
+        def side(d: dict[str, Any], unit: str, low: str, high: str, digits: int = 1) -> str:
+            t = d["tests"]
+            verdict = low if t["less"]["significant"] else high if t["greater"]["significant"] else "n.s."
+            return (f"{d['here']['median']:.{digits}f} against {d['base']['median']:.{digits}f}{unit} ({verdict}, "
+                    f"p = {_smaller_p(t):.2g})")
+
+        out.append(f"{ALL}, `{name}` maps, {_settings_text(base['changed'])}: IT&E succeeds {often} on the base's "
+                   f"robots ({won['here']} against {won['base']} of {_count(r['paired'], 'paired run')}, exact "
+                   f"McNemar p = {min(t['greater']['p'], t['less']['p']):.2g}; {r['same_trials']} with the same "
+                   f"trials); it ends {side(r['ite'], ' cm', 'closer', 'farther')} from its target after "
+                   f"{side(r['trials'], ' trials', 'fewer', 'more', 0)}; the nearest elite without adaptation ends "
+                   f"{side(r['best'], ' cm', 'closer', 'farther')} away.")
     return out
 
 

@@ -239,7 +239,8 @@ def test_a_variant_adapts_from_its_base_maps_on_the_same_robots(smoke, tmp_path,
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[maps]\nevaluations = 10\n", "maps: expected none in a variant"),
+    ("[maps]\nseeds = [4]\n", r"maps.seeds: expected only the budget \(evaluations, checkpoint_every, step\)"),
+    ("[maps]\nevaluations = 60\n", "maps.evaluations: expected a budget other than the base's"),
     ("[descriptor]\nseeds = [4]\n", "descriptor: expected maps that base.toml builds"),
     ('out = "."\n', "out: expected a folder other than its base's"),
 ])
@@ -302,6 +303,34 @@ oracle_top = 3
 max_trials = 4
 settle = 0.2
 """
+
+
+def test_a_budget_variant_builds_its_base_maps_further_and_adapts_on_the_same_robots(tmp_path, capsys):
+    (tmp_path / "base.toml").write_text(ARM)
+    code, _, err = _run(capsys, "experiment", "run", str(tmp_path / "base.toml"), "--no-progress")
+    assert code == 0, err
+    variant = _config(tmp_path, 'base = "base.toml"\n[maps]\nevaluations = 3000\n[adaptation]\nruns = 1\n')
+    code, doc, err = _run(capsys, "experiment", "run", str(variant), "--no-progress")
+    assert code == 0, err
+    assert [m["evaluations"] for m in doc["maps"]] == [3000] and doc["ran"] == 2
+    assert doc["maps"][0]["map"] == str(tmp_path / "p" / "maps" / "arm-thesis-seed1.npz")  # its own folder
+    assert mapfile.load(tmp_path / "base" / "maps" / "arm-thesis-seed1.npz").evaluations == 1500  # untouched
+    base, runs = (protocols.results(protocols.load(tmp_path / f)) for f in ("base.toml", "p.toml"))
+    assert {(r["condition"], r["robot"], tuple(r["target"])) for r in runs} == {
+        (r["condition"], r["robot"], tuple(r["target"])) for r in base if r["run"] == 0}
+    code, _, err = _run(capsys, "experiment", "report", str(variant))
+    assert code == 0, err
+    page = (tmp_path / "p" / "report.md").read_text()
+    assert "its maps built to 3,000 evaluations" in page and "evaluations 3,000 (base: 1,500)" in page
+    row = json.loads((tmp_path / "p" / "report.json").read_text())["base"]["sources"]["arm/thesis"]["conditions"]["all"]
+    theirs = {(r["condition"], r["robot"]): r for r in base}
+    assert row["paired"] == 2 and row["successes"] == {
+        "here": sum(r["methods"]["ite"]["best"] >= -0.05 for r in runs),
+        "base": sum(theirs[(r["condition"], r["robot"])]["methods"]["ite"]["best"] >= -0.05 for r in runs),
+        "tests": row["successes"]["tests"]}
+    assert row["ite"]["here"]["median"] == pytest.approx(np.median([-100 * r["methods"]["ite"]["best"] for r in runs]))
+    assert any(line.startswith("- all, `arm/thesis` maps, evaluations 3,000 (base: 1,500): IT&E succeeds")
+               for line in page.splitlines())
 
 
 def test_the_arm_reaches_for_the_same_target_in_every_condition_and_succeeds_within_5_cm(tmp_path, capsys):
