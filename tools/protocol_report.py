@@ -300,6 +300,22 @@ def _cells(run: dict[str, Any]) -> list[int]:
     return [trial[0] for trial in run["methods"]["ite"]["log"]]
 
 
+def _base_maps(protocol: Protocol, base: Protocol) -> dict[str, Any]:
+    """A budget variant's finished maps against the base's of the same operator and seed: coverage, QD-score,
+    best and mean elite, with paired Wilcoxon tests over seeds."""
+    here, there = map_finals(protocol), map_finals(base)
+    out = {}
+    for variation, maps in here.items():
+        theirs = {m["seed"]: m for m in there.get(variation, [])}
+        pairs = [(m, theirs[m["seed"]]) for m in maps if m["seed"] in theirs]
+        if pairs:
+            out[variation] = {"seeds": len(pairs), **{key: {
+                "here": describe([a[key] for a, _ in pairs]), "base": describe([b[key] for _, b in pairs]),
+                "tests": _both_ways([a[key] for a, _ in pairs], [b[key] for _, b in pairs], paired=True)}
+                for key in ("coverage", "qd_score", "best", "mean")}}
+    return out
+
+
 def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """A variant against its base, run by run on the same robots (the same source, map seed, run and
     condition): per source and condition IT&E's performance, share of its oracle and trials, and the best
@@ -320,7 +336,8 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
     else:
         measures["vs_oracle"] = lambda r: _ratio(_value(r, "ite"), r["oracle"]["best"])
     theirs = {(r["source"], r["robot"], r["condition"]): r for r in results(base)}
-    out: dict[str, Any] = {"base": str(protocol.base), "name": base.name, "changed": changed, "sources": {}}
+    out: dict[str, Any] = {"base": str(protocol.base), "name": base.name, "changed": changed, "sources": {},
+                           "maps": _base_maps(protocol, base) if "evaluations" in changed else {}}
     for source in protocol.sources:
         rows = {}
         mine = [r for r in runs if r["source"] == source.name]
@@ -590,11 +607,21 @@ def _base_part(doc: dict[str, Any]) -> list[str]:
 
 
 def _base_intro(base: dict[str, Any], sides: str) -> list[str]:
-    return ["## Against the base protocol", "",
-            f"Every run here against its run in `{base['base']}` ({base['name']}): the same source, map seed, "
-            f"condition and robot seed, with {_settings_text(base['changed'])}. `runs (paired, same trials)`: "
-            "the runs, those with a run in the base, and those where IT&E tried the same elites in the same "
-            f"order as there. `p`: Wilcoxon signed-rank, one-sided; {sides}.", ""]
+    lines = ["## Against the base protocol", ""]
+    if base.get("maps"):
+        rows = [[f"`{variation}`", str(d["seeds"])]
+                + [f"{scale * d[key]['here']['median']:.4g} / {scale * d[key]['base']['median']:.4g}"
+                   f" ({_p(d[key]['tests']['greater'])}, {_p(d[key]['tests']['less'])})"
+                   for key, scale in (("coverage", 100), ("qd_score", 1), ("best", 1), ("mean", 1))]
+                for variation, d in base["maps"].items()]
+        lines += [f"The maps here against the base's of the same seed, with {_settings_text(base['changed'])}: medians "
+                  "here / in the base, `p`: Wilcoxon signed-rank over seeds, one-sided; higher, then lower here.", "",
+                  markdown_table(["operator", "seeds", "coverage %", "QD-score", "best", "mean"], rows), ""]
+    return lines + [
+        f"Every run here against its run in `{base['base']}` ({base['name']}): the same source, map seed, "
+        f"condition and robot seed, with {_settings_text(base['changed'])}. `runs (paired, same trials)`: "
+        "the runs, those with a run in the base, and those where IT&E tried the same elites in the same "
+        f"order as there. `p`: Wilcoxon signed-rank, one-sided; {sides}.", ""]
 
 
 def _base_reach_part(base: dict[str, Any]) -> list[str]:
@@ -748,13 +775,22 @@ def _sources_discussion(doc: dict[str, Any]) -> list[str]:
 
 
 def _base_discussion(doc: dict[str, Any]) -> list[str]:
-    """What the variant's setting changes, from the pooled damaged conditions' paired tests."""
+    """What the variant's setting changes: its maps against the base's (a budget variant), then IT&E from the
+    pooled conditions' paired tests."""
     base = doc.get("base")
     if not base:
         return []
-    if doc["protocol"]["reaches"]:
-        return _base_reach_discussion(base)
     out = []
+    for variation, d in base.get("maps", {}).items():
+        verdicts = []
+        for key in ("coverage", "qd_score", "best"):
+            t = d[key]["tests"]
+            verdict = "higher" if t["greater"]["significant"] else "lower" if t["less"]["significant"] else "n.s."
+            verdicts.append(f"{MEASURES[key]} {verdict} (p = {_smaller_p(t):.2g})")
+        out.append(f"Maps `{variation}` with {_settings_text(base['changed'])}, {_count(d['seeds'], 'seed')}: "
+                   + ", ".join(verdicts) + " (Wilcoxon over seeds).")
+    if doc["protocol"]["reaches"]:
+        return out + _base_reach_discussion(base)
     for name, src in base["sources"].items():
         r = src["conditions"].get(DAMAGED)
         if r is None or not r["paired"]:

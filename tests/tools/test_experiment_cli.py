@@ -329,6 +329,10 @@ def test_a_budget_variant_builds_its_base_maps_further_and_adapts_on_the_same_ro
         "base": sum(theirs[(r["condition"], r["robot"])]["methods"]["ite"]["best"] >= -0.05 for r in runs),
         "tests": row["successes"]["tests"]}
     assert row["ite"]["here"]["median"] == pytest.approx(np.median([-100 * r["methods"]["ite"]["best"] for r in runs]))
+    maps = json.loads((tmp_path / "p" / "report.json").read_text())["base"]["maps"]["thesis"]
+    grown, first = (mapfile.load(tmp_path / f / "maps" / "arm-thesis-seed1.npz") for f in ("p", "base"))
+    assert maps["seeds"] == 1 and maps["coverage"]["here"]["median"] == len(grown.performance) / grown.cell_count
+    assert maps["coverage"]["base"]["median"] == len(first.performance) / first.cell_count < len(grown.performance) / grown.cell_count
     assert any(line.startswith("- all, `arm/thesis` maps, evaluations 3,000 (base: 1,500): IT&E succeeds")
                for line in page.splitlines())
 
