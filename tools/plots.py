@@ -200,6 +200,7 @@ def grouped_boxes(ax: Any, names: Sequence[str], series: dict[str, list[np.ndarr
             box.set_facecolor(f"C{k}")
             box.set_alpha(0.6)
         ax.plot([], [], color=f"C{k}", lw=6, alpha=0.6, label=label)
-    ax.set_xticks(np.arange(len(names)), names)
+    crowded = sum(len(name) for name in names) > 80  # long names side by side overlap: slant them
+    ax.set_xticks(np.arange(len(names)), names, rotation=45 if crowded else 0, ha="right" if crowded else "center")
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8, ncol=2)

@@ -863,6 +863,11 @@ def _save(plt: Any, fig: Any, path: Path) -> None:
     plt.close(fig)
 
 
+def _evaluations_label(x: float, _: Any = None) -> str:
+    """An axis tick of evaluations: 0, 500k, 20M."""
+    return f"{x / 1e6:g}M" if abs(x) >= 1e6 else f"{x / 1000:g}k" if x else "0"
+
+
 def plot_curves(doc: dict[str, Any], path: Path) -> None:
     """Coverage, QD-score and best elite against evaluations: the median over seeds and the range."""
     plt, fig, axes = _figure(3)
@@ -879,7 +884,7 @@ def plot_curves(doc: dict[str, Any], path: Path) -> None:
     for ax, title in zip(axes, ("coverage (%)", "QD-score", "best elite" if reaching else "best elite (m in 5 s)"),
                          strict=True):
         ax.set_xlabel("evaluations")
-        ax.xaxis.set_major_formatter(plt.FuncFormatter(lambda x, _: f"{x / 1000:g}k" if x else "0"))
+        ax.xaxis.set_major_formatter(plt.FuncFormatter(_evaluations_label))
         ax.set_title(title)
         ax.grid(alpha=0.3)
     if not reaching:
@@ -960,18 +965,20 @@ def plot_sources(runs: list[dict[str, Any]], path: Path, reaching: bool = False)
     _save(plt, fig, path)
 
 
-def plot_base(runs: list[dict[str, Any]], base: list[dict[str, Any]], path: Path, name: str,
+def plot_base(runs: list[dict[str, Any]], base: list[dict[str, Any]], path: Path, names: tuple[str, str],
               reaching: bool = False) -> None:
-    """IT&E's performance per condition here and in the base protocol (the reference source's runs)."""
+    """IT&E's performance per condition here and in the base protocol (the reference source's runs), the
+    boxes labelled with the two protocols' ``names``."""
     plt, fig, axes = _figure(1, 9.0, 4.0)
     source = runs[0]["source"]
-    names = list(dict.fromkeys(r["condition"] for r in runs if r["source"] == source))
+    conditions = list(dict.fromkeys(r["condition"] for r in runs if r["source"] == source))
     scale = -100.0 if reaching else 1.0
-    grouped_boxes(axes[0], names, {label: [scale * finite([_value(r, "ite") for r in group if r["condition"] == c
-                                                           and r["source"] == source]) for c in names]
-                                   for label, group in (("here", runs), (name, base))})
-    axes[0].set_ylabel(f"IT&E from {source}: " + ("distance to the target (cm)" if reaching else
-                                                  "forward displacement in 5 s (m)"))
+    grouped_boxes(axes[0], conditions, {label: [scale * finite([_value(r, "ite") for r in group if
+                                                                r["condition"] == c and r["source"] == source])
+                                                for c in conditions]
+                                        for label, group in zip(names, (runs, base), strict=True)})
+    axes[0].set_title(f"IT&E from the {source} maps", fontsize=10)
+    axes[0].set_ylabel("distance to the target (cm)" if reaching else "forward displacement in 5 s (m)")
     _save(plt, fig, path)
 
 
@@ -1001,7 +1008,7 @@ def write_report(protocol: Protocol) -> dict[str, Any]:
         plot_sources(runs, out / SOURCES_FIGURE, reaching)
         files.append(str(out / SOURCES_FIGURE))
     if doc["base"] and runs:
-        plot_base(runs, base_runs(protocol), out / BASE_FIGURE, doc["base"]["name"], reaching)
+        plot_base(runs, base_runs(protocol), out / BASE_FIGURE, (protocol.name, doc["base"]["name"]), reaching)
         files.append(str(out / BASE_FIGURE))
     return {"files": files, "doc": doc}
 

@@ -452,7 +452,8 @@ def _json(doc: dict) -> dict:
 
 
 @pytest.mark.parametrize("config, folder", [("hexapod.toml", "protocol"), ("arm.toml", "protocol-arm"),
-                                            ("hexapod-severity.toml", "protocol-severity"), ("hexapod-noise.toml", "protocol-noise")])
+                                            ("hexapod-severity.toml", "protocol-severity"), ("hexapod-noise.toml", "protocol-noise"),
+                                            ("arm-20m.toml", "protocol-arm-20m")])
 def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config, folder):
     """docs/protocol*/report.md regenerates from its folder's data with today's report code."""
     repo = SHIPPED.parents[2]
