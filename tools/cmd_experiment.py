@@ -8,7 +8,7 @@ from their checkpoints, finished units are kept. ``status CONFIG`` says how far 
 should take; ``report CONFIG`` writes OUT/report.md, its figures and report.json from the data alone.
 See bench/protocol/hexapod.toml for the keys; ``step = N`` in [maps] grows the maps together (hexapod-million.toml),
 ``base = OTHER.toml`` makes a variant on the same maps and robots (hexapod-severity.toml, hexapod-noise.toml),
-or with only the budget in its [maps], on the base's maps built further (arm-20m.toml).
+or, with only how the maps are built in its [maps], on its own maps of the same seeds (arm-20m.toml, hexapod-gpu.toml).
 """
 
 from __future__ import annotations

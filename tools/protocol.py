@@ -62,7 +62,9 @@ METHODS = ("ite", "best", "random", "zero_prior")
 # --- the protocol file ----------------------------------------------------------------------------
 
 
-BUDGET_KEYS = ("evaluations", "checkpoint_every", "step")  # what a variant's [maps] may change
+# What a variant's [maps] may change: how its maps are built, not their task, operators or seeds; the first
+# three make them other maps than the base's.
+BUILD_KEYS = ("evaluations", "batch", "engine", "checkpoint_every", "step", "device", "worlds")
 
 
 @dataclass(frozen=True)
@@ -189,8 +191,9 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     beside it) is where everything it makes goes. A file with ``base = "OTHER.toml"`` is a variant of that
     protocol: the same maps, read from (and built into) the base's folder, with the base's ``[adaptation]``
     and ``[descriptor]`` keys it does not set itself (e.g. another severity of the reality gap). A variant's
-    ``[maps]`` may change only the budget (:data:`BUDGET_KEYS`): it then builds the base's maps, with their
-    seeds, to other evaluations in its own folder and adapts from them on the base's robots."""
+    ``[maps]`` may change only how the maps are built (:data:`BUILD_KEYS`: their budget, batch, engine): it
+    then builds the base's maps, with their seeds, in its own folder and adapts from them on the base's
+    robots."""
     path = Path(path)
     data = _read(path)
     source = str(path)
@@ -199,12 +202,12 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     if "base" in data:
         if not isinstance(data["base"], str):
             raise ConfigurationError(source, "base", data["base"], "a protocol file, relative to this one")
-        other = [key for key in data.get("maps", {}) if key not in BUDGET_KEYS] if isinstance(data.get("maps"), dict) \
+        other = [key for key in data.get("maps", {}) if key not in BUILD_KEYS] if isinstance(data.get("maps"), dict) \
             else []
         if other:
             raise ConfigurationError(source, f"maps.{other[0]}", data["maps"][other[0]],
-                                     f"only the budget ({', '.join(BUDGET_KEYS)}) in a variant's [maps]: it builds "
-                                     "the maps of its base", f"change it in {data['base']}, or remove base")
+                                     f"only how the maps are built ({', '.join(BUILD_KEYS)}) in a variant's [maps]: "
+                                     "it builds the maps of its base", f"change it in {data['base']}, or remove base")
         base = load(path.parent / data["base"])
         if base.base is not None:
             raise ConfigurationError(source, "base", data["base"], "a protocol that is not itself a variant",
@@ -224,9 +227,9 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     protocol = Protocol(str(data.get("name", path.stem)), seed, folder, path, maps, adaptation, descriptor,
                         None if base is None else base.source, None if own_maps else base.out)
     if base is not None:
-        if own_maps and maps.evaluations == base.maps.evaluations:
-            raise ConfigurationError(source, "maps.evaluations", maps.evaluations, "a budget other than the base's",
-                                     "remove [maps] to adapt from the base's own maps")
+        if own_maps and all(getattr(maps, key) == getattr(base.maps, key) for key in BUILD_KEYS[:3]):
+            raise ConfigurationError(source, "maps", data["maps"], "evaluations, a batch or an engine other than "
+                                     "the base's", "remove [maps] to adapt from the base's own maps")
         theirs = {b[:3] if own_maps else b for b in base.builds}
         extra = [b for b in protocol.builds if (b[:3] if own_maps else b) not in theirs]
         if extra:

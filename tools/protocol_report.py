@@ -24,7 +24,7 @@ from learning.stats import SIGNIFICANCE, compare, compare_successes, describe, f
 from tools import scenarios
 from tools.common import markdown_table, to_jsonable
 from tools.plots import grouped_boxes
-from tools.protocol import METHODS, Protocol, Source, load, results
+from tools.protocol import BUILD_KEYS, METHODS, Protocol, Source, load, results
 
 # The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
 # and robot seconds of the physical hexapod as median [5th; 95th percentile] over 8 maps x 5 runs, and the
@@ -325,8 +325,10 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
     base = load(protocol.base)
     changed = {key: [getattr(base.adaptation, key), value] for key, value in vars(protocol.adaptation).items()
                if key not in ("variations", "seeds", "conditions", "runs") and getattr(base.adaptation, key) != value}
-    if protocol.maps.evaluations != base.maps.evaluations:
-        changed["evaluations"] = [base.maps.evaluations, protocol.maps.evaluations]
+    own_maps = protocol.maps_dir is None
+    if own_maps:
+        changed.update({key: [getattr(base.maps, key), getattr(protocol.maps, key)] for key in BUILD_KEYS[:3]
+                        if getattr(base.maps, key) != getattr(protocol.maps, key)})
     reaching = scenarios.reaches(scenarios.task_scenario(protocol.maps.task).kind)
     measures: dict[str, Callable[[dict[str, Any]], Any]] = {
         "ite": lambda r: _value(r, "ite"), "best": lambda r: _value(r, "best"),
@@ -337,7 +339,7 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
         measures["vs_oracle"] = lambda r: _ratio(_value(r, "ite"), r["oracle"]["best"])
     theirs = {(r["source"], r["robot"], r["condition"]): r for r in results(base)}
     out: dict[str, Any] = {"base": str(protocol.base), "name": base.name, "changed": changed, "sources": {},
-                           "maps": _base_maps(protocol, base) if "evaluations" in changed else {}}
+                           "maps": _base_maps(protocol, base) if own_maps else {}}
     for source in protocol.sources:
         rows = {}
         mine = [r for r in runs if r["source"] == source.name]
@@ -407,10 +409,10 @@ def render(doc: dict[str, Any]) -> str:
              f"a one-sided rank test, `*` below {SIGNIFICANCE:g}. Thesis: "
              f"{THESIS_ARM['source'] if p['reaches'] else THESIS_SOURCE}.", ""]
     if p.get("base"):
-        budget = doc["base"]["changed"].get("evaluations")
-        lines += [f"A variant of `{p['base']}`: " + (f"its maps built to {budget[1]:,} evaluations (below), on the "
-                                                      "same robots." if budget else
-                                                      "the same maps (below), other adaptation settings."), ""]
+        built = {k: v for k, v in doc["base"]["changed"].items() if k in BUILD_KEYS}
+        lines += [f"A variant of `{p['base']}`: " + (f"on the same robots, from maps of the same seeds built with "
+                                                      f"{_settings_text(built)}; the maps below are its own." if built
+                                                      else "the same maps (below), other adaptation settings."), ""]
     lines += _maps_part(doc)
     lines += _reach_part(doc) if p["reaches"] else _adaptation_part(doc)
     lines += _sources_part(doc)
@@ -569,8 +571,8 @@ def _sources_part(doc: dict[str, Any]) -> list[str]:
 
 def _settings_text(changed: dict[str, list[Any]]) -> str:
     def shown(key: str, value: Any) -> str:
-        if key == "noise" and not value:
-            return "the task's"  # 0 keeps the task's GP noise
+        if (key == "noise" and not value) or (key == "batch" and value is None):
+            return "the task's"  # 0 keeps the task's GP noise, None its batch size
         if isinstance(value, bool) or not isinstance(value, int | float):
             return str(value)
         return f"{value:g}" if isinstance(value, float) else f"{value:,}"

@@ -59,9 +59,11 @@ def test_the_shipped_protocol_is_the_thesis_design():
 
 
 def test_the_gpu_protocol_builds_its_maps_on_the_warp_engine():
-    p = protocols.load(SHIPPED.with_name("hexapod-gpu.toml"))
+    p, base = protocols.load(SHIPPED.with_name("hexapod-gpu.toml")), protocols.load(SHIPPED)
     assert p.maps.engine_options() == {"engine": "warp", "device": None, "worlds": None}
-    assert p.maps.evaluations >= 1_000_000 and p.adaptation == protocols.load(SHIPPED).adaptation
+    assert p.maps.evaluations >= 1_000_000 and p.adaptation == base.adaptation
+    assert p.base == SHIPPED and p.shared == p.out != base.out  # its own maps, paired with hexapod.toml's robots
+    assert (p.maps.task, p.maps.variations, p.maps.seeds) == (base.maps.task, base.maps.variations, base.maps.seeds)
 
 
 @pytest.mark.parametrize("text, message", [
@@ -239,8 +241,8 @@ def test_a_variant_adapts_from_its_base_maps_on_the_same_robots(smoke, tmp_path,
 
 
 @pytest.mark.parametrize("text, message", [
-    ("[maps]\nseeds = [4]\n", r"maps.seeds: expected only the budget \(evaluations, checkpoint_every, step\)"),
-    ("[maps]\nevaluations = 60\n", "maps.evaluations: expected a budget other than the base's"),
+    ("[maps]\nseeds = [4]\n", r"maps.seeds: expected only how the maps are built \(evaluations, batch, engine"),
+    ("[maps]\nevaluations = 60\nstep = 20\n", "maps: expected evaluations, a batch or an engine other than the base's"),
     ("[descriptor]\nseeds = [4]\n", "descriptor: expected maps that base.toml builds"),
     ('out = "."\n', "out: expected a folder other than its base's"),
 ])
@@ -321,7 +323,7 @@ def test_a_budget_variant_builds_its_base_maps_further_and_adapts_on_the_same_ro
     code, _, err = _run(capsys, "experiment", "report", str(variant))
     assert code == 0, err
     page = (tmp_path / "p" / "report.md").read_text()
-    assert "its maps built to 3,000 evaluations" in page and "evaluations 3,000 (base: 1,500)" in page
+    assert "maps of the same seeds built with evaluations 3,000 (base: 1,500); the maps below are its own" in page and "evaluations 3,000 (base: 1,500)" in page
     row = json.loads((tmp_path / "p" / "report.json").read_text())["base"]["sources"]["arm/thesis"]["conditions"]["all"]
     theirs = {(r["condition"], r["robot"]): r for r in base}
     assert row["paired"] == 2 and row["successes"] == {
