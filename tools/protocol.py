@@ -140,8 +140,8 @@ class Protocol:
     maps: MapsPlan = field(default_factory=MapsPlan)
     adaptation: AdaptationPlan = field(default_factory=AdaptationPlan)
     descriptor: DescriptorPlan = field(default_factory=DescriptorPlan)
-    base: Path | None = None  # a variant's base protocol file: its robots, and its maps unless the variant sets
-    # their budget
+    base: Path | None = None  # a variant's base protocol file: its robots, and its maps unless the variant
+    # builds its own
     maps_dir: Path | None = None  # where the maps and sweeps live (None: ``out``)
 
     @property
@@ -202,8 +202,8 @@ def load(path: str | Path, out: str | Path | None = None) -> Protocol:
     if "base" in data:
         if not isinstance(data["base"], str):
             raise ConfigurationError(source, "base", data["base"], "a protocol file, relative to this one")
-        other = [key for key in data.get("maps", {}) if key not in BUILD_KEYS] if isinstance(data.get("maps"), dict) \
-            else []
+        keys = data.get("maps", {})
+        other = [key for key in keys if key not in BUILD_KEYS] if isinstance(keys, dict) else []
         if other:
             raise ConfigurationError(source, f"maps.{other[0]}", data["maps"][other[0]],
                                      f"only how the maps are built ({', '.join(BUILD_KEYS)}) in a variant's [maps]: "

@@ -777,7 +777,7 @@ def _sources_discussion(doc: dict[str, Any]) -> list[str]:
 
 
 def _base_discussion(doc: dict[str, Any]) -> list[str]:
-    """What the variant's setting changes: its maps against the base's (a budget variant), then IT&E from the
+    """What the variant's setting changes: its own maps against the base's, then IT&E from the
     pooled conditions' paired tests."""
     base = doc.get("base")
     if not base:
@@ -819,6 +819,14 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
     return out
 
 
+def _paired_medians(d: dict[str, Any], unit: str, low: str, high: str, digits: int = 1) -> str:
+    """"HERE against BASE UNIT (VERDICT, p = P)": the medians of a paired measure and which way its test
+    goes (``low`` where here is significantly lower, ``high`` where higher)."""
+    t = d["tests"]
+    verdict = low if t["less"]["significant"] else high if t["greater"]["significant"] else "n.s."
+    return f"{d['here']['median']:.{digits}f} against {d['base']['median']:.{digits}f}{unit} ({verdict}, p = {_smaller_p(t):.2g})"
+
+
 def _base_reach_discussion(base: dict[str, Any]) -> list[str]:
     """A reaching robot's variant: how often IT&E succeeds here and in the base, how close and in how many
     trials, from the paired tests over all conditions."""
@@ -830,19 +838,12 @@ def _base_reach_discussion(base: dict[str, Any]) -> list[str]:
         won, t = r["successes"], r["successes"]["tests"]
         often = ("more often than" if t["greater"]["significant"] else "less often than" if t["less"]["significant"]
                  else "about as often as")
-
-        def side(d: dict[str, Any], unit: str, low: str, high: str, digits: int = 1) -> str:
-            t = d["tests"]
-            verdict = low if t["less"]["significant"] else high if t["greater"]["significant"] else "n.s."
-            return (f"{d['here']['median']:.{digits}f} against {d['base']['median']:.{digits}f}{unit} ({verdict}, "
-                    f"p = {_smaller_p(t):.2g})")
-
         out.append(f"{ALL}, `{name}` maps, {_settings_text(base['changed'])}: IT&E succeeds {often} on the base's "
                    f"robots ({won['here']} against {won['base']} of {_count(r['paired'], 'paired run')}, exact "
                    f"McNemar p = {min(t['greater']['p'], t['less']['p']):.2g}; {r['same_trials']} with the same "
-                   f"trials); it ends {side(r['ite'], ' cm', 'closer', 'farther')} from its target after "
-                   f"{side(r['trials'], ' trials', 'fewer', 'more', 0)}; the nearest elite without adaptation ends "
-                   f"{side(r['best'], ' cm', 'closer', 'farther')} away.")
+                   f"trials); it ends {_paired_medians(r['ite'], ' cm', 'closer', 'farther')} from its target after "
+                   f"{_paired_medians(r['trials'], ' trials', 'fewer', 'more', 0)}; the nearest elite without adaptation ends "
+                   f"{_paired_medians(r['best'], ' cm', 'closer', 'farther')} away.")
     return out
 
 
