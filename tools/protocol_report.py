@@ -936,6 +936,9 @@ def plot_successes(doc: dict[str, Any], path: Path) -> None:
         high = np.asarray([100 * r[method]["ci"][1] for r in rows]) - rate
         ax.bar(np.arange(len(names)) + (k - (len(METHODS) - 1) / 2) * width, rate, width * 0.9,
                yerr=[low, high], capsize=2, color=f"C{k}", alpha=0.7, label=METHOD_NAMES[method])
+    oracle = [100 * a["conditions"][c]["oracle"]["successes"] / a["conditions"][c]["runs"] for c in names]
+    ax.hlines(oracle, np.arange(len(names)) - 0.45, np.arange(len(names)) + 0.45, colors="0.25", linestyles="--",
+              lw=1, label="estimated oracle")
     ax.set_xticks(np.arange(len(names)), names, rotation=45, ha="right")
     ax.set_ylabel(f"% of runs within {THESIS_ARM['success_cm']:g} cm")
     ax.set_ylim(0, 105)
