@@ -695,6 +695,11 @@ def _reach_discussion(doc: dict[str, Any]) -> list[str]:
     return out
 
 
+def _direction(tests: dict[str, dict[str, Any]], higher: str, lower: str, neither: str) -> str:
+    """Which way a two-way pair of one-sided tests says a difference goes, in words."""
+    return higher if tests["greater"]["significant"] else lower if tests["less"]["significant"] else neither
+
+
 def _smaller_p(tests: dict[str, dict[str, Any]]) -> float:
     """The smaller p of a two-way pair of one-sided tests (1 where a side has none)."""
     return min(tests["greater"]["p"] or 1.0, tests["less"]["p"] or 1.0)
@@ -787,7 +792,7 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
         verdicts = []
         for key in ("coverage", "qd_score", "best"):
             t = d[key]["tests"]
-            verdict = "higher" if t["greater"]["significant"] else "lower" if t["less"]["significant"] else "n.s."
+            verdict = _direction(t, "higher", "lower", "n.s.")
             verdicts.append(f"{MEASURES[key]} {verdict} (p = {_smaller_p(t):.2g})")
         out.append(f"Maps `{variation}` with {_settings_text(base['changed'])}, {_count(d['seeds'], 'seed')}: "
                    + ", ".join(verdicts) + " (Wilcoxon over seeds).")
@@ -801,15 +806,13 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
         def said(d: dict[str, Any], where: str) -> str:
             t = d["tests"]
             p = _smaller_p(t)
-            verdict = ("walks further than" if t["greater"]["significant"] else "walks less far than"
-                       if t["less"]["significant"] else "walks as far as")
+            verdict = _direction(t, "walks further than", "walks less far than", "walks as far as")
             return f"{verdict} {where} ({d['here']['median']:.2f} against {d['base']['median']:.2f} m, p = {p:.2g})"
 
         ite = said(r["ite"], "on the base's robots")
         best = said(r["best"], "there")
         oracle, t = r["vs_oracle"], r["vs_oracle"]["tests"]
-        share = ("a larger share" if t["greater"]["significant"] else "a smaller share" if t["less"]["significant"]
-                 else "no significantly different share")
+        share = _direction(t, "a larger share", "a smaller share", "no significantly different share")
         out.append(f"{DAMAGED}, `{name}` maps, {_settings_text(base['changed'])}: IT&E {ite}, over "
                    f"{_count(r['paired'], 'paired run')} ({r['same_trials']} with the same trials), "
                    f"and reaches {share} of its oracle "
@@ -823,7 +826,7 @@ def _paired_medians(d: dict[str, Any], unit: str, low: str, high: str, digits: i
     """"HERE against BASE UNIT (VERDICT, p = P)": the medians of a paired measure and which way its test
     goes (``low`` where here is significantly lower, ``high`` where higher)."""
     t = d["tests"]
-    verdict = low if t["less"]["significant"] else high if t["greater"]["significant"] else "n.s."
+    verdict = _direction(t, high, low, "n.s.")
     return f"{d['here']['median']:.{digits}f} against {d['base']['median']:.{digits}f}{unit} ({verdict}, p = {_smaller_p(t):.2g})"
 
 
@@ -836,8 +839,7 @@ def _base_reach_discussion(base: dict[str, Any]) -> list[str]:
         if r is None or not r["paired"]:
             continue
         won, t = r["successes"], r["successes"]["tests"]
-        often = ("more often than" if t["greater"]["significant"] else "less often than" if t["less"]["significant"]
-                 else "about as often as")
+        often = _direction(t, "more often than", "less often than", "about as often as")
         out.append(f"{ALL}, `{name}` maps, {_settings_text(base['changed'])}: IT&E succeeds {often} on the base's "
                    f"robots ({won['here']} against {won['base']} of {_count(r['paired'], 'paired run')}, exact "
                    f"McNemar p = {min(t['greater']['p'], t['less']['p']):.2g}; {r['same_trials']} with the same "
