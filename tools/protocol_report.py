@@ -226,7 +226,7 @@ def _reach_section(runs: list[dict[str, Any]]) -> dict[str, Any]:
     final distance; the estimated oracle's successes; IT&E against each baseline (exact McNemar test on the
     paired runs)."""
     rows = {}
-    for name, group in _by_condition(runs, 2, ALL, lambda _: True).items():
+    for name, group in _reach_groups(runs).items():
         n = len(group)
         oracle = sum(r["oracle"]["best"] is not None and r["oracle"]["best"] >= r["threshold"] for r in group)
         row: dict[str, Any] = {"runs": n, "maps": len({r["map"] for r in group}),
@@ -258,6 +258,11 @@ def _by_condition(runs: list[dict[str, Any]], pool_from: int = 1, pool: str = DA
     if len(pooled) >= pool_from:
         groups[pool] = [r for c in pooled for r in groups[c]]
     return groups
+
+
+def _reach_groups(runs: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """A reaching robot's runs per condition, and all of them together as ``all``."""
+    return _by_condition(runs, 2, ALL, lambda _: True)
 
 
 def _sources_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -343,7 +348,7 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
     for source in protocol.sources:
         rows = {}
         mine = [r for r in runs if r["source"] == source.name]
-        groups = _by_condition(mine, 2, ALL, lambda _: True) if reaching else _by_condition(mine, pool_from=2)
+        groups = _reach_groups(mine) if reaching else _by_condition(mine, pool_from=2)
         for name, group in groups.items():
             pairs = [theirs.get((r["source"], r["robot"], r["condition"])) for r in group]
             row: dict[str, Any] = {"runs": len(group), "paired": sum(t is not None for t in pairs),
