@@ -216,10 +216,12 @@ class BatchSimulator:
 
     @property
     def engine_info(self) -> dict[str, Any]:
-        """Which engine runs the episodes, and where (maps record it)."""
+        """Which engine runs the episodes, where, and on which MuJoCo (maps record it: a map continues bit for
+        bit only on the MuJoCo it was started on)."""
         if self.engine == "cpu":
-            return {"engine": "cpu", "threads": self._threads()}
-        return {"engine": "warp", "device": self.warp.device, "worlds": self.warp.worlds}
+            return {"engine": "cpu", "threads": self._threads(), "mujoco": mujoco.__version__}
+        return {"engine": "warp", "device": self.warp.device, "worlds": self.warp.worlds,
+                "mujoco": mujoco.__version__, "mujoco_warp": self.warp.mjw.__version__}
 
     # --- controls --------------------------------------------------------------------------------
 

@@ -178,12 +178,16 @@ def _summary_text(doc: dict[str, Any]) -> str:
 
 
 def _engine_text(engine: dict[str, Any] | None) -> str:
-    """``cpu`` or ``warp on cuda, 16384 worlds`` (``-`` for a map that does not say)."""
+    """``cpu (MuJoCo 4.2.0)`` or ``warp on cuda, 16384 worlds (MuJoCo Warp 4.2.0)`` (``-`` for a map that does
+    not say; older maps do not name their MuJoCo)."""
     if not engine:
         return "-"
     where = [f"on {engine['device']}"] if engine.get("device") else []
     where += [f"{engine['worlds']} worlds"] if engine.get("worlds") else []
-    return f"{engine.get('engine', '?')} {', '.join(where)}".strip()
+    text = f"{engine.get('engine', '?')} {', '.join(where)}".strip()
+    version = (f"MuJoCo Warp {engine['mujoco_warp']}" if engine.get("mujoco_warp") else
+               f"MuJoCo {engine['mujoco']}" if engine.get("mujoco") else "")
+    return f"{text} ({version})" if version else text
 
 
 def _fmt(value: Any) -> str:

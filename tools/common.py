@@ -289,11 +289,13 @@ def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
 
 
 def run_provenance() -> dict[str, Any]:
-    """What a stored experiment ran on: the commit (and whether the tree had uncommitted code), the learning
-    simulator's and the real robot's physics."""
+    """What a stored experiment ran on: the commit (and whether the tree had uncommitted code), the MuJoCo
+    version, the learning simulator's and the real robot's physics."""
     import subprocess
     from dataclasses import asdict
     from pathlib import Path
+
+    import mujoco
 
     from sim.physics import FAST, REFERENCE
 
@@ -302,14 +304,15 @@ def run_provenance() -> dict[str, Any]:
         return done.stdout.strip()
 
     return {"commit": git("rev-parse", "--short", "HEAD") or "unknown",
-            "changes": bool(git("status", "--porcelain", "--", "*.py")),
+            "changes": bool(git("status", "--porcelain", "--", "*.py")), "mujoco": mujoco.__version__,
             "learning_physics": asdict(FAST), "real_robot_physics": asdict(REFERENCE)}
 
 
 def provenance_text(p: dict[str, Any]) -> str:
     """``run_provenance`` as a report says it."""
     fast, ref = p["learning_physics"], p["real_robot_physics"]
-    return (f"commit {p['commit']}{' with uncommitted code' if p['changes'] else ''}, learning simulator dt "
+    on = f", MuJoCo {p['mujoco']}" if "mujoco" in p else ""  # older records do not say
+    return (f"commit {p['commit']}{' with uncommitted code' if p['changes'] else ''}{on}, learning simulator dt "
             f"{1000 * fast['timestep']:g} ms {fast['integrator']}, real robot dt {1000 * ref['timestep']:g} ms "
             f"{ref['integrator']}")
 

@@ -106,15 +106,34 @@ def _resume(out: Path, run: MapRun) -> tuple[mapfile.Map, MapElites]:
     return saved, driver
 
 
+SIMULATORS = {"mujoco": "mujoco", "mujoco_warp": "mujoco-warp"}
+"""The simulator versions a map's engine records (key: package), on which alone it continues bit for bit."""
+
+
+def _check_simulator(out: Path, saved_on: dict[str, Any], current_on: dict[str, Any]) -> None:
+    """Refuse to continue a map on another MuJoCo (or MuJoCo Warp) than it was started on: their physics
+    differ in the last digits, enough that the continued map is not the one an uninterrupted run makes."""
+    for key, package in SIMULATORS.items():
+        if key in saved_on and key in current_on and saved_on[key] != current_on[key]:
+            raise ConfigurationError(str(out), f"engine.{key}", saved_on[key], f"{current_on[key]} (installed)",
+                                     f"pip install {package}=={saved_on[key]} to continue this map bit for bit, "
+                                     "or start a new map")
+
+
 def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
                    variation: str | None = None) -> MapElites:
     """``driver``, unless the task's robot model, grid or parameter range is not the saved run's."""
+    saved_on, current_on = saved.metadata.get("engine") or {}, task.metadata().get("engine") or {}
+    _check_simulator(out, saved_on, current_on)
     current = task.metadata().get("model_hash")
     if saved.metadata.get("model_hash") and current and saved.metadata["model_hash"] != current:
+        unknown = "mujoco" in current_on and "mujoco" not in saved_on
         raise ConfigurationError(str(out), "model_hash", saved.metadata["model_hash"], current,
+                                 "the robot model changed since this map was started, or MuJoCo did (the map "
+                                 "does not say which MuJoCo made it): install that MuJoCo to continue it, or "
+                                 "start a new map" if unknown else
                                  "the robot model changed since this map was started: start a new map")
-    saved_engine = (saved.metadata.get("engine") or {}).get("engine", "cpu")
-    current_engine = (task.metadata().get("engine") or {}).get("engine", "cpu")
+    saved_engine, current_engine = saved_on.get("engine", "cpu"), current_on.get("engine", "cpu")
     if saved_engine != current_engine:
         raise ConfigurationError(str(out), "engine", saved_engine, current_engine,
                                  f"resume with --engine {saved_engine}: a run's map is reproducible on one engine")

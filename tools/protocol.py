@@ -713,19 +713,26 @@ def _record_provenance(protocol: Protocol, stages: Sequence[str]) -> None:
         f.write(json.dumps(entry, default=str) + "\n")
 
 
+RECENT_UNITS = 20
+"""How many of the latest finished units ``status`` times the rest by."""
+
+
 def status(protocol: Protocol) -> dict[str, Any]:
     """How far the protocol is: each map's evaluations and the adaptation runs done, with an ETA from the
-    wall time the finished runs took."""
+    median wall time of the latest finished runs (the current speed: runs made beside other jobs, or on
+    another machine, long ago, do not weigh on it)."""
     maps = []
     for task, variation, seed, evaluations in protocol.builds:
         path = protocol.map_path(variation, seed, task)
         maps.append({"map": path.name, "evaluations": mapfile.load(path).evaluations if path.exists() else 0,
                      "target": evaluations})
-    finished_units = results(protocol)
-    per_unit = float(np.mean([d["wall_s"] for d in finished_units])) if finished_units else math.nan
+    current = {u.key for u in units(protocol)}
+    done = [d for d in finished(protocol).values() if d["key"] in current]  # in the order they finished
+    recent = [d["wall_s"] for d in done[-RECENT_UNITS:]]
+    per_unit = float(np.median(recent)) if recent else math.nan
     expected = sum(len(s.conditions) * len(s.seeds) for s in protocol.sources) * protocol.adaptation.runs
-    return {"protocol": protocol.name, "maps": maps, "units": expected, "done": len(finished_units),
-            "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(finished_units))}
+    return {"protocol": protocol.name, "maps": maps, "units": expected, "done": len(done),
+            "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(done))}
 
 
 def results(protocol: Protocol) -> list[dict[str, Any]]:

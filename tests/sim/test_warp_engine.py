@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import sys
 
+import mujoco
 import numpy as np
 import pytest
 
 import sim
 from sim.bench import AGREEMENT, agreement, agrees
 
-pytest.importorskip("mujoco_warp")
+mujoco_warp = pytest.importorskip("mujoco_warp")
 
 DURATION = 1.0  # s: short episodes, the CPU device steps a few thousand worlds-steps per second
 SHORT = 0.3  # s: where only the engine's bookkeeping is tested
@@ -121,7 +122,8 @@ def test_map_records_its_engine_and_resumes_only_on_it(tmp_path, monkeypatch, ca
     from learning import mapfile
 
     saved = mapfile.load(out)
-    assert saved.metadata["engine"] == {"engine": "warp", "device": "cpu", "worlds": 4}
+    assert saved.metadata["engine"] == {"engine": "warp", "device": "cpu", "worlds": 4,
+                                        "mujoco": mujoco.__version__, "mujoco_warp": mujoco_warp.__version__}
     assert saved.evaluations == 8
     assert main(["map", "info", str(out)]) == 0
     assert main(["map", "plot", str(out), "--out", str(tmp_path / "m.png")]) == 0

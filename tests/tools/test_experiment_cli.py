@@ -8,6 +8,7 @@ import re
 import shutil
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -167,6 +168,19 @@ def test_a_rerun_does_nothing_and_a_crash_loses_only_the_unit_being_written(smok
         assert again[0][field] == lost[field]
 
 
+def test_status_times_the_units_left_by_the_latest_finished_ones(smoke, tmp_path, monkeypatch):
+    out = tmp_path / "copy"
+    shutil.copytree(smoke, out)
+    lines = _lines(out)[:4]  # 2 of the 6 units left; the first two ran slowly (beside another job, say)
+    for doc, wall in zip(lines, (600.0, 500.0, 12.0, 10.0), strict=True):
+        doc["wall_s"] = wall
+    (out / "runs.jsonl").write_text("".join(json.dumps(d) + "\n" for d in lines))
+    monkeypatch.setattr(protocols, "RECENT_UNITS", 2)
+    doc = protocols.status(protocols.load(SMOKE, out))
+    assert (doc["done"], doc["units"]) == (4, 6)
+    assert doc["unit_wall_s"] == 11.0 and doc["eta_s"] == 22.0
+
+
 def test_status_counts_the_units_and_a_changed_setting_makes_them_new(smoke, tmp_path, capsys):
     code, doc, _ = _run(capsys, "experiment", "status", str(SMOKE), "--out", str(smoke))
     assert code == 0 and doc["done"] == doc["units"] == 6 and doc["eta_s"] == 0
@@ -193,6 +207,7 @@ def test_the_report_is_written_from_the_data_and_regenerates_identically(smoke, 
     assert "### IT&E from other maps" in first and "`hexapod-orientation/thesis`" in first
     assert report["thesis"]["trials"]["C1"] == [3.0, 2.0, 5.0]
     assert "| C1 |" in first and "3 [2; 5]" in first and "## Discussion" in first
+    assert f"MuJoCo {mujoco.__version__}, learning simulator dt 2 ms euler" in first  # what the data ran on
     _run(capsys, "experiment", "report", str(SMOKE), "--out", str(smoke))
     assert (smoke / "report.md").read_text() == first
 

@@ -82,6 +82,43 @@ def test_an_existing_map_is_not_overwritten_and_resume_extends_it(fake_sim, caps
     assert code == 2 and "task" in err
 
 
+def test_a_map_continues_only_on_the_mujoco_it_was_started_on(monkeypatch, capsys, tmp_path):
+    def on(version: str, model: str = "fake-hexapod"):
+        fake = FakeHexapod("36")
+        fake.engine_info, fake.model_hash = {"engine": "cpu", "mujoco": version}, model
+        monkeypatch.setattr(cmd_map, "build_task", lambda name, **engine: HexapodDutyTask(fake))
+
+    path = tmp_path / "duty.npz"
+    on("4.0.1")
+    _new(capsys, path, "hexapod-duty", 400, "--batch", "200")
+    assert mapfile.load(path).metadata["engine"]["mujoco"] == "4.0.1"
+    on("4.2.0", model="fake-hexapod-on-4.2")  # the binary model, and so its hash, differs between versions
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "600", "--out", str(path),
+                        "--resume")
+    assert code == 2 and err.count("\n") == 1
+    assert "engine.mujoco" in err and "'4.0.1'" in err and "pip install mujoco==4.0.1" in err
+    on("4.0.1", model="another-robot")  # same MuJoCo, other model: the model changed
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "600", "--out", str(path),
+                        "--resume")
+    assert code == 2 and "the robot model changed since this map was started: start a new map" in err
+    on("4.0.1")
+    assert _new(capsys, path, "hexapod-duty", 600, "--resume")["evaluations"] == 600
+    code, doc, _ = _run(capsys, "map", "info", str(path))
+    assert code == 0 and "cpu (MuJoCo 4.0.1)" in doc
+
+
+def test_a_map_that_does_not_name_its_mujoco_says_either_may_have_changed(monkeypatch, capsys, tmp_path):
+    path = tmp_path / "old.npz"
+    monkeypatch.setattr(cmd_map, "build_task", lambda name, **engine: HexapodDutyTask(FakeHexapod("36")))
+    _new(capsys, path, "hexapod-duty", 400, "--batch", "200")  # the fake's engine names no MuJoCo
+    fake = FakeHexapod("36")
+    fake.engine_info, fake.model_hash = {"engine": "fake", "mujoco": "4.2.0"}, "other"
+    monkeypatch.setattr(cmd_map, "build_task", lambda name, **engine: HexapodDutyTask(fake))
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "600", "--out", str(path),
+                        "--resume")
+    assert code == 2 and "or MuJoCo did" in err and "install that MuJoCo" in err
+
+
 def test_the_operator_is_chosen_recorded_and_kept_on_resume(fake_sim, capsys, tmp_path):
     path = tmp_path / "random.npz"
     doc = _new(capsys, path, "hexapod-duty", 800, "--variation", "random", "--batch", "200")
