@@ -73,12 +73,21 @@ def cmd_run(args: argparse.Namespace) -> Result:
 
 def cmd_status(args: argparse.Namespace) -> Result:
     doc = protocols.status(protocols.load(args.config, args.out))
-    rows = [[m["map"], f"{m['evaluations']} / {m['target']}"] for m in doc["maps"]]
+    rows = [[m["map"], f"{m['evaluations']:,} / {m['target']:,}" + (
+        f" ({m['evaluations_per_s']:.0f} evaluations/s)" if not math.isnan(m["evaluations_per_s"]) else "")]
+        for m in doc["maps"]]
+    if doc["maps_eta_s"] > 0 and not math.isnan(doc["maps_eta_s"]):
+        rows.append(["time left (maps)", f"{_duration(doc['maps_eta_s'])} at each map's latest speed"])
     rows.append(["adaptation units", f"{doc['done']} / {doc['units']}"])
     if not math.isnan(doc["eta_s"]):
-        rows.append(["time left (adaptation)", f"{doc['eta_s'] / 60:.0f} min at {doc['unit_wall_s']:.0f} s per unit"
+        rows.append(["time left (adaptation)", f"{_duration(doc['eta_s'])} at {doc['unit_wall_s']:.0f} s per unit"
                      " in one process"])
     return Result(doc, table(["", "done"], rows))
+
+
+def _duration(seconds: float) -> str:
+    """``42 min`` or, from two hours on, ``63.5 h``."""
+    return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
 
 
 def cmd_report(args: argparse.Namespace) -> Result:

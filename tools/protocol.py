@@ -718,21 +718,49 @@ RECENT_UNITS = 20
 
 
 def status(protocol: Protocol) -> dict[str, Any]:
-    """How far the protocol is: each map's evaluations and the adaptation runs done, with an ETA from the
-    median wall time of the latest finished runs (the current speed: runs made beside other jobs, or on
-    another machine, long ago, do not weigh on it)."""
+    """How far the protocol is: each map's evaluations, with the time its build has left at the speed of its
+    latest curve step, and the adaptation runs done, timed by the median of the latest finished ones (the
+    current speed: runs made beside other jobs, or on another machine, long ago, do not weigh on it)."""
     maps = []
     for task, variation, seed, evaluations in protocol.builds:
         path = protocol.map_path(variation, seed, task)
+        metrics = protocol.metrics_path(variation, seed, task)
         maps.append({"map": path.name, "evaluations": mapfile.load(path).evaluations if path.exists() else 0,
-                     "target": evaluations})
+                     "target": evaluations,
+                     "evaluations_per_s": latest_speed(curve_points(metrics)) if metrics.exists() else math.nan})
+    measured = [m["evaluations_per_s"] for m in maps if not math.isnan(m["evaluations_per_s"])]
+    fallback = float(np.median(measured)) if measured else math.nan  # a map not yet timed: the others' speed
+    maps_left = sum(max(0, m["target"] - m["evaluations"]) /
+                    (fallback if math.isnan(m["evaluations_per_s"]) else m["evaluations_per_s"]) for m in maps
+                    if m["target"] > m["evaluations"])
     current = {u.key for u in units(protocol)}
     done = [d for d in finished(protocol).values() if d["key"] in current]  # in the order they finished
     recent = [d["wall_s"] for d in done[-RECENT_UNITS:]]
     per_unit = float(np.median(recent)) if recent else math.nan
     expected = sum(len(s.conditions) * len(s.seeds) for s in protocol.sources) * protocol.adaptation.runs
-    return {"protocol": protocol.name, "maps": maps, "units": expected, "done": len(done),
-            "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(done))}
+    return {"protocol": protocol.name, "maps": maps, "maps_eta_s": maps_left, "units": expected,
+            "done": len(done), "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(done))}
+
+
+def curve_points(path: Path) -> dict[int, dict[str, Any]]:
+    """A map's curve (its ``.metrics.jsonl``) by evaluations; a resumed run may log a checkpoint twice, and a
+    torn last line is skipped."""
+    points: dict[int, dict[str, Any]] = {}
+    for line in path.read_text().splitlines():
+        with contextlib.suppress(json.JSONDecodeError):
+            doc = json.loads(line)
+            points[int(doc["evaluations"])] = doc
+    return points
+
+
+def latest_speed(points: Mapping[int, dict[str, Any]]) -> float:
+    """Evaluations per second of a map's build over its latest curve step (its run time is cumulative,
+    resumes included); NaN before it has two points."""
+    if len(points) < 2:
+        return math.nan
+    last, before = (points[e] for e in sorted(points)[-1:-3:-1])
+    seconds = last["seconds"] - before["seconds"]
+    return (last["evaluations"] - before["evaluations"]) / seconds if seconds > 0 else math.nan
 
 
 def results(protocol: Protocol) -> list[dict[str, Any]]:

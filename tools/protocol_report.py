@@ -9,7 +9,6 @@ lies inside this project's interval.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -24,7 +23,7 @@ from learning.stats import SIGNIFICANCE, compare, compare_successes, describe, f
 from tools import scenarios
 from tools.common import markdown_table, to_jsonable
 from tools.plots import grouped_boxes
-from tools.protocol import BUILD_KEYS, METHODS, Protocol, Source, load, results
+from tools.protocol import BUILD_KEYS, METHODS, Protocol, Source, curve_points, load, results
 
 # The thesis' results this protocol reproduces (thesis ch. 4, Fig. 4.9 and its text; spec 3.1 and 4): trials
 # and robot seconds of the physical hexapod as median [5th; 95th percentile] over 8 maps x 5 runs, and the
@@ -63,17 +62,6 @@ def map_curves(protocol: Protocol) -> dict[str, list[dict[str, Any]]]:
                 "coverage": [p["coverage"] for p in curve], "qd_score": [p["qd_score"] for p in curve],
                 "best": [p["best"] for p in curve]})
     return curves
-
-
-def curve_points(path: Path) -> dict[int, dict[str, Any]]:
-    """A map's curve (its ``.metrics.jsonl``) by evaluations; a resumed run may log a checkpoint twice, and a
-    torn last line is skipped."""
-    points: dict[int, dict[str, Any]] = {}
-    for line in path.read_text().splitlines():
-        with contextlib.suppress(json.JSONDecodeError):
-            doc = json.loads(line)
-            points[int(doc["evaluations"])] = doc
-    return points
 
 
 def map_finals(protocol: Protocol, source: Source | None = None) -> dict[str, list[dict[str, Any]]]:

@@ -179,6 +179,20 @@ def test_status_times_the_units_left_by_the_latest_finished_ones(smoke, tmp_path
     doc = protocols.status(protocols.load(SMOKE, out))
     assert (doc["done"], doc["units"]) == (4, 6)
     assert doc["unit_wall_s"] == 11.0 and doc["eta_s"] == 22.0
+    assert doc["maps_eta_s"] == 0  # every map is built
+    # grown to 80 evaluations: the first map's latest step ran 10 evaluations/s, the others are not timed yet
+    bigger = protocols.load(_config(tmp_path, SMOKE.read_text().replace("evaluations = 60", "evaluations = 80")),
+                            out)
+    curves = [bigger.metrics_path(variation, seed, task) for task, variation, seed, _ in bigger.builds]
+    steps = [{"evaluations": 20, "seconds": 30.0}, {"evaluations": 40, "seconds": 32.0},
+             {"evaluations": 60, "seconds": 9.0}]
+    curves[0].write_text("".join(json.dumps(p) + "\n" for p in steps[:2]) + '{"evaluat')  # a torn last line
+    for path in curves[1:]:
+        path.write_text(json.dumps(steps[2]) + "\n")
+    doc = protocols.status(bigger)
+    assert [m["target"] - m["evaluations"] for m in doc["maps"]] == [20, 20, 20]
+    assert doc["maps"][0]["evaluations_per_s"] == 10.0 and np.isnan(doc["maps"][1]["evaluations_per_s"])
+    assert doc["maps_eta_s"] == 6.0
 
 
 def test_status_counts_the_units_and_a_changed_setting_makes_them_new(smoke, tmp_path, capsys):
