@@ -730,9 +730,10 @@ def status(protocol: Protocol) -> dict[str, Any]:
                      "evaluations_per_s": latest_speed(curve_points(metrics)) if metrics.exists() else math.nan})
     measured = [m["evaluations_per_s"] for m in maps if not math.isnan(m["evaluations_per_s"])]
     fallback = float(np.median(measured)) if measured else math.nan  # a map not yet timed: the others' speed
-    maps_left = sum(max(0, m["target"] - m["evaluations"]) /
-                    (fallback if math.isnan(m["evaluations_per_s"]) else m["evaluations_per_s"]) for m in maps
-                    if m["target"] > m["evaluations"])
+    maps_left = 0.0
+    for m in (m for m in maps if m["target"] > m["evaluations"]):
+        speed = fallback if math.isnan(m["evaluations_per_s"]) else m["evaluations_per_s"]
+        maps_left += (m["target"] - m["evaluations"]) / speed
     current = {u.key for u in units(protocol)}
     done = [d for d in finished(protocol).values() if d["key"] in current]  # in the order they finished
     recent = [d["wall_s"] for d in done[-RECENT_UNITS:]]
