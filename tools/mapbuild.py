@@ -120,15 +120,15 @@ def _check_simulator(out: Path, saved_on: dict[str, Any], current_on: dict[str, 
                                      "or start a new map")
 
 
-def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
-                   variation: str | None = None) -> MapElites:
-    """``driver``, unless the task's robot model, grid or parameter range is not the saved run's."""
-    saved_on, current_on = saved.metadata.get("engine") or {}, task.metadata().get("engine") or {}
+def check_model(out: Path, saved: dict[str, Any], task: Task) -> None:
+    """Refuse to continue the map of ``saved`` metadata on another simulator, robot model or engine than the
+    task's (``adapt experiment run`` asks this of every map before it builds any)."""
+    saved_on, current_on = saved.get("engine") or {}, task.metadata().get("engine") or {}
     _check_simulator(out, saved_on, current_on)
     current = task.metadata().get("model_hash")
-    if saved.metadata.get("model_hash") and current and saved.metadata["model_hash"] != current:
+    if saved.get("model_hash") and current and saved["model_hash"] != current:
         unknown = "mujoco" in current_on and "mujoco" not in saved_on
-        raise ConfigurationError(str(out), "model_hash", saved.metadata["model_hash"], current,
+        raise ConfigurationError(str(out), "model_hash", saved["model_hash"], current,
                                  "the robot model changed since this map was started, or MuJoCo did (the map "
                                  "does not say which MuJoCo made it): install that MuJoCo to continue it, or "
                                  "start a new map" if unknown else
@@ -137,6 +137,12 @@ def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
     if saved_engine != current_engine:
         raise ConfigurationError(str(out), "engine", saved_engine, current_engine,
                                  f"resume with --engine {saved_engine}: a run's map is reproducible on one engine")
+
+
+def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
+                   variation: str | None = None) -> MapElites:
+    """``driver``, unless the task's robot model, grid or parameter range is not the saved run's."""
+    check_model(out, saved.metadata, task)
     expected, _ = task.archive().definition()
     keys = ["kind", "bins", "low", "high"] if saved.grid["kind"] == "grid" else []  # a CVT has its own cells
     keys += ["descriptor_dim", "param_dim", "extra_fields", "replacement"]

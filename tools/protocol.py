@@ -48,7 +48,7 @@ from learning.progress import progress_bar
 from learning.variation import CHOICES
 from tools import scenarios
 from tools.common import engine_keywords, provenance_text, run_provenance, to_jsonable
-from tools.mapbuild import MapRun, build_map
+from tools.mapbuild import MapRun, build_map, check_model
 
 try:
     import tomllib
@@ -587,6 +587,16 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
     build stopped at any point leaves them at about equal budgets."""
     plan = protocol.maps
     tasks: dict[str, Any] = {}  # each task's simulator, built once
+
+    def made_task(task: str) -> Any:
+        if task not in tasks:
+            tasks[task] = scenarios.map_task(task, **plan.engine_options())
+        return tasks[task]
+
+    for task, variation, seed, evaluations in protocol.builds:  # before hours of building: can each continue?
+        path = protocol.map_path(variation, seed, task)
+        if path.exists() and (saved := mapfile.load(path)).evaluations < evaluations:
+            check_model(path, saved.metadata, made_task(task))
     ran: set[Path] = set()
     for goal in build_goals(plan.step, max(e for *_, e in protocol.builds)):
         for task, variation, seed, evaluations in protocol.builds:
@@ -594,9 +604,7 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
             have = mapfile.load(path).evaluations if path.exists() else 0
             if have >= evaluations:
                 continue
-            if task not in tasks:
-                tasks[task] = scenarios.map_task(task, **plan.engine_options())
-            made = tasks[task]
+            made = made_task(task)
             target = min(evaluations, batch_end(goal, made.initial_batch, plan.batch or made.batch_size))
             if have >= target:
                 continue

@@ -237,6 +237,25 @@ def test_maps_stage_resumes_a_map_to_a_larger_budget(smoke, tmp_path, capsys):
     assert protocols.results(protocols.load(bigger, out)) == []  # the units of the old maps are stale
 
 
+def test_maps_stage_checks_every_map_can_continue_before_it_builds_any(smoke, tmp_path, capsys):
+    out = tmp_path / "upgraded"
+    shutil.copytree(smoke, out)
+    bigger = _config(tmp_path, SMOKE.read_text().replace("evaluations = 60", "evaluations = 80"))
+    plan = protocols.load(bigger, out)
+    last = plan.map_path(*[(v, s, t) for t, v, s, _ in plan.builds][-1])
+    with np.load(last) as saved:
+        arrays = dict(saved)
+    header = json.loads(str(arrays["header"]))
+    header["metadata"]["engine"]["mujoco"] = "0.0.1"  # as if made before an upgrade
+    arrays["header"] = np.array(json.dumps(header))
+    with open(last, "wb") as f:
+        np.savez(f, **arrays)
+    code, _, err = _run(capsys, "experiment", "run", str(bigger), "--out", str(out), "--workers", "1",
+                        "--only", "maps")
+    assert code == 2 and last.name in err and "pip install mujoco==0.0.1" in err and err.count("\n") == 1
+    assert [mapfile.load(plan.map_path(v, s, t)).evaluations for t, v, s, _ in plan.builds] == [60, 60, 60]
+
+
 def _variant(smoke: Path, tmp_path: Path, text: str) -> Path:
     """A variant of the smoke protocol whose base holds the module's maps."""
     (tmp_path / "base.toml").write_text(f"out = {str(smoke)!r}\n" + SMOKE.read_text())
