@@ -296,10 +296,47 @@ def dask_client(options: str | DaskOptions) -> tuple[Any, tuple[Any, ...]]:
     return client, tuple(owned)
 
 
+RESULT_PACKAGES = ("numpy", "mujoco", "mujoco-warp")
+"""The installed distributions whose versions change, in the last digits, what an evaluation returns."""
+
+
+def installed(packages: tuple[str, ...] = RESULT_PACKAGES) -> dict[str, str | None]:
+    """Each distribution's installed version (None where it is not installed)."""
+    from importlib import metadata
+
+    found: dict[str, str | None] = {}
+    for name in packages:
+        try:
+            found[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            found[name] = None
+    return found
+
+
+def check_workers(client: Any) -> None:
+    """Refuse a cluster whose workers run other versions of ``RESULT_PACKAGES`` than this client: their
+    episodes would differ from this machine's, and a map would mix them without saying so."""
+    here = installed()
+    for worker, theirs in sorted(client.run(installed).items()):
+        differ = [f"{name} {theirs.get(name) or 'missing'} (here {version})" for name, version in here.items()
+                  if version is not None and theirs.get(name) != version]
+        if differ:
+            fix = " ".join(f"{name}=={version}" for name, version in here.items() if version is not None)
+            raise AdaptError(f"Dask worker {worker} runs {', '.join(differ)}: a map would mix its episodes with "
+                             "other versions' without saying so", f"pip install {fix} on every worker")
+
+
 def dask_cluster(task: Task, options: str | DaskOptions) -> ExecutorEvaluator:
-    """Evaluate on the Dask cluster of :func:`dask_client`; the task is sent to every worker once."""
+    """Evaluate on the Dask cluster of :func:`dask_client`, once every worker is known to run this client's
+    simulator versions (:func:`check_workers`); the task is sent to every worker once."""
     options = DaskOptions(options) if isinstance(options, str) else options
     client, owned = dask_client(options)
+    try:
+        check_workers(client)
+    except AdaptError:
+        for resource in owned:
+            resource.close()
+        raise
     remote_task = client.scatter(task, broadcast=True)
     return ExecutorEvaluator(task, client.get_executor(), lambda: sum(client.nthreads().values()),
                              submit=lambda ex, chunk: ex.submit(evaluate_timed, remote_task, chunk),

@@ -15,8 +15,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from hal.errors import AdaptError
 from learning import mapfile
-from learning.evaluation import Evaluator, ExecutorEvaluator, dask_cluster, local_pool
+from learning.evaluation import (
+    Evaluator,
+    ExecutorEvaluator,
+    check_workers,
+    dask_cluster,
+    installed,
+    local_pool,
+)
 from learning.map_elites import Checkpoint, MapElites, batch_end, run_metadata
 from learning.metrics import archive_summary
 from learning.tasks import ArmTask, HexapodDutyTask
@@ -115,6 +123,41 @@ def test_joining_a_running_dask_scheduler_by_address():
             assert evaluator.workers == 2
             remote.run(1200, evaluator, progress=False)
     assert _same(serial.archive, remote.archive)
+
+
+class _Cluster:
+    """A Dask client's ``run`` over workers that report the given installed versions."""
+
+    def __init__(self, **workers: dict):
+        self.workers = workers
+
+    def run(self, function):
+        return {address: {**function(), **changed} for address, changed in self.workers.items()}
+
+
+def test_a_cluster_whose_worker_runs_another_mujoco_is_refused():
+    here = installed()
+    check_workers(_Cluster(a={}, b={}))  # the same versions everywhere
+    with pytest.raises(AdaptError) as err:
+        check_workers(_Cluster(a={}, b={"mujoco": "0.0.1"}))
+    assert f"Dask worker b runs mujoco 0.0.1 (here {here['mujoco']})" in str(err.value)
+    assert f"mujoco=={here['mujoco']}" in err.value.hint and "on every worker" in err.value.hint
+    with pytest.raises(AdaptError, match="numpy missing"):
+        check_workers(_Cluster(a={"numpy": None}))
+
+
+@pytest.mark.dask
+def test_a_local_cluster_runs_this_machines_versions():
+    pytest.importorskip("distributed")
+    from learning.evaluation import dask_client
+
+    client, owned = dask_client("local:1")
+    try:
+        assert list(client.run(installed).values()) == [installed()]
+        check_workers(client)
+    finally:
+        for resource in owned:
+            resource.close()
 
 
 @pytest.mark.parametrize("initial, batch", [(200, 400), (200, 20), (400, 400), (1000, 400)])
