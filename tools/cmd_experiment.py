@@ -24,6 +24,7 @@ from tools.common import (
     add_dask_arguments,
     add_group,
     dask_options,
+    duration_text,
     integer,
     table,
 )
@@ -77,17 +78,12 @@ def cmd_status(args: argparse.Namespace) -> Result:
         f" ({m['evaluations_per_s']:.0f} evaluations/s)" if not math.isnan(m["evaluations_per_s"]) else "")]
         for m in doc["maps"]]
     if doc["maps_eta_s"] > 0 and not math.isnan(doc["maps_eta_s"]):
-        rows.append(["time left (maps)", f"{_duration(doc['maps_eta_s'])} at each map's latest speed"])
+        rows.append(["time left (maps)", f"{duration_text(doc['maps_eta_s'])} at each map's latest speed"])
     rows.append(["adaptation units", f"{doc['done']} / {doc['units']}"])
     if not math.isnan(doc["eta_s"]):
-        rows.append(["time left (adaptation)", f"{_duration(doc['eta_s'])} at {doc['unit_wall_s']:.0f} s per unit"
+        rows.append(["time left (adaptation)", f"{duration_text(doc['eta_s'])} at {doc['unit_wall_s']:.0f} s per unit"
                      " in one process"])
     return Result(doc, table(["", "done"], rows))
-
-
-def _duration(seconds: float) -> str:
-    """``42 min`` or, from two hours on, ``63.5 h``."""
-    return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
 
 
 def cmd_report(args: argparse.Namespace) -> Result:

@@ -123,9 +123,10 @@ def _check_simulator(out: Path, saved_on: dict[str, Any], current_on: dict[str, 
 def check_model(out: Path, saved: dict[str, Any], task: Task) -> None:
     """Refuse to continue the map of ``saved`` metadata on another simulator, robot model or engine than the
     task's (``adapt experiment run`` asks this of every map before it builds any)."""
-    saved_on, current_on = saved.get("engine") or {}, task.metadata().get("engine") or {}
+    meta = task.metadata()
+    saved_on, current_on = saved.get("engine") or {}, meta.get("engine") or {}
     _check_simulator(out, saved_on, current_on)
-    current = task.metadata().get("model_hash")
+    current = meta.get("model_hash")
     if saved.get("model_hash") and current and saved["model_hash"] != current:
         unknown = "mujoco" in current_on and "mujoco" not in saved_on
         raise ConfigurationError(str(out), "model_hash", saved["model_hash"], current,

@@ -47,7 +47,7 @@ from learning.map_elites import batch_end
 from learning.progress import progress_bar
 from learning.variation import CHOICES
 from tools import scenarios
-from tools.common import engine_keywords, provenance_text, run_provenance, to_jsonable
+from tools.common import duration_text, engine_keywords, provenance_text, run_provenance, to_jsonable
 from tools.mapbuild import MapRun, build_map, check_model
 
 try:
@@ -562,7 +562,7 @@ def _run_all(pool: cf.Executor | None, jobs: Sequence[tuple[Callable[..., Any], 
         if bar.disable:
             count = finished_jobs[0]
             left = (time.perf_counter() - start) / count * (len(jobs) - count)
-            print(f"{desc}: {count}/{len(jobs)} done, about {left / 60:.0f} min left", file=sys.stderr, flush=True)
+            print(f"{desc}: {count}/{len(jobs)} done, about {duration_text(left)} left", file=sys.stderr, flush=True)
 
     try:
         if pool is None:
