@@ -1,8 +1,9 @@
 """The MAP-Elites driver (thesis Algorithm 2) with a batched ``ask()`` / ``tell()`` interface.
 
 ``ask()`` returns the next batch of candidates: random ones until ``initial`` have been asked (or while
-the archive is empty), then mutated copies of elites drawn uniformly from the filled cells. ``tell()``
-inserts their evaluations. ``run()`` loops the two over an evaluator, with a progress bar, metric
+the archive is empty), then the operator's offspring of elites drawn uniformly from the filled cells.
+``tell()`` inserts their evaluations, and tells an adaptive operator (CMA-ME's emitters) what the archive
+did with them. ``run()`` loops the two over an evaluator, with a progress bar, metric
 callbacks and checkpoints.
 
 The driver owns the only random generator. Evaluators and tasks draw no random numbers, so one seed
@@ -21,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from hal.errors import MISSING, ConfigurationError
-from learning.archive import AddResult, Archive
+from learning.archive import NEW, AddResult, Archive
 from learning.progress import progress_bar
 from learning.tasks import Evaluation, Task
 from learning.variation import Variation, from_config
@@ -101,8 +102,14 @@ class MapElites:
         if len(params) != len(evaluation):
             raise ValueError(f"{len(params)} candidates but {len(evaluation)} evaluations")
         self.consistent = False
+        before = self.archive.performance.copy() if self.variation.observes else None
         result = self.archive.add(params, evaluation.descriptors, evaluation.performance, evaluation.extras,
                                   evaluation.valid)
+        if before is not None:
+            performance = np.asarray(evaluation.performance, dtype=float).reshape(-1)
+            with np.errstate(invalid="ignore"):  # rejected candidates: cell -1, gain unused
+                gain = np.where(result.status == NEW, performance, performance - before[result.cells])
+            self.variation.observe(np.asarray(params, dtype=float), result.status, gain)
         self.evaluations += len(params)
         self.batches += 1
         self.invalid += int(np.count_nonzero(~np.asarray(evaluation.valid, dtype=bool)))
@@ -146,11 +153,14 @@ class MapElites:
 
     def state(self) -> dict[str, Any]:
         """Everything but the archive that a resumed run needs (JSON-able)."""
-        return {"seed": self.seed, "batch_size": self.batch_size, "initial": self.initial,
-                "evaluations": self.evaluations, "batches": self.batches, "invalid": self.invalid,
-                "rng": self.rng.bit_generator.state, "variation": self.variation.config(),
-                "timing": {"total": self.timing.total, "evaluate": self.timing.evaluate,
-                           "simulate": self.timing.simulate}}
+        out = {"seed": self.seed, "batch_size": self.batch_size, "initial": self.initial,
+               "evaluations": self.evaluations, "batches": self.batches, "invalid": self.invalid,
+               "rng": self.rng.bit_generator.state, "variation": self.variation.config(),
+               "timing": {"total": self.timing.total, "evaluate": self.timing.evaluate,
+                          "simulate": self.timing.simulate}}
+        if self.variation.observes:
+            out["variation_state"] = self.variation.state()
+        return out
 
     @classmethod
     def from_state(cls, archive: Archive, state: dict[str, Any], source: str = "driver state") -> MapElites:
@@ -181,6 +191,13 @@ class MapElites:
             variation.check(archive.param_dim)
         except ValueError as exc:
             raise fail("state.variation", state.get("variation", MISSING), f"a working operator ({exc})") from None
+        if variation.observes:
+            learnt = state.get("variation_state", MISSING)
+            try:
+                variation.restore(learnt, archive.param_dim)
+            except ValueError as exc:
+                raise fail("state.variation_state", learnt if learnt is MISSING else type(learnt).__name__,
+                           f"what the operator learnt ({exc})") from None
         driver = cls(archive, variation, timing=timing, **counts)
         try:
             driver.rng.bit_generator.state = state.get("rng", MISSING)

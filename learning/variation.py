@@ -4,16 +4,23 @@ Every operator works on a batch (rows are individuals), draws all its random num
 it is handed (so the driver alone owns the randomness), and keeps parameters inside ``[low, high]``.
 ``sample`` draws the random individuals that start a run from the same space the operator moves in.
 ``parents`` says how many elites one offspring needs (the iso-line operator needs two).
+
+Most operators are stateless. An adaptive one (``observes``: the CMA-ME emitters) also hears, after each
+insertion, what the archive did with its offspring (:meth:`Variation.observe`), and keeps what it learnt
+in :meth:`Variation.state`, which the driver saves in its checkpoints beside the operator's config.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+
+from learning.cmaes import CMAES
 
 THESIS_VALUES = np.round(np.linspace(0.0, 1.0, 21), 2)
 """The 21 values {0, 0.05, ..., 1} every gene of the original hexapod maps takes (spec 2.1)."""
@@ -25,6 +32,8 @@ class Variation(ABC):
     parents: int = 1
     low: float = 0.0
     high: float = 1.0
+    observes: bool = False
+    """True for an operator that adapts to what the archive did with its offspring (see ``observe``)."""
 
     def sample(self, rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
         """``n`` random individuals of ``dim`` parameters, uniform in ``[low, high]``."""
@@ -39,15 +48,16 @@ class Variation(ABC):
         """Raise ValueError unless the operator makes finite individuals of ``dim`` parameters inside
         ``[low, high]``: an operator rebuilt from a file may hold anything, and should fail here rather
         than in the middle of a run."""
+        op = copy.deepcopy(self)  # an adaptive operator changes as it runs: try a copy
         rng = np.random.default_rng(0)
-        parents = self.parents
+        parents = op.parents
         if not isinstance(parents, int) or isinstance(parents, bool) or not 1 <= parents <= 8:
             raise ValueError(f"parents must be 1..8, got {parents!r}")
         try:
             with np.errstate(all="ignore"):
-                low, high = float(self.low), float(self.high)
-                first = np.asarray(self.sample(rng, 2 * parents, dim), dtype=float)
-                children = np.asarray(self(rng, first), dtype=float)
+                low, high = float(op.low), float(op.high)
+                first = np.asarray(op.sample(rng, 2 * parents, dim), dtype=float)
+                children = np.asarray(op(rng, first), dtype=float)
         except Exception as exc:  # whatever a malformed field makes numpy raise
             raise ValueError(f"{type(self).__name__} does not run ({type(exc).__name__}: {exc})") from None
         if not (math.isfinite(low) and math.isfinite(high) and low <= high):
@@ -57,11 +67,28 @@ class Variation(ABC):
                 raise ValueError(f"{type(self).__name__} makes {what} outside [{low}, {high}] (or of the wrong shape)")
 
     def config(self) -> dict[str, Any]:
-        """What reproduces the operator, for a map's metadata."""
+        """What reproduces the operator, for a map's metadata (not what it learnt: see ``state``)."""
         out: dict[str, Any] = {"operator": type(self).__name__}
         for name, value in vars(self).items():
-            out[name] = value.tolist() if isinstance(value, np.ndarray) else value
+            if not name.startswith("_"):
+                out[name] = value.tolist() if isinstance(value, np.ndarray) else value
         return out
+
+    def observe(self, offspring: np.ndarray, status: np.ndarray, gain: np.ndarray) -> None:
+        """What the archive did with the offspring of the last call: each one's insertion status
+        (``learning.archive``: NEW, IMPROVED, REJECTED) and its ``gain`` (for an offspring that filled a cell,
+        its performance; for one that replaced an elite, by how much it beat it). Only operators that
+        ``observe`` use it; the others ignore it."""
+        return None
+
+    def state(self) -> Any:
+        """What the operator learnt while running, as JSON (None for a stateless operator)."""
+        return None
+
+    def restore(self, state: Any, dim: int) -> None:
+        """Take back a :meth:`state` (ValueError when it is not one for ``dim`` parameters)."""
+        if state is not None:
+            raise ValueError(f"{type(self).__name__} keeps no state, found {type(state).__name__}")
 
 
 @dataclass
@@ -176,12 +203,79 @@ class RandomSampling(Variation):
         return self.sample(rng, len(parents), parents.shape[1])
 
 
-OPERATORS: dict[str, type[Variation]] = {cls.__name__: cls for cls in (
-    DiscreteResample, PolynomialMutation, GaussianMutation, IsoLineDD, RandomSampling)}
+@dataclass
+class CMAImprovement(Variation):
+    """CMA-ME's improvement emitters (Fontaine et al. 2020, "Covariance Matrix Adaptation for the Rapid
+    Illumination of Behavior Space"): ``emitters`` CMA-ES searches share each batch. Each starts at an elite
+    with step ``sigma0`` (a share of the range), ranks its offspring by what they did to the archive
+    (those that filled a cell first, by performance, then those that replaced an elite, by their gain) and
+    moves towards the ones the archive took; one whose offspring were all rejected, or whose search is worn
+    out, starts again at another elite. Where isotropic operators step blindly, each search learns which
+    directions of the parameter space still pay."""
 
-CHOICES = ("thesis", "isoline", "random")
+    emitters: int = 10
+    sigma0: float = 0.1
+    low: float = 0.0
+    high: float = 1.0
+    observes = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.emitters, int) or isinstance(self.emitters, bool) or self.emitters < 1:
+            raise ValueError(f"emitters must be an integer >= 1, got {self.emitters!r}")
+        if not (0.0 < float(self.sigma0) < math.inf):
+            raise ValueError(f"sigma0 must be > 0, got {self.sigma0!r}")
+        self._searches: list[CMAES | None] = [None] * self.emitters
+        self._shares: list[slice] = []
+
+    def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
+        """One offspring per parent row; the rows are the elites a search (re)starts from."""
+        parents = np.asarray(parents, dtype=float)
+        n, dim = parents.shape
+        bounds = np.linspace(0, n, self.emitters + 1).round().astype(int)
+        self._shares = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
+        out = np.empty_like(parents)
+        scale = float(self.sigma0) * (self.high - self.low)
+        for i, share in enumerate(self._shares):
+            if share.stop == share.start:
+                continue
+            if self._searches[i] is None:
+                self._searches[i] = CMAES.start(parents[share.start], scale)
+            out[share] = self._searches[i].sample(rng, share.stop - share.start)
+        return np.clip(out, self.low, self.high)
+
+    def observe(self, offspring: np.ndarray, status: np.ndarray, gain: np.ndarray) -> None:
+        shares, self._shares = self._shares, []
+        if sum(s.stop - s.start for s in shares) != len(offspring):
+            return  # the random first batches, which no search made
+        for i, share in enumerate(shares):
+            search = self._searches[i]
+            taken = share.start + np.flatnonzero(status[share] != 0)
+            if search is None or share.stop == share.start:
+                continue
+            if taken.size == 0:
+                self._searches[i] = None
+                continue
+            # best first: every new cell (status NEW = 2) before every improvement (1), each by its gain
+            order = np.lexsort((-gain[taken], -status[taken].astype(int)))
+            search.update(offspring[taken[order]])
+            if search.worn_out():
+                self._searches[i] = None
+
+    def state(self) -> Any:
+        return [None if s is None else s.state() for s in self._searches]
+
+    def restore(self, state: Any, dim: int) -> None:
+        if not isinstance(state, list) or len(state) != self.emitters:
+            raise ValueError(f"expected the states of {self.emitters} searches, found {type(state).__name__}")
+        self._searches = [None if s is None else CMAES.from_state(s, dim) for s in state]
+
+
+OPERATORS: dict[str, type[Variation]] = {cls.__name__: cls for cls in (
+    DiscreteResample, PolynomialMutation, GaussianMutation, IsoLineDD, RandomSampling, CMAImprovement)}
+
+CHOICES = ("thesis", "isoline", "random", "cmame")
 """The operators a map run can name: the thesis' operator of the task, Iso+LineDD over the same range,
-and the random-sampling control."""
+the random-sampling control, and CMA-ME's improvement emitters over the same range."""
 
 
 def named(name: str, task_operator: Variation) -> Variation:
@@ -194,6 +288,8 @@ def named(name: str, task_operator: Variation) -> Variation:
         return IsoLineDD(low=low, high=high)
     if name == "random":
         return RandomSampling(values=getattr(task_operator, "values", None), low=low, high=high)
+    if name == "cmame":
+        return CMAImprovement(low=low, high=high)
     raise ValueError(f"unknown operator {name!r}; choose one of {', '.join(CHOICES)}")
 
 
