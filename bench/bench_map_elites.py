@@ -5,6 +5,7 @@
     python bench/bench_map_elites.py ribs --evals 200000    # same task, budget and operator as pyribs
     python bench/bench_map_elites.py ribs --task hexapod-duty --evals 2000
     python bench/bench_map_elites.py control --task arm --evals 100000   # MAP-Elites vs random sampling
+    python bench/bench_map_elites.py operators --joints 36 --evals 15000,100000  # operators vs budget
 
 Machines are shared and noisy: compare the figures of one run with each other (ratios), not across runs.
 ``ribs`` needs the ``bench`` extra (``pip install ribs``).
@@ -135,6 +136,45 @@ def bench_control(evals: int, task_name: str = "hexapod-duty", every: int = 10_0
     return rows
 
 
+class PlanarArm:
+    """Forward kinematics of a planar arm of ``joints`` equal links of total length 1 (angles in
+    [-pi/2, pi/2] from params in [0, 1]): the arm of Fontaine et al. 2020 at any dimension."""
+
+    damage = None
+
+    def __init__(self, joints: int):
+        self.joints = int(joints)
+        self.model_hash = f"planar-arm-{self.joints}"
+
+    def evaluate(self, params: np.ndarray) -> np.ndarray:
+        heading = np.cumsum(np.pi * (np.asarray(params, dtype=float) - 0.5), axis=1)
+        link = 1.0 / self.joints
+        return np.stack([-link * np.sin(heading).sum(axis=1), link * np.cos(heading).sum(axis=1)], axis=1)
+
+
+def bench_operators(evals: tuple[int, ...], joints: int = 36, seeds: tuple[int, ...] = (1, 2, 3),
+                    operators: tuple[str, ...] = ("thesis", "isoline", "cmame")) -> list[dict[str, Any]]:
+    """QD-score and coverage of each operator on a ``joints``-joint planar arm at each budget: which
+    operator pays depends on the dimension and the budget (CMA-ME's searches learn their covariance
+    over generations, so they need more of them in 36 dimensions than in 8)."""
+    from learning.tasks import ArmTask
+    from learning.variation import named
+
+    task = ArmTask(PlanarArm(joints), bins=100, extent=1.0)
+    task.param_dim = joints
+    rows = []
+    for budget in evals:
+        for name in operators:
+            for seed in seeds:
+                driver = MapElites(task.archive(), named(name, task.variation()), seed=seed,
+                                   initial=task.initial_batch, batch_size=task.batch_size)
+                driver.run(budget, Evaluator(task), progress=False)
+                s = archive_summary(driver.archive, task.qd_offset)
+                rows.append({"joints": joints, "evaluations": budget, "operator": name, "seed": seed,
+                             "qd_score": s["qd_score"], "coverage": s["coverage"]})
+    return rows
+
+
 def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float) -> dict[str, Any]:
     return {"library": name, "evaluations": evals, "filled": s["filled"], "coverage": s["coverage"],
             "qd_score": s["qd_score"], "best": s["best"], "mean": s["mean"], "wall_s": wall,
@@ -143,10 +183,16 @@ def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("what", choices=("insert", "overhead", "ribs", "control"))
-    parser.add_argument("--evals", type=int, default=None)
+    parser.add_argument("what", choices=("insert", "overhead", "ribs", "control", "operators"))
+    parser.add_argument("--evals", default=None, help="evaluations (operators: a comma-separated list)")
+    parser.add_argument("--joints", type=int, default=36, help="operators: joints of the planar arm")
     parser.add_argument("--task", default=None)
     args = parser.parse_args()
+    if args.what == "operators":
+        budgets = tuple(int(b) for b in (args.evals or "15000,100000").split(","))
+        print(json.dumps(bench_operators(budgets, args.joints), indent=2))
+        return
+    args.evals = None if args.evals is None else int(args.evals)
     if args.what == "insert":
         out: Any = bench_insert()
     elif args.what == "overhead":

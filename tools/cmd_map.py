@@ -8,9 +8,9 @@ robot model, or with a damaged driver state, is refused). The run holds --out fo
 second run on the same file is refused at its start, and only a regular file is ever written. Evaluation
 runs in the calling process (--workers 1), in K local processes, or on Dask (--dask tcp://HOST:PORT joins
 a scheduler, --dask local:N starts a local cluster of N workers). Offspring come from the task's own
-operator (the thesis'), from Iso+LineDD, or, as the control, from random sampling (--variation). The hexapod's episodes run on the cpu
-engine (mujoco.rollout) or on MuJoCo Warp (--engine warp: a GPU, with --batch in the thousands, e.g.
-16384; in one process unless --workers says otherwise). A map records its engine, and resumes on it only:
+operator (the thesis'), from Iso+LineDD, from CMA-ME's emitters, or, as the control, from random sampling
+(--variation). The hexapod's episodes run on the cpu engine (mujoco.rollout) or on MuJoCo Warp (--engine
+warp: a GPU, with --batch in the thousands, e.g. 16384; in one process unless --workers says otherwise). A map records its engine, and resumes on it only:
 the two engines' physics agree closely but not bit for bit. A legged robot of your own is mapped from its
 MuJoCo model and description (``--model FILE --config ROBOT.toml --task duty``: the duty-factor map of its
 feet; orientation and endpoint maps too).
@@ -72,8 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="a CVT archive of CELLS cells over the task's descriptor ranges instead of its grid")
     p.add_argument("--variation", choices=CHOICES, default=None,
                    help="how offspring are made: thesis (the thesis' operator), isoline (Iso+LineDD, "
-                        "Vassiliades & Mouret 2018) or random (every offspring a fresh random individual: the "
-                        "random-sampling control); default: the task's, isoline for hexapod-duty (it beat the "
+                        "Vassiliades & Mouret 2018), cmame (CMA-ME's improvement emitters, Fontaine et al. 2020: "
+                        "CMA-ES searches that learn which directions still fill or improve cells) or random "
+                        "(every offspring a fresh random individual: the random-sampling control); default: the task's, isoline for hexapod-duty (it beat the "
                         "thesis' operator on coverage and QD-score: docs/protocol/report.md), thesis elsewhere")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")

@@ -76,7 +76,7 @@ def test_the_gpu_protocol_builds_its_maps_on_the_warp_engine():
     ("[descriptor]\ntask = 'arm'\n", "descriptor.task: expected another map task of the hexapod"),
     ("[descriptor]\ntask = 'hexapod-endpoint'\n", "descriptor.task: expected a map task whose performance is forward"),
     ("[descriptor]\ntask = 'hexapod-orientation'\nconditions = ['C8']\n", "descriptor.conditions: expected a damage"),
-    ("[maps]\nvariations = ['cma']\n", "expected one of thesis, isoline, random"),
+    ("[maps]\nvariations = ['cma']\n", "expected one of thesis, isoline, random, cmame"),
     ("[adaptation]\nconditions = ['C9']\n", "adaptation.conditions: expected a damage condition"),
     ("[maps]\ntask = 'quadruped'\n", "maps.task: expected one of"),
     ("[adaptation]\nseeds = [7]\n", "adaptation.seeds: expected seeds of the maps"),

@@ -119,6 +119,17 @@ def test_a_map_that_does_not_name_its_mujoco_says_either_may_have_changed(monkey
     assert code == 2 and "or MuJoCo did" in err and "install that MuJoCo" in err
 
 
+def test_a_cmame_map_resumed_from_the_command_line_is_the_uninterrupted_one(fake_sim, capsys, tmp_path):
+    whole, half = tmp_path / "whole.npz", tmp_path / "half.npz"
+    doc = _new(capsys, whole, "hexapod-duty", 1400, "--variation", "cmame", "--batch", "200")
+    assert doc["variation"] == "CMAImprovement"
+    _new(capsys, half, "hexapod-duty", 800, "--variation", "cmame", "--batch", "200")
+    _new(capsys, half, "hexapod-duty", 1400, "--resume")
+    a, b = mapfile.load(whole), mapfile.load(half)
+    assert np.array_equal(a.params, b.params) and np.array_equal(a.performance, b.performance)
+    assert a.state["variation_state"] == b.state["variation_state"] and a.state["variation_state"][0] is not None
+
+
 def test_the_operator_is_chosen_recorded_and_kept_on_resume(fake_sim, capsys, tmp_path):
     path = tmp_path / "random.npz"
     doc = _new(capsys, path, "hexapod-duty", 800, "--variation", "random", "--batch", "200")
