@@ -113,7 +113,7 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Everything the page shows, from the maps and the finished units ``runs`` (``protocol.results``)."""
     building = maps_at_common_budget(protocol)
     finals = map_finals(protocol) if building is None else building[0]
-    maps = _maps_section(finals, protocol.adaptation.variations[0])
+    maps = _maps_section(finals, *protocol.adaptation.variations[:2])
     if building is not None:
         maps["budget"] = building[1]
     reference = protocol.sources[0].name
@@ -140,20 +140,27 @@ def _provenance(protocol: Protocol) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
-def _maps_section(finals: dict[str, list[dict[str, Any]]], reference: str) -> dict[str, Any]:
-    """Per operator the final maps' spread, and each operator against the reference one (Mann-Whitney over
-    seeds, one-sided in both directions)."""
-    out: dict[str, Any] = {"operators": {}, "tests": {}}
+def _maps_section(finals: dict[str, list[dict[str, Any]]], reference: str, challenger: str | None = None) -> dict[str, Any]:
+    """Per operator the final maps' spread, each operator against the reference one and each other operator
+    against the challenger, the one whose maps are compared in adaptation (Mann-Whitney over seeds, one-sided
+    in both directions)."""
+    out: dict[str, Any] = {"operators": {}, "tests": _operator_tests(finals, reference, ())}
     for variation, maps in finals.items():
         out["operators"][variation] = {key: describe([m[key] for m in maps]) for key in
                                        ("coverage", "qd_score", "best", "mean", "filled", "evaluations")}
-    base = finals.get(reference, [])
-    for variation, maps in finals.items():
-        if variation == reference or not base:
-            continue
-        out["tests"][variation] = {key: _both_ways([m[key] for m in maps], [m[key] for m in base], paired=False)
-                                   for key in ("coverage", "qd_score", "best")}
+    if challenger is not None:
+        tests = _operator_tests(finals, challenger, (reference,))
+        if tests:
+            out["against"] = {"operator": challenger, "tests": tests}
     return out
+
+
+def _operator_tests(finals: dict[str, list[dict[str, Any]]], against: str,
+                    skip: Sequence[str]) -> dict[str, dict[str, Any]]:
+    base = finals.get(against, [])
+    return {variation: {key: _both_ways([m[key] for m in maps], [m[key] for m in base], paired=False)
+                        for key in ("coverage", "qd_score", "best")}
+            for variation, maps in finals.items() if base and variation != against and variation not in skip}
 
 
 def _both_ways(a: list[Any], b: list[Any], paired: bool) -> dict[str, dict[str, Any]]:
@@ -427,27 +434,28 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
     maps, plan = doc["maps"], doc["protocol"]["maps"]
     thesis = THESIS_ARM if doc["protocol"]["reaches"] else THESIS_MAPS
     unit = "" if doc["protocol"]["reaches"] else " (m)"
+    against = maps.get("against")
+    also = f" and against `{against['operator']}`, the other one adapted from" if against else ""
     lines = ["## Maps", "",
              f"{_count(len(plan['seeds']), 'independent map')} per operator of the {plan['task']} task, {plan['evaluations']:,} evaluations "
              f"each (thesis: {thesis['maps']} maps of about {thesis['evaluations']:,}). Median [5th; 95th "
-             "percentile] over seeds; `p` tests each operator against the adapted-from one (Mann-Whitney, "
+             f"percentile] over seeds; `p` tests each operator against the adapted-from one{also} (Mann-Whitney, "
              "one-sided: higher, then lower).", ""]
     if maps.get("budget"):
         lines += [f"The maps are still being built: the table compares them at {maps['budget']:,} evaluations, "
                   "the largest budget every map has reached (from their curves).", ""]
     rows = []
     for variation, d in maps["operators"].items():
-        tests = maps["tests"].get(variation)
-        rows.append([f"`{variation}`", str(d["evaluations"]["n"]), _cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0),
-                     _cell(d["best"], 2), _cell(d["mean"], 2),
-                     " / ".join(_p(tests[k]["greater"]) + ", " + _p(tests[k]["less"]) for k in
-                                ("coverage", "qd_score", "best")) if tests else "reference"])
+        row = [f"`{variation}`", str(d["evaluations"]["n"]), _cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0),
+               _cell(d["best"], 2), _cell(d["mean"], 2), _p_cell(maps["tests"].get(variation))]
+        rows.append(row + ([_p_cell(against["tests"].get(variation), "-")] if against else []))
     if not doc["protocol"]["reaches"]:
         lo, hi = THESIS_MAPS["best_m"]
         rows.append(["the thesis' maps", str(THESIS_MAPS["maps"]), f"~{100 * THESIS_MAPS['coverage']:.0f}", "-",
-                     f"{lo:g}-{hi:g}", "-", "-"])
+                     f"{lo:g}-{hi:g}", "-", "-"] + (["-"] if against else []))
     lines.append(markdown_table(["operator", "maps", "coverage %", "QD-score", f"best{unit}", f"mean{unit}",
-                                 "p coverage / QD / best (higher, lower)"], rows))
+                                 "p coverage / QD / best (higher, lower)"]
+                                + ([f"p against `{against['operator']}`"] if against else []), rows))
     smallest = min((d["evaluations"]["n"] for d in maps["operators"].values()), default=0)
     if smallest and smallest <= 3:
         lines += ["", f"With {_count(smallest, 'finished map')} per operator a one-sided Mann-Whitney test cannot go below "
@@ -455,6 +463,11 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
                   "to be shown."]
     lines += ["", f"![coverage, QD-score and best elite against evaluations]({CURVES_FIGURE})", ""]
     return lines
+
+
+def _p_cell(tests: dict[str, Any] | None, missing: str = "reference") -> str:
+    return " / ".join(_p(tests[k]["greater"]) + ", " + _p(tests[k]["less"]) for k in
+                      ("coverage", "qd_score", "best")) if tests else missing
 
 
 def _adaptation_part(doc: dict[str, Any]) -> list[str]:
@@ -660,15 +673,20 @@ def discussion(doc: dict[str, Any]) -> list[str]:
                    f"{THESIS_MAPS['best_m'][0]:g}-{THESIS_MAPS['best_m'][1]:g} m after about "
                    f"{THESIS_MAPS['evaluations']:,}: the budget is {THESIS_MAPS['evaluations'] / max(evaluations, 1):,.0f}x "
                    "smaller.")
-    for variation, tests in doc["maps"]["tests"].items():
-        better = [MEASURES[k] for k, t in tests.items() if t["greater"]["significant"]]
-        worse = [MEASURES[k] for k, t in tests.items() if t["less"]["significant"]]
-        verdict = (f"beats `{reference}` on {', '.join(better)}" if better else
-                   f"is worse than `{reference}` on {', '.join(worse)}" if worse else
-                   f"shows no significant difference from `{reference}`")
-        out.append(f"Operator `{variation}` {verdict} (Mann-Whitney over seeds).")
+    against = doc["maps"].get("against", {"operator": None, "tests": {}})
+    out += [_operator_verdict(variation, reference, tests) for variation, tests in doc["maps"]["tests"].items()]
+    out += [_operator_verdict(variation, against["operator"], tests) for variation, tests in against["tests"].items()]
     out += _reach_discussion(doc) if doc["protocol"]["reaches"] else _walk_discussion(doc)
     return out + _sources_discussion(doc) + _base_discussion(doc)
+
+
+def _operator_verdict(variation: str, reference: str, tests: dict[str, Any]) -> str:
+    better = [MEASURES[k] for k, t in tests.items() if t["greater"]["significant"]]
+    worse = [MEASURES[k] for k, t in tests.items() if t["less"]["significant"]]
+    verdict = (f"beats `{reference}` on {', '.join(better)}" if better else
+               f"is worse than `{reference}` on {', '.join(worse)}" if worse else
+               f"shows no significant difference from `{reference}`")
+    return f"Operator `{variation}` {verdict} (Mann-Whitney over seeds)."
 
 
 def _reach_discussion(doc: dict[str, Any]) -> list[str]:

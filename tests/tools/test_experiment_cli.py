@@ -19,6 +19,7 @@ from tools import protocol as protocols
 from tools.protocol_report import (
     DAMAGED,
     _adaptation_section,
+    _maps_section,
     _sources_section,
     discussion,
     maps_at_common_budget,
@@ -443,6 +444,23 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     beaten = [_unit("C4:0", r, 0.3 + 0.01 * r, 0.6) for r in range(8)]
     doc["adaptation"] = _adaptation_section(beaten, ["C4:0"])
     assert any(line.startswith("C4:0: IT&E does worse than best elite") for line in discussion(_json(doc)))
+
+
+def test_every_operator_is_tested_against_the_thesis_and_against_the_one_compared_in_adaptation():
+    def maps(coverage):
+        return [{"seed": s, "coverage": coverage + 0.001 * s, "qd_score": 100 * coverage + s, "best": 0.5,
+                 "mean": 0.2, "filled": 10, "evaluations": 1000} for s in range(8)]
+    finals = {"thesis": maps(0.2), "isoline": maps(0.5), "cmame": maps(0.4)}
+    section = _maps_section(finals, "thesis", "isoline")
+    assert set(section["tests"]) == {"isoline", "cmame"}
+    assert section["against"]["operator"] == "isoline" and set(section["against"]["tests"]) == {"cmame"}
+    doc = {"maps": section, "protocol": {"reaches": True, "adaptation": {"variations": ["thesis", "isoline"]}},
+           "adaptation": {"conditions": {}, "order": []}, "sources": {"reference": "x", "sources": {}}}
+    lines = discussion(_json(doc))
+    assert "Operator `cmame` beats `thesis` on coverage, QD-score (Mann-Whitney over seeds)." in lines
+    assert "Operator `cmame` is worse than `isoline` on coverage, QD-score (Mann-Whitney over seeds)." in lines
+    assert not any("best elite" in line for line in lines if line.startswith("Operator"))
+    assert "against" not in _maps_section(finals, "thesis")
 
 
 def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_path):
