@@ -683,8 +683,10 @@ def discussion(doc: dict[str, Any]) -> list[str]:
 def _operator_verdict(variation: str, reference: str, tests: dict[str, Any]) -> str:
     better = [MEASURES[k] for k, t in tests.items() if t["greater"]["significant"]]
     worse = [MEASURES[k] for k, t in tests.items() if t["less"]["significant"]]
-    verdict = (f"beats `{reference}` on {', '.join(better)}" if better else
-               f"is worse than `{reference}` on {', '.join(worse)}" if worse else
+    better, worse = ", ".join(better), ", ".join(worse)
+    verdict = (f"beats `{reference}` on {better} and is worse on {worse}" if better and worse else
+               f"beats `{reference}` on {better}" if better else
+               f"is worse than `{reference}` on {worse}" if worse else
                f"shows no significant difference from `{reference}`")
     return f"Operator `{variation}` {verdict} (Mann-Whitney over seeds)."
 

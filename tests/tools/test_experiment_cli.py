@@ -447,19 +447,20 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
 
 
 def test_every_operator_is_tested_against_the_thesis_and_against_the_one_compared_in_adaptation():
-    def maps(coverage):
-        return [{"seed": s, "coverage": coverage + 0.001 * s, "qd_score": 100 * coverage + s, "best": 0.5,
+    def maps(coverage, best=0.5):
+        return [{"seed": s, "coverage": coverage + 0.001 * s, "qd_score": 100 * coverage + s, "best": best,
                  "mean": 0.2, "filled": 10, "evaluations": 1000} for s in range(8)]
-    finals = {"thesis": maps(0.2), "isoline": maps(0.5), "cmame": maps(0.4)}
+    finals = {"thesis": maps(0.2), "isoline": maps(0.5), "cmame": maps(0.4, best=0.6)}
     section = _maps_section(finals, "thesis", "isoline")
     assert set(section["tests"]) == {"isoline", "cmame"}
     assert section["against"]["operator"] == "isoline" and set(section["against"]["tests"]) == {"cmame"}
     doc = {"maps": section, "protocol": {"reaches": True, "adaptation": {"variations": ["thesis", "isoline"]}},
            "adaptation": {"conditions": {}, "order": []}, "sources": {"reference": "x", "sources": {}}}
     lines = discussion(_json(doc))
-    assert "Operator `cmame` beats `thesis` on coverage, QD-score (Mann-Whitney over seeds)." in lines
-    assert "Operator `cmame` is worse than `isoline` on coverage, QD-score (Mann-Whitney over seeds)." in lines
-    assert not any("best elite" in line for line in lines if line.startswith("Operator"))
+    assert "Operator `isoline` beats `thesis` on coverage, QD-score (Mann-Whitney over seeds)." in lines
+    assert "Operator `cmame` beats `thesis` on coverage, QD-score, best elite (Mann-Whitney over seeds)." in lines
+    assert ("Operator `cmame` beats `isoline` on best elite and is worse on coverage, QD-score "
+            "(Mann-Whitney over seeds).") in lines
     assert "against" not in _maps_section(finals, "thesis")
 
 
