@@ -483,7 +483,7 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
         rows_b.append([name] + [f"{_cell(r[m]['vs_oracle'], 0, 100)} ({_cell(r[m]['trials'], 0)})" for m in METHODS]
                       + [_p(r["tests"][m]["greater"]) for m in METHODS if m != "ite"])
     lines = ["## Adaptation", "",
-             f"{a['runs']} runs: every map of the `{plan['variations'][0]}` operator, {plan['runs']} runs per map and "
+             f"{a['runs']} runs: {_adapted_maps(doc)}, {plan['runs']} runs per map and "
              f"condition, each on its own real robot (reality gap severity {plan['severity']:g}; one robot per map "
              "and run, damaged in each condition). "
              + (f"The GP's noise variance is {plan['noise']:g} (the thesis': 0.001). " if plan.get("noise") else "")
@@ -508,6 +508,15 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _adapted_maps(doc: dict[str, Any]) -> str:
+    """Which maps the robot adapts from: all of the first operator's, or the seeds ``[adaptation]`` names."""
+    plan = doc["protocol"]
+    seeds, operator = plan["adaptation"]["seeds"], plan["adaptation"]["variations"][0]
+    if not seeds or sorted(seeds) == sorted(plan["maps"]["seeds"]):
+        return f"every map of the `{operator}` operator"
+    return f"the `{operator}` operator's maps of {_count(len(seeds), 'seed')} ({', '.join(map(str, seeds))})"
+
+
 def _rate(d: dict[str, Any], n: int) -> str:
     lo, hi = d["ci"]
     return "-" if not n else f"{d['successes']}/{n} ({100 * lo:.0f}-{100 * hi:.0f}%)"
@@ -523,7 +532,7 @@ def _reach_part(doc: dict[str, Any]) -> list[str]:
                     + [_cell(r["ite"]["trials"], 0), _cell(r["ite"]["distance_cm"])]
                     + [_p(r["tests"][m]) for m in METHODS if m != "ite"])
     return ["## Adaptation", "",
-            f"{a['runs']} runs: every map of the `{plan['variations'][0]}` operator, {plan['runs']} targets per map "
+            f"{a['runs']} runs: {_adapted_maps(doc)}, {plan['runs']} targets per map "
             f"and condition (0.2-0.55 m from the base, drawn from the map's seed and the run), each run on its own "
             f"real robot (reality gap severity {plan['severity']:g}; one robot per map and run, damaged in each "
             f"condition). Trials are episodes through the HAL after {plan['settle']:g} s at the neutral pose. A run "

@@ -19,6 +19,7 @@ from tools import protocol as protocols
 from tools.protocol_report import (
     DAMAGED,
     _adaptation_section,
+    _adapted_maps,
     _maps_section,
     _sources_section,
     discussion,
@@ -462,6 +463,15 @@ def test_every_operator_is_tested_against_the_thesis_and_against_the_one_compare
     assert ("Operator `cmame` beats `isoline` on best elite and is worse on coverage, QD-score "
             "(Mann-Whitney over seeds).") in lines
     assert "against" not in _maps_section(finals, "thesis")
+
+
+def test_the_adaptation_says_which_maps_it_adapts_from():
+    def doc(adapted):
+        return {"protocol": {"maps": {"seeds": [1, 2, 3, 4, 5]},
+                             "adaptation": {"seeds": adapted, "variations": ["thesis", "isoline"]}}}
+    assert _adapted_maps(doc([])) == "every map of the `thesis` operator"
+    assert _adapted_maps(doc([5, 4, 3, 2, 1])) == "every map of the `thesis` operator"
+    assert _adapted_maps(doc([1, 2, 3])) == "the `thesis` operator's maps of 3 seeds (1, 2, 3)"
 
 
 def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_path):
