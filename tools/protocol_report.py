@@ -690,9 +690,8 @@ def discussion(doc: dict[str, Any]) -> list[str]:
 
 
 def _operator_verdict(variation: str, reference: str, tests: dict[str, Any]) -> str:
-    better = [MEASURES[k] for k, t in tests.items() if t["greater"]["significant"]]
-    worse = [MEASURES[k] for k, t in tests.items() if t["less"]["significant"]]
-    better, worse = ", ".join(better), ", ".join(worse)
+    better = ", ".join(MEASURES[k] for k, t in tests.items() if t["greater"]["significant"])
+    worse = ", ".join(MEASURES[k] for k, t in tests.items() if t["less"]["significant"])
     verdict = (f"beats `{reference}` on {better} and is worse on {worse}" if better and worse else
                f"beats `{reference}` on {better}" if better else
                f"is worse than `{reference}` on {worse}" if worse else
