@@ -414,9 +414,12 @@ def render(doc: dict[str, Any]) -> str:
                                                       f"{_settings_text(built)}; the maps below are its own." if built
                                                       else "the same maps (below), other adaptation settings."), ""]
     lines += _maps_part(doc)
-    lines += _reach_part(doc) if p["reaches"] else _adaptation_part(doc)
-    lines += _sources_part(doc)
-    lines += _base_part(doc)
+    if doc["adaptation"]["runs"]:
+        lines += _reach_part(doc) if p["reaches"] else _adaptation_part(doc)
+        lines += _sources_part(doc) + _base_part(doc)
+    else:  # the tables and figures would be empty
+        lines += ["## Adaptation", "", "No adaptation run has finished yet: the runs start from finished maps "
+                  "(`adapt experiment status` says how far the maps are).", ""]
     lines += ["## Discussion", ""] + [f"- {s}" for s in discussion(doc)] + [""]
     lines += ["## Provenance", ""]
     seen: dict[tuple[str, str], int] = {}

@@ -237,6 +237,10 @@ def test_maps_stage_resumes_a_map_to_a_larger_budget(smoke, tmp_path, capsys):
     assert code == 0, err
     assert [m["evaluations"] for m in doc["maps"]] == [80, 80, 80]
     assert protocols.results(protocols.load(bigger, out)) == []  # the units of the old maps are stale
+    code, doc, _ = _run(capsys, "experiment", "report", str(bigger), "--out", str(out))
+    page = (out / "report.md").read_text()
+    assert code == 0 and "No adaptation run has finished yet" in page and "| `thesis` | 1 |" in page
+    assert "trials.png" not in page and "### Trials" not in page  # no empty tables, no figures never drawn
 
 
 def test_maps_stage_checks_every_map_can_continue_before_it_builds_any(smoke, tmp_path, capsys):
