@@ -147,9 +147,11 @@ class PlanarArm:
         self.model_hash = f"planar-arm-{self.joints}"
 
     def evaluate(self, params: np.ndarray) -> np.ndarray:
-        heading = np.cumsum(np.pi * (np.asarray(params, dtype=float) - 0.5), axis=1)
-        link = 1.0 / self.joints
-        return np.stack([-link * np.sin(heading).sum(axis=1), link * np.cos(heading).sum(axis=1)], axis=1)
+        """The robot arm's kinematics (any joint count), its links scaled to 1 / ``joints`` each."""
+        from controllers.arm import arm_angles
+        from sim.arm import LINK_LENGTH, forward_kinematics
+
+        return forward_kinematics(arm_angles(params)) / (self.joints * LINK_LENGTH)
 
 
 def bench_operators(evals: tuple[int, ...], joints: int = 36, seeds: tuple[int, ...] = (1, 2, 3),

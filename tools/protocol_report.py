@@ -35,7 +35,7 @@ THESIS_MAPS = {"maps": 8, "evaluations": 40_000_000, "coverage": 0.84, "elites":
                "best_m": (2.09, 2.30)}
 METHOD_NAMES = {"ite": "IT&E", "best": "best elite, no adaptation", "random": "random search",
                 "zero_prior": "BO, zero prior"}
-MEASURES = {"coverage": "coverage", "qd_score": "QD-score", "best": "best elite"}
+MEASURES = {"coverage": "coverage", "qd_score": "QD-score", "best": "best elite"}  # what maps are compared on, in order
 THESIS_ARM = {"source": "Cully, Creative Adaptation through Learning, ch. 4 (Fig. 4.9d-f); spec 1.3 and 3.4",
               "maps": 15, "evaluations": 20_000_000, "conditions": 14, "success_cm": 5.0}
 DAMAGED = "C2-C6"  # the thesis' "five damage conditions"
@@ -159,7 +159,7 @@ def _operator_tests(finals: dict[str, list[dict[str, Any]]], against: str,
                     skip: Sequence[str]) -> dict[str, dict[str, Any]]:
     base = finals.get(against, [])
     return {variation: {key: _both_ways([m[key] for m in maps], [m[key] for m in base], paired=False)
-                        for key in ("coverage", "qd_score", "best")}
+                        for key in MEASURES}
             for variation, maps in finals.items() if base and variation != against and variation not in skip}
 
 
@@ -470,7 +470,7 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
 
 def _p_cell(tests: dict[str, Any] | None, missing: str = "reference") -> str:
     return " / ".join(_p(tests[k]["greater"]) + ", " + _p(tests[k]["less"]) for k in
-                      ("coverage", "qd_score", "best")) if tests else missing
+                      MEASURES) if tests else missing
 
 
 def _adaptation_part(doc: dict[str, Any]) -> list[str]:
@@ -814,7 +814,7 @@ def _base_discussion(doc: dict[str, Any]) -> list[str]:
     out = []
     for variation, d in base.get("maps", {}).items():
         verdicts = []
-        for key in ("coverage", "qd_score", "best"):
+        for key in MEASURES:
             t = d[key]["tests"]
             verdict = _direction(t, "higher", "lower", "n.s.")
             verdicts.append(f"{MEASURES[key]} {verdict} (p = {_smaller_p(t):.2g})")
@@ -905,7 +905,7 @@ def plot_curves(doc: dict[str, Any], path: Path) -> None:
             continue
         length = min(len(c["evaluations"]) for c in curves)
         x = np.asarray(curves[0]["evaluations"][:length])
-        for ax, key, scale in zip(axes, ("coverage", "qd_score", "best"), (100.0, 1.0, 1.0), strict=True):
+        for ax, key, scale in zip(axes, MEASURES, (100.0, 1.0, 1.0), strict=True):
             y = scale * np.asarray([c[key][:length] for c in curves], dtype=float)
             (line,) = ax.plot(x, np.median(y, axis=0), label=f"{variation} ({len(curves)} seeds)")
             ax.fill_between(x, y.min(axis=0), y.max(axis=0), color=line.get_color(), alpha=0.2)
