@@ -41,7 +41,7 @@ from learning.mboa import ARM, HEXAPOD
 from learning.stats import compare_successes, proportion_ci
 from sim.damage import ARM_CONDITIONS
 from tools.common import provenance_text, run_provenance
-from tools.protocol_report import THESIS_MAPS, THESIS_SECONDS, THESIS_TRIALS
+from tools.protocol_analysis import THESIS_MAPS, THESIS_SECONDS, THESIS_TRIALS
 from tools.scenarios import Reach, Walk, reach_targets
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,7 +52,7 @@ SETTLE = 1.0  # s at the neutral pose between trials, counted in the robot secon
 DAMAGED = ("C2", "C3", "C4", "C5")  # the conditions the targets and the thesis' damaged figures are about
 HEXAPOD_FIGURE, ARM_FIGURE = "ite-hexapod.png", "ite-arm.png"
 
-# The original's published results (one source for every report: tools.protocol_report).
+# The original's published results (one source for every report: tools.protocol_analysis).
 THESIS_UNDAMAGED = {"trials": THESIS_TRIALS["C1"], "seconds": THESIS_SECONDS["C1"]}
 THESIS_REPAIRED = {"trials": THESIS_TRIALS["C6"]}  # the makeshift repair (C6)
 THESIS_DAMAGED = {"trials": THESIS_TRIALS["C2-C6"], "seconds": THESIS_SECONDS["C2-C6"]}  # the five damage conditions

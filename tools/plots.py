@@ -19,14 +19,20 @@ from learning.t_resilience import TResilienceResult
 from learning.tasks import desired_yaw
 
 
-def _axes(figsize: tuple[float, float] = (7.0, 6.0)) -> tuple[Any, Any]:
+def figure_row(ncols: int = 1, width: float = 7.0, height: float = 6.0) -> tuple[Any, list[Any]]:
+    """A figure of ``ncols`` axes side by side, each ``width`` x ``height`` inches."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=figsize)
-    return fig, ax
+    fig, axes = plt.subplots(1, ncols, figsize=(width * ncols, height), squeeze=False)
+    return fig, list(axes[0])
+
+
+def _axes(figsize: tuple[float, float] = (7.0, 6.0)) -> tuple[Any, Any]:
+    fig, axes = figure_row(1, *figsize)
+    return fig, axes[0]
 
 
 def _roi_outline(ax: Any) -> None:
@@ -38,13 +44,14 @@ def _roi_outline(ax: Any) -> None:
         ax.plot(np.r_[0, x, 0], np.r_[0, y, 0], color="0.6", lw=0.8, zorder=0)
 
 
-def _save(fig: Any, path: str | Path) -> Path:
+def save(fig: Any, path: str | Path, dpi: int = 120) -> Path:
+    """Write ``fig`` to ``path`` (creating its folder) and free it."""
     import matplotlib.pyplot as plt
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
 
@@ -75,7 +82,7 @@ def draw_repertoire(ax: Any, rep: Repertoire, length: float = 0.03, title: str |
 def plot_repertoire(rep: Repertoire, path: str | Path, title: str | None = None) -> None:
     fig, ax = _axes()
     draw_repertoire(ax, rep, title=title)
-    _save(fig, path)
+    save(fig, path)
 
 
 def transferability_image(rep: Repertoire, step: float = 0.01, radius: float = 0.05,
@@ -114,7 +121,7 @@ def plot_transferability_map(rep: Repertoire, path: str | Path) -> None:
     ax.set_ylabel("y (m, left)")
     n_ok = int(np.sum(rep.transferability > -0.15)) if len(rep) else 0
     ax.set_title(f"transferability map: {n_ok} of {len(rep)} controllers predicted within 15 cm", fontsize=9)
-    _save(fig, path)
+    save(fig, path)
 
 
 def plot_recovery(res: TResilienceResult, path: str | Path, title: str = "") -> None:
@@ -127,7 +134,7 @@ def plot_recovery(res: TResilienceResult, path: str | Path, title: str = "") -> 
     ax.set_ylabel("forward displacement (m)")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
-    _save(fig, path)
+    save(fig, path)
 
 
 def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = "",
@@ -158,7 +165,7 @@ def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = 
     ax.set_ylabel(ylabel)
     ax.set_title(title or "IT&E recovery (o measured, x predicted)")
     ax.legend(fontsize=7, loc="lower right")
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def plot_camera_targets(image: np.ndarray, targets: np.ndarray, reached: Sequence[Any], success: Sequence[bool],
@@ -180,7 +187,7 @@ def plot_camera_targets(image: np.ndarray, targets: np.ndarray, reached: Sequenc
     ax.set_xticks([])
     ax.set_yticks([])
     ax.set_title(title, fontsize=9)
-    return _save(fig, path)
+    return save(fig, path)
 
 
 def _circle(centre: np.ndarray, radius: float, color: str) -> Any:

@@ -16,16 +16,14 @@ from learning import mapfile
 from learning.metrics import summary
 from tools import cli
 from tools import protocol as protocols
-from tools.protocol_report import (
+from tools.protocol_analysis import (
     DAMAGED,
     _adaptation_section,
-    _adapted_maps,
     _maps_section,
     _sources_section,
-    discussion,
     maps_at_common_budget,
-    write_report,
 )
+from tools.protocol_report import _adapted_maps, discussion, write_report
 
 SMOKE = Path(__file__).resolve().parents[2] / "bench" / "protocol" / "smoke.toml"
 SHIPPED = SMOKE.with_name("hexapod.toml")
@@ -507,7 +505,8 @@ def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_pa
 
 def test_a_variant_walks_less_far_than_its_base_only_with_a_significant_paired_test():
     from learning.stats import describe
-    from tools.protocol_report import _base_discussion, _both_ways
+    from tools.protocol_analysis import _both_ways
+    from tools.protocol_report import _base_discussion
 
     def lines(shift: float, share: float = 0.0) -> list[str]:
         base = [0.5 + 0.01 * k for k in range(10)]
