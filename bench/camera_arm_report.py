@@ -32,6 +32,7 @@ from learning.experiments import format_spread, spread
 from learning.mboa import ARM
 from tools import camera_arm
 from tools.camera_arm import BORDER_BAND_PX, THESIS_SECONDS, THESIS_TARGETS, VARIANTS
+from tools.plots import figure_row, save
 
 ROOT = Path(__file__).resolve().parents[1]
 DAMAGES = ("stuck4", "offset3", "stuck2+offset5")
@@ -416,13 +417,9 @@ def render(saved: dict[str, Any]) -> str:
 
 def plot_time(saved: dict[str, Any], out: Path) -> Path:
     """Cumulative robot time over the targets, per variant (median and 5th-95th percentile band)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, (ax,) = figure_row(1, 7, 4)
     for k, (name, rows) in enumerate(by_variant(saved["runs"]).items()):
         curves = np.array([np.cumsum([t["robot_seconds"] for t in targets_of(r)]) for r in rows])
         x = np.arange(1, curves.shape[1] + 1)
@@ -435,11 +432,7 @@ def plot_time(saved: dict[str, Any], out: Path) -> Path:
     ax.set_xlabel("target")
     ax.set_ylabel("cumulative robot time (s)")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out / TIME_FIGURE
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return save(fig, out / TIME_FIGURE, dpi=110)
 
 
 def dump(saved: dict[str, Any]) -> str:

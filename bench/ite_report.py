@@ -41,6 +41,7 @@ from learning.mboa import ARM, HEXAPOD
 from learning.stats import compare_successes, proportion_ci
 from sim.damage import ARM_CONDITIONS
 from tools.common import provenance_text, run_provenance
+from tools.plots import figure_row, save
 from tools.protocol_analysis import THESIS_MAPS, THESIS_SECONDS, THESIS_TRIALS
 from tools.scenarios import Reach, Walk, reach_targets
 
@@ -154,18 +155,8 @@ def arm_section(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any
 # --- plots and tables -----------------------------------------------------------------------------
 
 
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def plot_hexapod(rows: list[dict[str, Any]], out: Path) -> str:
-    plt = _plt()
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax1, ax2) = figure_row(2, 5.5, 4)
     conds = list(HEXAPOD_CONDITIONS)
     for i, c in enumerate(conds):
         rs = [r for r in rows if r["condition"] == c]
@@ -187,17 +178,12 @@ def plot_hexapod(rows: list[dict[str, Any]], out: Path) -> str:
     ax2.set_ylabel("best found / oracle (median [5th; 95th])")
     ax2.legend(fontsize=8)
     fig.suptitle("Hexapod: IT&E trials and recovered performance, same budget for the baselines")
-    fig.tight_layout()
-    path = out / HEXAPOD_FIGURE
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return save(fig, out / HEXAPOD_FIGURE, dpi=110).name
 
 
 def plot_arm(rows: list[dict[str, Any]], out: Path) -> str:
-    plt = _plt()
     names = list(ARM_CONDITIONS)
-    fig, ax = plt.subplots(figsize=(11, 4))
+    fig, (ax,) = figure_row(1, 11, 4)
     width = 0.16
     for k, (key, label) in enumerate([("success", "IT&E"), ("state_success", "state-based IT&E"),
                                       ("zero_prior_success", "BO, zero prior"), ("random_success", "random elites"),
@@ -209,11 +195,7 @@ def plot_arm(rows: list[dict[str, Any]], out: Path) -> str:
     ax.set_ylim(0, 1.05)
     ax.legend(fontsize=8, ncol=5)
     ax.set_title("Arm: success within 5 cm, 14 damage conditions (baselines at IT&E's budget)")
-    fig.tight_layout()
-    path = out / ARM_FIGURE
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
+    return save(fig, out / ARM_FIGURE, dpi=110).name
 
 
 def _pct(values: list[float]) -> str:

@@ -273,13 +273,10 @@ def _same_grid(a: mapfile.Map, b: mapfile.Map) -> bool:
 
 
 def cmd_plot(args: argparse.Namespace) -> Result:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tools.plots import figure_row, save
 
     m = mapfile.load(args.file)
-    fig, ax = plt.subplots(figsize=(8, 7))
+    fig, (ax,) = figure_row(1, 8, 7)
     names = list(m.metadata.get("descriptors") or [f"d{i}" for i in range(m.descriptors.shape[1])])
     if m.grid["kind"] != "grid":
         points = ax.scatter(m.descriptors[:, 0], m.descriptors[:, 1], c=m.performance, s=6, cmap="viridis")
@@ -296,10 +293,7 @@ def cmd_plot(args: argparse.Namespace) -> Result:
     s = summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
     ax.set_title(f"{m.metadata.get('task', 'map')}: {s['filled']} / {s['cells']} cells, "
                  f"{m.evaluations} evaluations")
-    fig.tight_layout()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(args.out, dpi=120)
-    plt.close(fig)
+    save(fig, args.out)
     return Result({"file": args.file, "out": args.out, "layout": layout}, f"wrote {args.out} ({layout})")
 
 
