@@ -32,7 +32,7 @@ from learning.experiments import format_spread, spread
 from learning.mboa import ARM
 from tools import camera_arm
 from tools.camera_arm import BORDER_BAND_PX, THESIS_SECONDS, THESIS_TARGETS, VARIANTS
-from tools.plots import figure_row, save
+from tools.plots import figure, save
 
 ROOT = Path(__file__).resolve().parents[1]
 DAMAGES = ("stuck4", "offset3", "stuck2+offset5")
@@ -419,7 +419,7 @@ def plot_time(saved: dict[str, Any], out: Path) -> Path:
     """Cumulative robot time over the targets, per variant (median and 5th-95th percentile band)."""
     from matplotlib.ticker import MaxNLocator
 
-    fig, (ax,) = figure_row(1, 7, 4)
+    fig, (ax,) = figure(1, 7, 4)
     for k, (name, rows) in enumerate(by_variant(saved["runs"]).items()):
         curves = np.array([np.cumsum([t["robot_seconds"] for t in targets_of(r)]) for r in rows])
         x = np.arange(1, curves.shape[1] + 1)

@@ -41,7 +41,7 @@ from learning.mboa import ARM, HEXAPOD
 from learning.stats import compare_successes, proportion_ci
 from sim.damage import ARM_CONDITIONS
 from tools.common import provenance_text, run_provenance
-from tools.plots import figure_row, save
+from tools.plots import figure, save
 from tools.protocol_analysis import THESIS_MAPS, THESIS_SECONDS, THESIS_TRIALS
 from tools.scenarios import Reach, Walk, reach_targets
 
@@ -156,7 +156,7 @@ def arm_section(args: argparse.Namespace, out: Path) -> tuple[list[dict[str, Any
 
 
 def plot_hexapod(rows: list[dict[str, Any]], out: Path) -> str:
-    fig, (ax1, ax2) = figure_row(2, 5.5, 4)
+    fig, (ax1, ax2) = figure(2, 5.5, 4)
     conds = list(HEXAPOD_CONDITIONS)
     for i, c in enumerate(conds):
         rs = [r for r in rows if r["condition"] == c]
@@ -183,7 +183,7 @@ def plot_hexapod(rows: list[dict[str, Any]], out: Path) -> str:
 
 def plot_arm(rows: list[dict[str, Any]], out: Path) -> str:
     names = list(ARM_CONDITIONS)
-    fig, (ax,) = figure_row(1, 11, 4)
+    fig, (ax,) = figure(1, 11, 4)
     width = 0.16
     for k, (key, label) in enumerate([("success", "IT&E"), ("state_success", "state-based IT&E"),
                                       ("zero_prior_success", "BO, zero prior"), ("random_success", "random elites"),

@@ -72,7 +72,7 @@ from learning.tbr import Snapshot, TBRConfig, TBREvolution, run_variant
 from learning.transferability import RobotEpisodes
 from sim.damage import parse as parse_damage
 from tools.common import run_provenance, to_jsonable
-from tools.plots import draw_repertoire, figure_row, grouped_boxes, plot_transferability_map, save
+from tools.plots import draw_repertoire, figure, grouped_boxes, plot_transferability_map, save
 from tools.scenarios import Walk, scenario
 
 DEFAULT_LEGS = scenario("hexapod").default_legs
@@ -181,14 +181,9 @@ def _part_a_seed(args: argparse.Namespace, seed: int, cache: Path | None) -> dic
 
 def plot_part_a(reps: dict[str, Repertoire], out: dict[str, Any], where: Path) -> None:
     """The first seed's archives (when the cache has them) and the median curves over seeds."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     if reps:
-        fig, axes = plt.subplots(2, 3, figsize=(15, 9))
-        for ax, (name, rep) in zip(axes.ravel(), reps.items(), strict=False):
+        fig, axes = figure(3, 5, 4.5, nrows=2)
+        for ax, (name, rep) in zip(axes, reps.items(), strict=False):
             s = rep.summary()
             draw_repertoire(ax, rep, title=f"{name}: {s['controllers']} controllers, {s['sparseness_cm']:.2f} cm, "
                                            f"{s['orientation_error_deg']:.1f} deg")
@@ -196,11 +191,9 @@ def plot_part_a(reps: dict[str, Repertoire], out: dict[str, Any], where: Path) -
             ax.set_ylim(-0.6, 0.6)
         fig.suptitle(f"Repertoires of seed {out['seed']} after {out['evaluations']} evaluations (endpoints after 3 s; "
                      "solid: final orientation, dashed: desired)")
-        fig.tight_layout()
-        fig.savefig(where / "transferability-repertoires.png", dpi=110)
-        plt.close(fig)
+        save(fig, where / "transferability-repertoires.png", dpi=110)
 
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, axes = figure(3, 5, 4.2)
     for name in A_NAMES:
         if not a_values(out, name, "controllers"):
             continue
@@ -211,9 +204,7 @@ def plot_part_a(reps: dict[str, Repertoire], out: dict[str, Any], where: Path) -
         ax.set_ylabel(f"{label}, median of {len(out['runs'])} seeds")
     axes[1].set_yscale("log")
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(where / "transferability-curves.png", dpi=110)
-    plt.close(fig)
+    save(fig, where / "transferability-curves.png", dpi=110)
 
 
 # --- B: against the reality-gap robot ------------------------------------------------------------------------
@@ -315,22 +306,15 @@ def _part_b_run(args: argparse.Namespace, gap: str, robot: int, seed: int, figur
 
 def plot_part_b(b: dict[str, Any], where: Path) -> None:
     """The tested controllers' errors on each robot, with and without transferability."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     runs = b["runs"]
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.3 * len(runs) + 2), 4))
+    fig, (ax,) = figure(1, max(5.0, 1.3 * len(runs) + 2), 4)
     grouped_boxes(ax, [f"robot {r['gap'].split(':')[0]}" for r in runs],
                   {label: [np.asarray(r[key]["errors_cm"], dtype=float) for r in runs]
                    for label, key in (("with transferability", "with_transferability"),
                                       ("without", "without_transferability"))})
     ax.set_ylabel("|E_sim - E_real| (cm)")
     ax.set_title("repertoire controllers tested on the reality-gap robots", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(where / "transferability-accuracy.png", dpi=110)
-    plt.close(fig)
+    save(fig, where / "transferability-accuracy.png", dpi=110)
 
 
 # --- C: T-Resilience vs IT&E -------------------------------------------------------------------------------------
@@ -398,7 +382,7 @@ def _part_c_run(args: argparse.Namespace, damage: Any, gap: str | None, seed: in
 def plot_part_c(c: dict[str, Any], where: Path) -> None:
     """Each method's 5-s distance per condition, as grouped box plots."""
     groups = {k: v for k, v in c_groups(c).items() if k != C_DAMAGED}
-    fig, (ax,) = figure_row(1, 9.0, 4.0)
+    fig, (ax,) = figure(1, 9.0, 4.0)
     grouped_boxes(ax, list(groups), {label: [np.asarray([v for v in (c_distance(r, m) for r in runs) if v is not None])
                                              for runs in groups.values()] for m, label in C_METHODS.items()})
     ax.set_ylabel("forward displacement in 5 s (m)")

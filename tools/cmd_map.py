@@ -273,10 +273,10 @@ def _same_grid(a: mapfile.Map, b: mapfile.Map) -> bool:
 
 
 def cmd_plot(args: argparse.Namespace) -> Result:
-    from tools.plots import figure_row, save
+    from tools.plots import figure, save
 
     m = mapfile.load(args.file)
-    fig, (ax,) = figure_row(1, 8, 7)
+    fig, (ax,) = figure(1, 8, 7)
     names = list(m.metadata.get("descriptors") or [f"d{i}" for i in range(m.descriptors.shape[1])])
     if m.grid["kind"] != "grid":
         points = ax.scatter(m.descriptors[:, 0], m.descriptors[:, 1], c=m.performance, s=6, cmap="viridis")

@@ -19,19 +19,19 @@ from learning.t_resilience import TResilienceResult
 from learning.tasks import desired_yaw
 
 
-def figure_row(ncols: int = 1, width: float = 7.0, height: float = 6.0) -> tuple[Any, list[Any]]:
-    """A figure of ``ncols`` axes side by side, each ``width`` x ``height`` inches."""
+def figure(ncols: int = 1, width: float = 7.0, height: float = 6.0, nrows: int = 1) -> tuple[Any, list[Any]]:
+    """A figure of ``nrows`` x ``ncols`` axes, each ``width`` x ``height`` inches, listed row by row."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, ncols, figsize=(width * ncols, height), squeeze=False)
-    return fig, list(axes[0])
+    fig, axes = plt.subplots(nrows, ncols, figsize=(width * ncols, height * nrows), squeeze=False)
+    return fig, list(axes.ravel())
 
 
 def _axes(figsize: tuple[float, float] = (7.0, 6.0)) -> tuple[Any, Any]:
-    fig, axes = figure_row(1, *figsize)
+    fig, axes = figure(1, *figsize)
     return fig, axes[0]
 
 

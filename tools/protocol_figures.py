@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from learning.stats import finite
-from tools.plots import figure_row, grouped_boxes, save
+from tools.plots import figure, grouped_boxes, save
 from tools.protocol import METHODS
 from tools.protocol_analysis import (
     ALL,
@@ -31,7 +31,7 @@ def _evaluations_label(x: float, _: Any = None) -> str:
 
 def plot_curves(doc: dict[str, Any], path: Path) -> None:
     """Coverage, QD-score and best elite against evaluations: the median over seeds and the range."""
-    fig, axes = figure_row(3, 4.2, 3.6)
+    fig, axes = figure(3, 4.2, 3.6)
     for variation, curves in doc["curves"].items():
         if not curves:
             continue
@@ -59,7 +59,7 @@ def plot_curves(doc: dict[str, Any], path: Path) -> None:
 def plot_trials(runs: list[dict[str, Any]], order: Sequence[str], path: Path, thesis_stars: bool = True) -> None:
     """IT&E trials per condition as box plots (the thesis' Fig. 4.9c), the thesis' median as a star."""
     names = [c for c in order if c not in (DAMAGED, ALL)]
-    fig, axes = figure_row(1, max(6.5, 0.75 * len(names)), 3.8)
+    fig, axes = figure(1, max(6.5, 0.75 * len(names)), 3.8)
     ax = axes[0]
     data = [[r["methods"]["ite"]["trials"] for r in runs if r["condition"] == c] for c in names]
     ax.boxplot(data)
@@ -84,7 +84,7 @@ def plot_successes(doc: dict[str, Any], path: Path) -> None:
     """Each method's success rate per condition, with its exact 95% interval (a reaching robot)."""
     a = doc["adaptation"]
     names = [c for c in a["order"] if c != ALL]
-    fig, axes = figure_row(1, max(9.0, 0.8 * len(names)), 4.0)
+    fig, axes = figure(1, max(9.0, 0.8 * len(names)), 4.0)
     ax = axes[0]
     width = 0.8 / len(METHODS)
     for k, method in enumerate(METHODS):
@@ -107,7 +107,7 @@ def plot_successes(doc: dict[str, Any], path: Path) -> None:
 
 def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Path) -> None:
     """Each method's performance as % of the oracle, per condition, as grouped box plots."""
-    fig, axes = figure_row(1, 9.0, 4.0)
+    fig, axes = figure(1, 9.0, 4.0)
     names = [c for c in order if c != DAMAGED]
     grouped_boxes(axes[0], names, {METHOD_NAMES[m]: [100 * finite([ratio(method_best(r, m), r["oracle"]["best"]) for r
                                                                      in runs if r["condition"] == c]) for c in names]
@@ -118,7 +118,7 @@ def plot_performance(runs: list[dict[str, Any]], order: Sequence[str], path: Pat
 
 def plot_sources(runs: list[dict[str, Any]], path: Path, reaching: bool = False) -> None:
     """IT&E's performance per condition from each source's maps, as grouped box plots."""
-    fig, axes = figure_row(1, 9.0, 4.0)
+    fig, axes = figure(1, 9.0, 4.0)
     names = list(dict.fromkeys(r["condition"] for r in runs))
     sources = list(dict.fromkeys(r["source"] for r in runs))
     scale = -100.0 if reaching else 1.0
@@ -133,7 +133,7 @@ def plot_base(runs: list[dict[str, Any]], base: list[dict[str, Any]], path: Path
               reaching: bool = False) -> None:
     """IT&E's performance per condition here and in the base protocol (the reference source's runs), the
     boxes labelled with the two protocols' ``names``."""
-    fig, axes = figure_row(1, 9.0, 4.0)
+    fig, axes = figure(1, 9.0, 4.0)
     source = runs[0]["source"]
     conditions = list(dict.fromkeys(r["condition"] for r in runs if r["source"] == source))
     scale = -100.0 if reaching else 1.0
