@@ -16,7 +16,7 @@ Run all of it (about 20 minutes on one core); the results file and the page writ
 
     .venv/bin/python bench/tbr_validation.py --parts A B C --out docs
 
-Rewrite the page (``bench/tbr_report.py``) from stored results without running anything::
+Rewrite the page (``tools/transferability_report.py``) from stored results without running anything::
 
     .venv/bin/python bench/tbr_validation.py --from-json docs/transferability-results.json
 
@@ -35,22 +35,7 @@ from typing import Any
 
 import numpy as np
 
-if not __package__:  # run as a script (bench/ on the path): its sibling is imported as bench.tbr_report
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 import sim
-from bench.tbr_report import (
-    A_MEASURES,
-    A_NAMES,
-    C_DAMAGED,
-    C_METHODS,
-    a_curve,
-    a_values,
-    c_distance,
-    c_groups,
-    tables,
-    write_report,
-)
 from controllers import Hexapod24
 from controllers.episode import tick_schedule
 from learning import mapfile
@@ -74,6 +59,18 @@ from sim.damage import parse as parse_damage
 from tools.common import run_provenance, to_jsonable
 from tools.plots import draw_repertoire, figure, grouped_boxes, plot_transferability_map, save
 from tools.scenarios import Walk, scenario
+from tools.transferability_report import (
+    A_MEASURES,
+    A_NAMES,
+    C_DAMAGED,
+    C_METHODS,
+    a_curve,
+    a_values,
+    c_distance,
+    c_groups,
+    tables,
+    write_report,
+)
 
 DEFAULT_LEGS = scenario("hexapod").default_legs
 

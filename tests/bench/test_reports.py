@@ -11,7 +11,8 @@ from typing import Any
 
 import pytest
 
-from bench import ite_report, tbr_report
+from bench import ite_report
+from tools import transferability_report as tbr_report
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 
