@@ -30,11 +30,6 @@ def figure(ncols: int = 1, width: float = 7.0, height: float = 6.0, nrows: int =
     return fig, list(axes.ravel())
 
 
-def _axes(figsize: tuple[float, float] = (7.0, 6.0)) -> tuple[Any, Any]:
-    fig, axes = figure(1, *figsize)
-    return fig, axes[0]
-
-
 def _roi_outline(ax: Any) -> None:
     """The region of interest: the +-60 degree lines and the arcs of curvilinear abscissa 0.6 m."""
     for side in (1.0, -1.0):
@@ -80,7 +75,7 @@ def draw_repertoire(ax: Any, rep: Repertoire, length: float = 0.03, title: str |
 
 
 def plot_repertoire(rep: Repertoire, path: str | Path, title: str | None = None) -> None:
-    fig, ax = _axes()
+    fig, (ax,) = figure()
     draw_repertoire(ax, rep, title=title)
     save(fig, path)
 
@@ -105,7 +100,7 @@ def transferability_image(rep: Repertoire, step: float = 0.01, radius: float = 0
 
 def plot_transferability_map(rep: Repertoire, path: str | Path) -> None:
     extent = (-0.8, 0.8, -0.6, 0.6)
-    fig, ax = _axes()
+    fig, (ax,) = figure()
     img = transferability_image(rep, extent=extent)
     finite = img[np.isfinite(img)]
     vmax = max(0.3, float(np.nanpercentile(finite, 95))) if finite.size else 0.3
@@ -125,7 +120,7 @@ def plot_transferability_map(rep: Repertoire, path: str | Path) -> None:
 
 
 def plot_recovery(res: TResilienceResult, path: str | Path, title: str = "") -> None:
-    fig, ax = _axes((6.0, 4.0))
+    fig, (ax,) = figure(1, 6.0, 4.0)
     n = np.arange(1, len(res.tests) + 1)
     ax.plot(n, [t.measured for t in res.tests], "o", ms=4, label="measured on the robot")
     ax.plot(n, [t.simulated for t in res.tests], "x", ms=4, label="self-model")
@@ -144,7 +139,7 @@ def plot_recoveries(results: Sequence[Recovery], path: str | Path, title: str = 
     level, e.g. the undamaged gait on the damaged robot) as horizontal lines."""
     from matplotlib.ticker import MaxNLocator
 
-    fig, ax = _axes((7.0, 4.0))
+    fig, (ax,) = figure(1, 7.0, 4.0)
     for i, res in enumerate(results):
         t = [r.trial for r in res.trials]
         measured = np.array([np.nan if r.measured is None else r.measured for r in res.trials])
@@ -173,7 +168,7 @@ def plot_camera_targets(image: np.ndarray, targets: np.ndarray, reached: Sequenc
     """The camera's view with each target (a circle of the tolerance's radius, numbered) and where the best
     trial put the marker (a cross joined to its target; none when no trial saw it)."""
     height, width = image.shape[:2]
-    fig, ax = _axes((7.0, 7.0 * height / width + 0.6))
+    fig, (ax,) = figure(1, 7.0, 7.0 * height / width + 0.6)
     ax.imshow(image)
     for i, (target, point, ok) in enumerate(zip(np.asarray(targets, dtype=float), reached, success, strict=True)):
         color = "tab:green" if ok else "tab:red"
