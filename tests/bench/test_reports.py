@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 
 from bench import ite_report
-from tools import transferability_report as tbr_report
+from tools import transferability_report
 
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 
@@ -34,7 +34,7 @@ def _ite(data: dict[str, Any]) -> str:
 
 
 def _tbr(data: dict[str, Any]) -> str:
-    return tbr_report.report(data)
+    return transferability_report.report(data)
 
 
 def _scrambled(data: Any) -> Any:
@@ -149,11 +149,11 @@ def _part_a(seeds: int, tbr_error: float) -> dict[str, Any]:
     runs = {}
     for seed in range(seeds):
         final = {n: {"controllers": 300 + 10 * seed, "sparseness_cm": 3.0 + 0.1 * seed,
-                     "orientation_error_deg": 20.0 + seed} for n in tbr_report.A_NAMES}
+                     "orientation_error_deg": 20.0 + seed} for n in transferability_report.A_NAMES}
         final["TBR-Evolution"] = {**final["TBR-Evolution"], "orientation_error_deg": tbr_error + seed}
         curve = {"evaluations": [100, 200], "controllers": [1, 2], "sparseness_cm": [9.0, 8.0],
                  "orientation_error_deg": [30.0, 20.0]}
-        runs[str(seed)] = {"final": final, "curves": {n: curve for n in tbr_report.A_NAMES},
+        runs[str(seed)] = {"final": final, "curves": {n: curve for n in transferability_report.A_NAMES},
                            "populations": {n: {"sparseness_cm": 9.0, "orientation_error_deg": 30.0 + seed}
                                            for n in ("TBR-Evolution", "NS", "NSLC")}}
     return {"evaluations": 1000, "pop_size": 10, "generations": 99, "targets_count": 3, "target_pop": 4, "seed": 0,
@@ -161,11 +161,11 @@ def _part_a(seeds: int, tbr_error: float) -> dict[str, Any]:
 
 
 def test_part_a_claims_a_direction_only_with_its_rank_test() -> None:
-    lower = "\n".join(tbr_report.findings_a(_part_a(5, 5.0)))
+    lower = "\n".join(transferability_report.findings_a(_part_a(5, 5.0)))
     assert "it is lower (p = 0.004) than novelty search's" in lower
     assert "their add-only archives keep the first behaviour" in lower
-    few = "\n".join(tbr_report.findings_a(_part_a(2, 5.0)))  # two seeds: no test can be significant
+    few = "\n".join(transferability_report.findings_a(_part_a(2, 5.0)))  # two seeds: no test can be significant
     assert "not significantly higher or lower" in few and "add-only archives" not in few
-    same = "\n".join(tbr_report.findings_a(_part_a(5, 20.0)))
+    same = "\n".join(transferability_report.findings_a(_part_a(5, 20.0)))
     assert "not significantly higher or lower (p = 0.5" in same
-    assert tbr_report.table_a(_part_a(5, 5.0))[-2].startswith("| TBR-Evolution vs NSLC | ")
+    assert transferability_report.table_a(_part_a(5, 5.0))[-2].startswith("| TBR-Evolution vs NSLC | ")
