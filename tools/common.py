@@ -313,13 +313,22 @@ def run_provenance() -> dict[str, Any]:
             "learning_physics": asdict(FAST), "real_robot_physics": asdict(REFERENCE)}
 
 
+def commit_text(p: dict[str, Any]) -> str:
+    """The commit of a ``run_provenance`` record, marked when the tree had uncommitted code."""
+    return f"{p['commit']}{' (with uncommitted code)' if p['changes'] else ''}"
+
+
+def physics_text(p: dict[str, Any]) -> str:
+    """The MuJoCo version and the two simulators' physics of a ``run_provenance`` record."""
+    fast, ref = p["learning_physics"], p["real_robot_physics"]
+    on = f"MuJoCo {p['mujoco']}, " if "mujoco" in p else ""  # older records do not say
+    return (f"{on}learning simulator dt {1000 * fast['timestep']:g} ms {fast['integrator']}, real robot dt "
+            f"{1000 * ref['timestep']:g} ms {ref['integrator']}")
+
+
 def provenance_text(p: dict[str, Any]) -> str:
     """``run_provenance`` as a report says it."""
-    fast, ref = p["learning_physics"], p["real_robot_physics"]
-    on = f", MuJoCo {p['mujoco']}" if "mujoco" in p else ""  # older records do not say
-    return (f"commit {p['commit']}{' with uncommitted code' if p['changes'] else ''}{on}, learning simulator dt "
-            f"{1000 * fast['timestep']:g} ms {fast['integrator']}, real robot dt {1000 * ref['timestep']:g} ms "
-            f"{ref['integrator']}")
+    return f"commit {commit_text(p)}, {physics_text(p)}"
 
 
 def to_jsonable(value: Any) -> Any:

@@ -12,7 +12,7 @@ import math
 from typing import Any
 
 from learning.stats import SIGNIFICANCE
-from tools.common import markdown_table, to_jsonable
+from tools.common import commit_text, markdown_table, physics_text, to_jsonable
 from tools.protocol import BUILD_KEYS, METHODS, Protocol, results
 from tools.protocol_analysis import (
     ALL,
@@ -93,15 +93,23 @@ def render(doc: dict[str, Any]) -> str:
                   "(`adapt experiment status` says how far the maps are).", ""]
     lines += ["## Discussion", ""] + [f"- {s}" for s in discussion(doc)] + [""]
     lines += ["## Provenance", ""]
-    seen: dict[tuple[str, str], int] = {}
-    for entry in doc["provenance"]:
-        key = (entry.get("stage", "run"), entry.get("text", ""))
-        seen[key] = seen.get(key, 0) + 1
-    for (stage, text), count in seen.items():
-        lines.append(f"- {stage} ({_count(count, 'invocation')}): {text}")
-    if not doc["provenance"]:
-        lines.append("- no provenance recorded")
+    lines += _provenance_lines(doc["provenance"])
     return "\n".join(lines) + "\n"
+
+
+def _provenance_lines(entries: list[dict[str, Any]]) -> list[str]:
+    """One line per stage and physics, naming the commits that ran it: a long run resumed over many
+    invocations reads as what it is, one configuration."""
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for entry in entries:
+        physics = physics_text(entry) if "learning_physics" in entry else entry.get("text", "")
+        groups.setdefault((entry.get("stage", "run"), physics), []).append(entry)
+    lines = []
+    for (stage, physics), group in groups.items():
+        commits = list(dict.fromkeys(commit_text(e) for e in group if "commit" in e))
+        named = f", {'commits' if len(commits) > 1 else 'commit'} {', '.join(commits)}" if commits else ""
+        lines.append(f"- {stage} ({_count(len(group), 'invocation')}{named}): {physics}")
+    return lines or ["- no provenance recorded"]
 
 
 def _maps_part(doc: dict[str, Any]) -> list[str]:

@@ -421,6 +421,22 @@ def test_the_arm_reaches_for_the_same_target_in_every_condition_and_succeeds_wit
 # --- the report's statistics on made-up runs ------------------------------------------------------
 
 
+def test_provenance_names_each_configuration_once_with_the_commits_that_ran_it():
+    from tools.common import run_provenance
+    from tools.protocol_report import _provenance_lines
+
+    here = {**run_provenance(), "changes": False}
+    older = {**here, "mujoco": "3.3.0"}
+    entries = [{"stage": "maps", **here, "commit": c} for c in ("aaa", "bbb", "aaa")] + [{"stage": "maps", **older}]
+    lines = _provenance_lines(entries)
+    assert len(lines) == 2
+    assert lines[0].startswith("- maps (3 invocations, commits aaa, bbb): MuJoCo ")
+    assert "MuJoCo 3.3.0" in lines[1] and "1 invocation, commit" in lines[1]
+    dirty = _provenance_lines([{"stage": "maps", **here, "changes": True}])
+    assert "(with uncommitted code)" in dirty[0]
+    assert _provenance_lines([]) == ["- no provenance recorded"]
+
+
 def _unit(condition: str, run: int, ite: float, others: float, oracle: float = 1.0) -> dict:
     method = {"trials": 2, "robot_seconds": 12.0, "best": others, "log": []}
     return {"map": "m.npz", "run": run, "condition": condition, "oracle": {"best": oracle},
