@@ -100,15 +100,14 @@ def render(doc: dict[str, Any]) -> str:
 def _provenance_lines(entries: list[dict[str, Any]]) -> list[str]:
     """One line per stage and physics, naming the commits that ran it: a long run resumed over many
     invocations reads as what it is, one configuration."""
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
-    for entry in entries:
-        physics = physics_text(entry) if "learning_physics" in entry else entry.get("text", "")
-        groups.setdefault((entry.get("stage", "run"), physics), []).append(entry)
+    groups: dict[tuple[str, str], list[str]] = {}
+    for entry in entries:  # every record is a run_provenance (tools.protocol._record_provenance)
+        groups.setdefault((entry["stage"], physics_text(entry)), []).append(commit_text(entry))
     lines = []
-    for (stage, physics), group in groups.items():
-        commits = list(dict.fromkeys(commit_text(e) for e in group if "commit" in e))
-        named = f", {'commits' if len(commits) > 1 else 'commit'} {', '.join(commits)}" if commits else ""
-        lines.append(f"- {stage} ({_count(len(group), 'invocation')}{named}): {physics}")
+    for (stage, physics), commits in groups.items():
+        unique = list(dict.fromkeys(commits))
+        named = f"{'commits' if len(unique) > 1 else 'commit'} {', '.join(unique)}"
+        lines.append(f"- {stage} ({_count(len(commits), 'invocation')}, {named}): {physics}")
     return lines or ["- no provenance recorded"]
 
 
