@@ -203,6 +203,10 @@ class RandomSampling(Variation):
         return self.sample(rng, len(parents), parents.shape[1])
 
 
+LEARN_FROM = ("drawn", "clipped")
+"""What a CMA-ME search may learn from: the points it drew, or those points clipped to the range."""
+
+
 @dataclass
 class CMAImprovement(Variation):
     """CMA-ME's improvement emitters (Fontaine et al. 2020, "Covariance Matrix Adaptation for the Rapid
@@ -211,12 +215,21 @@ class CMAImprovement(Variation):
     (those that filled a cell first, by performance, then those that replaced an elite, by their gain) and
     moves towards the ones the archive took; one whose offspring were all rejected, or whose search is worn
     out, starts again at another elite. Where isotropic operators step blindly, each search learns which
-    directions of the parameter space still pay."""
+    directions of the parameter space still pay.
+
+    The archive sees each offspring clipped to ``[low, high]``; ``learn_from`` says what its search learns
+    from. ``"drawn"``: the point it sampled, so that each search stays a true Gaussian model of where to
+    look, on the landscape f(clip(x)) (flat beyond the range, where an offspring clipped onto a known point
+    gains nothing and is not chosen). ``"clipped"``: the point the archive saw, which squeezes the
+    covariance against the range's edges. A fifth of a hexapod duty map's parameters lie on an edge, and
+    almost every offspring of a search started there has a clipped coordinate. Maps saved before this
+    setting existed learnt from clipped points, and resume so."""
 
     emitters: int = 10
     sigma0: float = 0.1
     low: float = 0.0
     high: float = 1.0
+    learn_from: str = "drawn"
     observes = True
 
     def __post_init__(self) -> None:
@@ -224,8 +237,11 @@ class CMAImprovement(Variation):
             raise ValueError(f"emitters must be an integer >= 1, got {self.emitters!r}")
         if not (0.0 < float(self.sigma0) < math.inf):
             raise ValueError(f"sigma0 must be > 0, got {self.sigma0!r}")
+        if self.learn_from not in LEARN_FROM:
+            raise ValueError(f"learn_from must be one of {', '.join(LEARN_FROM)}, got {self.learn_from!r}")
         self._searches: list[CMAES | None] = [None] * self.emitters
         self._shares: list[slice] = []
+        self._drawn: np.ndarray | None = None
 
     def __call__(self, rng: np.random.Generator, parents: np.ndarray) -> np.ndarray:
         """One offspring per parent row; the rows are the elites a search (re)starts from."""
@@ -241,12 +257,16 @@ class CMAImprovement(Variation):
             if self._searches[i] is None:
                 self._searches[i] = CMAES.start(parents[share.start], scale)
             out[share] = self._searches[i].sample(rng, share.stop - share.start)
+        self._drawn = out
         return np.clip(out, self.low, self.high)
 
     def observe(self, offspring: np.ndarray, status: np.ndarray, gain: np.ndarray) -> None:
         shares, self._shares = self._shares, []
+        drawn, self._drawn = self._drawn, None
         if sum(s.stop - s.start for s in shares) != len(offspring):
             return  # the random first batches, which no search made
+        if self.learn_from == "drawn":
+            offspring = drawn
         for i, share in enumerate(shares):
             search = self._searches[i]
             taken = share.start + np.flatnonzero(status[share] != 0)
@@ -301,6 +321,8 @@ def from_config(config: dict[str, Any]) -> Variation:
         if cls is DiscreteResample or (cls is RandomSampling and kwargs.get("values") is not None):
             kwargs.pop("low", None)
             kwargs.pop("high", None)
+        if cls is CMAImprovement:
+            kwargs.setdefault("learn_from", "clipped")  # saved before the setting existed: how those maps learnt
         return cls(**kwargs)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"not an operator configuration ({type(exc).__name__}: {exc})") from None

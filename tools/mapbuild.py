@@ -153,7 +153,8 @@ def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
                                      f"(the {task.name} task's)", "the task changed since this map was started: "
                                      "start a new map")
     operator = task.variation()
-    if variation is not None and named(variation, operator).config() != driver.variation.config():
+    # the operator must be the one named; its settings are the saved run's, even where a default changed since
+    if variation is not None and named(variation, operator).config()["operator"] != driver.variation.config()["operator"]:
         raise ConfigurationError(str(out), "state.variation", driver.variation.config()["operator"],
                                  f"--variation {variation}", "drop --variation to resume")
     if driver.variation.low < operator.low or driver.variation.high > operator.high:

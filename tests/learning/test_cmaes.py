@@ -82,7 +82,7 @@ def _one_search(**kwargs) -> CMAImprovement:
 
 
 def test_emitters_rank_new_cells_before_improvements_by_gain():
-    op = _one_search()
+    op = _one_search(learn_from="clipped")  # learns from the offspring it is told of
     search = op._searches[0]
     offspring = np.array([[0.1, 0.1], [0.2, 0.2], [0.3, 0.3], [0.4, 0.4], [0.5, 0.5], [0.6, 0.6]])
     status = np.array([IMPROVED, NEW, REJECTED, NEW, IMPROVED, REJECTED])
@@ -90,6 +90,23 @@ def test_emitters_rank_new_cells_before_improvements_by_gain():
     expected = CMAES.from_state(search.state(), 2)
     expected.update(offspring[[3, 1, 0, 4]])  # new (0.2, 0.1), then improved (5.0, 1.0); rejected ones left out
     op.observe(offspring, status, gain)
+    assert np.array_equal(op._searches[0].mean, expected.mean)
+    assert np.array_equal(op._searches[0].cov, expected.cov)
+
+
+@pytest.mark.parametrize("learn_from", ["drawn", "clipped"])
+def test_a_search_learns_from_the_points_it_drew_or_from_what_the_archive_saw(learn_from):
+    # a search started on the range's edge: about half its draws lie outside and reach the archive clipped
+    op = CMAImprovement(emitters=1, sigma0=0.3, learn_from=learn_from)
+    parents = np.tile([0.0, 1.0, 0.5], (8, 1))
+    children = op(np.random.default_rng(2), parents)
+    drawn = CMAES.start(parents[0], 0.3).sample(np.random.default_rng(2), 8)
+    assert np.array_equal(children, np.clip(drawn, 0.0, 1.0)) and not np.array_equal(children, drawn)
+    status = np.full(8, NEW)
+    gain = np.arange(8.0)
+    expected = CMAES.start(parents[0], 0.3)
+    expected.update((drawn if learn_from == "drawn" else children)[::-1])  # best (largest gain) first
+    op.observe(children, status, gain)
     assert np.array_equal(op._searches[0].mean, expected.mean)
     assert np.array_equal(op._searches[0].cov, expected.cov)
 
@@ -117,11 +134,12 @@ def test_the_emitters_config_records_settings_not_what_they_learnt():
     op = named("cmame", CMAImprovement(low=-2.0, high=3.0))
     assert isinstance(op, CMAImprovement) and (op.low, op.high) == (-2.0, 3.0)
     op(np.random.default_rng(0), np.zeros((20, 3)))
-    assert op.config() == {"operator": "CMAImprovement", "emitters": 10, "sigma0": 0.1, "low": -2.0, "high": 3.0}
+    assert op.config() == {"operator": "CMAImprovement", "emitters": 10, "sigma0": 0.1, "low": -2.0, "high": 3.0,
+                           "learn_from": "drawn"}
     assert from_config(op.config()).config() == op.config()
     op.check(3)
     assert op.state()[0] is not None  # check ran on a copy: the live operator is untouched
-    for bad in ({"emitters": 0}, {"sigma0": -1.0}):
+    for bad in ({"emitters": 0}, {"sigma0": -1.0}, {"learn_from": "mean"}):
         with pytest.raises(ValueError, match="not an operator configuration"):
             from_config({**op.config(), **bad})
 
@@ -143,6 +161,25 @@ def test_a_resumed_cmame_map_is_the_uninterrupted_one(tmp_path):
     for key in ("filled", "performance", "params"):
         assert np.array_equal(getattr(whole.archive, key), getattr(resumed.archive, key))
     assert resumed.state() == whole.state() | {"timing": resumed.state()["timing"]}
+
+
+def test_a_map_saved_before_learn_from_existed_resumes_learning_from_clipped_points(tmp_path):
+    task = ArmTask(FakeArm(), bins=100)
+
+    def clipped_run() -> MapElites:
+        operator = CMAImprovement(low=task.variation().low, high=task.variation().high, learn_from="clipped")
+        return MapElites(task.archive(), operator, seed=3, initial=task.initial_batch, batch_size=task.batch_size)
+
+    whole, first = clipped_run(), clipped_run()
+    whole.run(6000, Evaluator(task), progress=False)
+    first.run(3200, Evaluator(task), progress=False)
+    state = first.state()
+    del state["variation"]["learn_from"]  # as the maps saved before the setting were
+    path = mapfile.save(tmp_path / "old.npz", first.archive, run_metadata(task, first, 6000), state)
+    resumed = MapElites.from_map(mapfile.load(path))
+    assert resumed.variation.learn_from == "clipped"
+    resumed.run(6000, Evaluator(task), progress=False)
+    assert np.array_equal(whole.archive.params, resumed.archive.params)
 
 
 def test_a_checkpoint_without_the_emitters_state_is_refused(tmp_path):

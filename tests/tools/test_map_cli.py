@@ -130,6 +130,17 @@ def test_a_cmame_map_resumed_from_the_command_line_is_the_uninterrupted_one(fake
     assert a.state["variation_state"] == b.state["variation_state"] and a.state["variation_state"][0] is not None
 
 
+def test_a_map_resumes_with_the_settings_it_began_with_under_the_operator_s_name(fake_sim, capsys, tmp_path):
+    path = tmp_path / "old.npz"
+    _new(capsys, path, "hexapod-duty", 800, "--variation", "cmame", "--batch", "200")
+    saved = mapfile.load(path)
+    state = saved.state
+    state["variation"]["learn_from"] = "clipped"  # a setting whose default changed after this map began
+    mapfile.save(path, saved.archive(), saved.metadata, state)
+    _new(capsys, path, "hexapod-duty", 1000, "--resume", "--variation", "cmame")
+    assert mapfile.load(path).state["variation"]["learn_from"] == "clipped"
+
+
 def test_the_operator_is_chosen_recorded_and_kept_on_resume(fake_sim, capsys, tmp_path):
     path = tmp_path / "random.npz"
     doc = _new(capsys, path, "hexapod-duty", 800, "--variation", "random", "--batch", "200")
