@@ -252,9 +252,9 @@ class HexapodDutyTask(_HexapodTask):
     """Metres: no valid 5-s gait moves backwards that far (the fastest forward ones reach about 2.3)."""
     initial_batch = 200
     batch_size = 400
-    default_variation = "isoline"
-    """Iso+LineDD beat the thesis' operator on coverage and QD-score over 5 seeds at 15,000 evaluations
-    (docs/protocol/report.md); ``--variation thesis`` builds the thesis' maps."""
+    default_variation = "cmame"
+    """CMA-ME's emitters beat Iso+LineDD, which beat the thesis' operator, on coverage and QD-score over 5 seeds
+    at 15,000 evaluations (docs/protocol/report.md); ``--variation thesis`` builds the thesis' maps."""
 
     def _descriptors(self, episodes: Any) -> np.ndarray:
         return np.round(np.asarray(episodes.duty_factor, dtype=float), 2)

@@ -74,8 +74,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="how offspring are made: thesis (the thesis' operator), isoline (Iso+LineDD, "
                         "Vassiliades & Mouret 2018), cmame (CMA-ME's improvement emitters, Fontaine et al. 2020: "
                         "CMA-ES searches that learn which directions still fill or improve cells) or random "
-                        "(every offspring a fresh random individual: the random-sampling control); default: the task's, isoline for hexapod-duty (it beat the "
-                        "thesis' operator on coverage and QD-score: docs/protocol/report.md), thesis elsewhere")
+                        "(every offspring a fresh random individual: the random-sampling control); default: the task's, cmame for "
+                        "hexapod-duty (it beat isoline and the thesis' operator on coverage and QD-score: "
+                        "docs/protocol/report.md), thesis elsewhere")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
     p.add_argument("--checkpoint-every", type=integer(1), default=10_000, metavar="K",

@@ -154,7 +154,7 @@ def test_the_operator_is_chosen_recorded_and_kept_on_resume(fake_sim, capsys, tm
     default = _new(capsys, tmp_path / "default.npz", "hexapod-duty", 400, "--batch", "200")
     arm = _new(capsys, tmp_path / "arm.npz", "arm", 400)
     assert (iso["variation"], thesis["variation"]) == ("IsoLineDD", "DiscreteResample")
-    assert (default["variation"], arm["variation"]) == ("IsoLineDD", "PolynomialMutation")
+    assert (default["variation"], arm["variation"]) == ("CMAImprovement", "PolynomialMutation")
     # after the 200 random individuals, random sampling keeps drawing the thesis' values; Iso+LineDD does not
     values = np.round(np.linspace(0, 1, 21), 2)
     assert np.isin(np.round(mapfile.load(path).params, 2), values).all()
