@@ -194,7 +194,7 @@ def test_a_checkpoint_without_the_emitters_state_is_refused(tmp_path):
 def test_cmame_illuminates_the_arm_faster_than_the_thesis_operator_and_isoline():
     # Fontaine et al. 2020 (the planar arm): CMA-ME's improvement emitters beat MAP-Elites and
     # MAP-Elites (line) on QD-score at equal evaluations; here at 40,000 on the 8-joint arm, seeds 1-3
-    # (QD-score 1419-1424 against 1336-1347 and 1156-1198)
+    # (QD-score 1401-1424 against 1336-1347 and 1156-1198)
     scores = {name: [] for name in ("thesis", "isoline", "cmame")}
     for name in scores:
         for seed in (1, 2, 3):
