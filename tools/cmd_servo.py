@@ -57,7 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = _cmd(group, "torque", "switch holding torque on or off", cmd_torque)
     p.add_argument("state", choices=("on", "off"))
 
-    p = _cmd(group, "move", "move a servo to a position (rad from its centre) and wait", cmd_move)
+    p = _cmd(group, "move", "move a servo to a position (rad from its centre) and wait; it holds there, but "
+             "Ctrl-C or a lost servo on the way switches torque off", cmd_move)
     p.add_argument("position", type=real(), metavar="POSITION")
     p.add_argument("--deg", action="store_true", help="POSITION is in degrees")
     p.add_argument("--timeout", type=real(above=0.0, high=600.0), default=3.0, metavar="S", help="how long to wait (default 3 s)")
@@ -348,20 +349,11 @@ def cmd_move(args: argparse.Namespace) -> Result:
             reg = model.register("goal_position")
             goals[servo_id] = reg.from_si(target)
             reg.check(goals[servo_id])
-        for servo_id, model in models.items():
-            if not port.read_register(servo_id, "torque_enable", model):
-                port.write_register(servo_id, "torque_enable", 1, model)
-            port.write_register(servo_id, "goal_position", goals[servo_id], model)
-        deadline = time.monotonic() + args.timeout
-        while True:
-            reached = {}
-            for servo_id, model in models.items():
-                reg = model.register("present_position")
-                reached[servo_id] = float(reg.to_si(port.read_register(servo_id, reg.name, model)))
-            done = all(abs(p - target) <= args.tolerance for p in reached.values())
-            if done or time.monotonic() >= deadline:
-                break
-            time.sleep(0.02)
+        try:
+            reached, done = _drive(port, models, goals, target, args)
+        except BaseException:  # Ctrl-C, SIGTERM or a servo lost mid-motion: stop pushing, go limp
+            _torque_off(port, models)
+            raise
     servos = [{"id": i, "position": p, "reached": abs(p - target) <= args.tolerance} for i, p in reached.items()]
     doc = {"port": args.port, "target": target, "ids": list(reached), "servos": servos, "reached": done,
            "warnings": notes}
@@ -371,6 +363,40 @@ def cmd_move(args: argparse.Namespace) -> Result:
                       text + f"\nnot within {args.tolerance} rad of {target:+.4f} rad after {args.timeout} s "
                       "(check torque, load, limits and `adapt servo read ... hardware_error_status`)", exit_code=1)
     return Result(doc, text)
+
+
+def _drive(port: DynamixelPort, models: dict[int, Model], goals: dict[int, int], target: float,
+           args: argparse.Namespace) -> tuple[dict[int, float], bool]:
+    """Torque on, send the goals, and wait until every servo is within tolerance or the time is up."""
+    for servo_id, model in models.items():
+        if not port.read_register(servo_id, "torque_enable", model):
+            port.write_register(servo_id, "torque_enable", 1, model)
+        port.write_register(servo_id, "goal_position", goals[servo_id], model)
+    deadline = time.monotonic() + args.timeout
+    while True:
+        reached = {}
+        for servo_id, model in models.items():
+            reg = model.register("present_position")
+            reached[servo_id] = float(reg.to_si(port.read_register(servo_id, reg.name, model)))
+        done = all(abs(p - target) <= args.tolerance for p in reached.values())
+        if done or time.monotonic() >= deadline:
+            return reached, done
+        time.sleep(0.02)
+
+
+def _torque_off(port: DynamixelPort, models: dict[int, Model]) -> None:
+    """Torque off on every servo that answers, saying which; one that does not is named, not retried forever."""
+    limp, lost = [], []
+    for servo_id, model in models.items():
+        try:
+            port.write_register(servo_id, "torque_enable", 0, model)
+            limp.append(servo_id)
+        except AdaptError:
+            lost.append(servo_id)
+    if limp:
+        print(f"torque off on servo(s) {', '.join(map(str, limp))}", file=sys.stderr)
+    if lost:
+        print(f"servo(s) {', '.join(map(str, lost))} did not answer: check their torque by hand", file=sys.stderr)
 
 
 def cmd_reboot(args: argparse.Namespace) -> Result:

@@ -6,12 +6,14 @@ import subprocess
 import sys
 import threading
 import time
+import types
 from pathlib import Path
 
 import pytest
 
 from hal import shipped
 from hal.dynamixel import PtyServer, ServoChain
+from hal.signals import Terminated
 from tools.cli import main
 
 REPO = Path(__file__).resolve().parents[2]
@@ -82,6 +84,30 @@ def test_protocol1_scan_and_read(capsys):
         assert code == 0 and [v["raw"] for v in doc["servos"][0]["values"]] == [0, 0, 25]
         code, _, err = run(capsys, "servo", "reboot", "--port", server.path, "--protocol", "1", "--id", "2")
         assert code == 2 and "no REBOOT" in err
+
+
+@pytest.mark.parametrize("interruption", [KeyboardInterrupt, lambda: Terminated(15)])
+def test_an_interrupted_move_leaves_its_servos_limp(capsys, hexapod_port, monkeypatch, interruption):
+    def interrupt(seconds):
+        raise interruption()
+
+    # Ctrl-C (or SIGTERM) while the servos are still on their way: torque off, not left pushing
+    monkeypatch.setattr("tools.cmd_servo.time", types.SimpleNamespace(monotonic=time.monotonic, sleep=interrupt))
+    code, _, err = run(capsys, "servo", "move", "--port", hexapod_port.path, "--id", "2,5", "60", "--deg")
+    assert code == (130 if interruption is KeyboardInterrupt else 143)
+    assert "torque off on servo(s) 2, 5" in err
+    assert not hexapod_port.chain.servo(2).torque and not hexapod_port.chain.servo(5).torque
+
+
+def test_a_servo_lost_mid_move_leaves_the_others_limp_and_is_named(capsys, hexapod_port, monkeypatch):
+    def unplug(seconds):
+        if 5 in [servo.id for servo in hexapod_port.chain.servos]:
+            hexapod_port.chain.remove(5)
+
+    monkeypatch.setattr("tools.cmd_servo.time", types.SimpleNamespace(monotonic=time.monotonic, sleep=unplug))
+    code, _, err = run(capsys, "servo", "move", "--port", hexapod_port.path, "--id", "2,5", "60", "--deg")
+    assert code != 0 and "torque off on servo(s) 2\n" in err and "servo(s) 5 did not answer" in err
+    assert not hexapod_port.chain.servo(2).torque
 
 
 def test_ping_read_write_move_torque_reboot(capsys, hexapod_port):
