@@ -1,6 +1,7 @@
 """MAP-Elites benchmarks: archive insertion rate, framework overhead on the hexapod, and pyribs.
 
     python bench/bench_map_elites.py insert              # candidates/s into a 15,625-cell grid
+    python bench/bench_map_elites.py variation           # each operator's time per batch of 400 offspring
     python bench/bench_map_elites.py overhead --evals 2000  # share of wall time that is not simulation
     python bench/bench_map_elites.py ribs --evals 200000    # same task, budget and operator as pyribs
     python bench/bench_map_elites.py ribs --task hexapod-duty --evals 2000
@@ -25,7 +26,7 @@ from learning.evaluation import Evaluator
 from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, summary
 from learning.tasks import Task
-from learning.variation import IsoLineDD
+from learning.variation import DiscreteResample, IsoLineDD
 
 
 def bench_insert(total: int = 2_000_000, batches: tuple[int, ...] = (400, 4000, 100_000)) -> list[dict[str, Any]]:
@@ -45,6 +46,28 @@ def bench_insert(total: int = 2_000_000, batches: tuple[int, ...] = (400, 4000, 
             seconds = time.perf_counter() - start
             rows.append({"rule": name, "batch": batch, "candidates_per_s": total / seconds,
                          "filled": archive.filled_count})
+    return rows
+
+
+def bench_variation(batch: int = 400, dim: int = 36, batches: int = 200) -> list[dict[str, Any]]:
+    """Time each operator takes to make a batch of offspring (and, for CMA-ME, to learn from what the archive
+    did with them: a tenth new cells, a tenth improvements): its share of a map's time beside the episodes."""
+    from learning.variation import CHOICES, named
+
+    rows = []
+    for name in CHOICES:
+        rng = np.random.default_rng(0)
+        operator = named(name, DiscreteResample())  # the hexapod duty task's operator and its range
+        parents = rng.random((batch * operator.parents, dim))
+        start = time.perf_counter()
+        for _ in range(batches):
+            offspring = operator(rng, parents)
+            if operator.observes:
+                status = rng.choice([0, 1, 2], size=batch, p=[0.8, 0.1, 0.1])
+                operator.observe(offspring, status, rng.random(batch))
+        seconds = (time.perf_counter() - start) / batches
+        rows.append({"operator": name, "batch": batch, "params": dim, "ms_per_batch": 1e3 * seconds,
+                     "us_per_offspring": 1e6 * seconds / batch})
     return rows
 
 
@@ -185,7 +208,7 @@ def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("what", choices=("insert", "overhead", "ribs", "control", "operators"))
+    parser.add_argument("what", choices=("insert", "variation", "overhead", "ribs", "control", "operators"))
     parser.add_argument("--evals", default=None, help="evaluations (operators: a comma-separated list)")
     parser.add_argument("--joints", type=int, default=36, help="operators: joints of the planar arm")
     parser.add_argument("--task", default=None)
@@ -197,6 +220,8 @@ def main() -> None:
     args.evals = None if args.evals is None else int(args.evals)
     if args.what == "insert":
         out: Any = bench_insert()
+    elif args.what == "variation":
+        out = bench_variation()
     elif args.what == "overhead":
         out = bench_overhead(args.evals or 2000, args.task or "hexapod-duty")
     elif args.what == "control":
