@@ -386,13 +386,8 @@ def _drive(port: DynamixelPort, models: dict[int, Model], goals: dict[int, int],
 
 def _torque_off(port: DynamixelPort, models: dict[int, Model]) -> None:
     """Torque off on every servo that answers, saying which; one that does not is named, not retried forever."""
-    limp, lost = [], []
-    for servo_id, model in models.items():
-        try:
-            port.write_register(servo_id, "torque_enable", 0, model)
-            limp.append(servo_id)
-        except AdaptError:
-            lost.append(servo_id)
+    lost = [servo_id for servo_id, _ in port.torque_off(models.items())]
+    limp = [servo_id for servo_id in models if servo_id not in lost]
     if limp:
         print(f"torque off on servo(s) {', '.join(map(str, limp))}", file=sys.stderr)
     if lost:

@@ -328,14 +328,7 @@ class DynamixelBus(ServoBus):
         """A SYNC WRITE gets no reply, so read each servo's torque back and write it off again where a lost
         packet left it on. Returns the servos that could not be confirmed, with why; each costs at most
         the port's bounded retries, so closing never hangs and the others are still turned off."""
-        failures = []
-        for servo_id, model in zip(self.ids, self.models, strict=True):
-            try:
-                if self.port.read_register(servo_id, "torque_enable", model):
-                    self.port.write_register(servo_id, "torque_enable", 0, model)
-            except HardwareError as exc:
-                failures.append((servo_id, exc))
-        return failures
+        return self.port.torque_off(zip(self.ids, self.models, strict=True))
 
 
 def open_robot(description: RobotDescription, port: str | None = None) -> Robot:

@@ -10,7 +10,7 @@ number of times; what finally fails is named: ``MissingServo`` (nothing came bac
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -441,6 +441,19 @@ class DynamixelPort:
         self._models.pop(servo_id, None)
         self._models[new_id] = model
         self.ping(new_id)
+
+    def torque_off(self, servos: Iterable[tuple[int, Model | None]]) -> list[tuple[int, HardwareError]]:
+        """Torque off on each (id, model), read back and written where it is still on; returns the servos
+        that could not be reached, with why. Each costs at most the bounded retries, so the others are
+        still turned off and nothing hangs."""
+        failures = []
+        for servo_id, model in servos:
+            try:
+                if self.read_register(servo_id, "torque_enable", model):
+                    self.write_register(servo_id, "torque_enable", 0, model)
+            except HardwareError as exc:
+                failures.append((servo_id, exc))
+        return failures
 
     def recover(self, servo_id: int, model: Model | None = None, torque: bool = True) -> tuple[str, ...]:
         """Clear a latched hardware error: reboot (2.0) or re-enable torque (1.0); returns what was latched.
