@@ -116,12 +116,13 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
     thesis = THESIS_ARM if doc["protocol"]["reaches"] else THESIS_MAPS
     unit = "" if doc["protocol"]["reaches"] else " (m)"
     against = maps.get("against")
-    also = f" and against `{against['operator']}`, the other one adapted from" if against else ""
+    reference = doc["protocol"]["adaptation"]["variations"][0]
+    also = f", and against `{against['operator']}`, the second one" if against else ""
     lines = ["## Maps", "",
              f"{_count(len(plan['seeds']), 'independent map')} per operator of the {plan['task']} task, {plan['evaluations']:,} evaluations "
              f"each (thesis: {thesis['maps']} maps of about {thesis['evaluations']:,}). Median [5th; 95th "
-             f"percentile] over seeds; `p` tests each operator against the adapted-from one{also} (Mann-Whitney, "
-             "one-sided: higher, then lower).", ""]
+             f"percentile] over seeds; `p` tests each operator against `{reference}`, the first one the robot adapts "
+             f"from{also} (Mann-Whitney, one-sided: higher, then lower).", ""]
     if maps.get("budget"):
         lines += [f"The maps are still being built: the table compares them at {maps['budget']:,} evaluations, "
                   "the largest budget every map has reached (from their curves).", ""]
