@@ -75,7 +75,9 @@ def map_finals(protocol: Protocol, source: Source | None = None) -> dict[str, li
 
 def maps_at_common_budget(protocol: Protocol) -> tuple[dict[str, list[dict[str, Any]]], int] | None:
     """While ``[maps]`` is being built: every map as its curve has it at the largest budget all of them have
-    logged, and that budget (None when they are all finished, or one has logged nothing yet)."""
+    logged, and that budget (None when they are all finished, or none has logged anything yet). An operator
+    with a map that has logged nothing yet (one added to a long run) is left out rather than holding the
+    others at no budget at all."""
     maps = [(v, seed) for v in protocol.maps.variations for seed in protocol.maps.seeds]
     if all(protocol.map_path(v, seed).exists() and mapfile.load(protocol.map_path(v, seed)).evaluations
            >= protocol.maps.evaluations for v, seed in maps):
@@ -83,9 +85,9 @@ def maps_at_common_budget(protocol: Protocol) -> tuple[dict[str, list[dict[str, 
     logged = {}
     for variation, seed in maps:
         path = protocol.metrics_path(variation, seed)
-        if not path.exists():
-            return None
-        logged[(variation, seed)] = curve_points(path)
+        logged[(variation, seed)] = curve_points(path) if path.exists() else {}
+    waiting = {v for (v, _), points in logged.items() if not points}
+    logged = {key: points for key, points in logged.items() if key[0] not in waiting}
     common = set.intersection(*(set(points) for points in logged.values())) if logged else set()
     if not common:
         return None
@@ -105,6 +107,7 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     maps = _maps_section(finals, *protocol.adaptation.variations[:2])
     if building is not None:
         maps["budget"] = building[1]
+        maps["waiting"] = [v for v in protocol.maps.variations if v not in finals]
     reference = protocol.sources[0].name
     kind = scenarios.task_scenario(protocol.maps.task).kind
     mine = [r for r in runs if r["source"] == reference]

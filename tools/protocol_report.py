@@ -126,6 +126,9 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
     if maps.get("budget"):
         lines += [f"The maps are still being built: the table compares them at {maps['budget']:,} evaluations, "
                   "the largest budget every map has reached (from their curves).", ""]
+    if maps.get("waiting"):
+        lines += [f"Not in the table yet: {', '.join(f'`{v}`' for v in maps['waiting'])} (not every map of it has "
+                  "logged its first curve point).", ""]
     rows = []
     for variation, d in maps["operators"].items():
         row = [f"`{variation}`", str(d["evaluations"]["n"]), _cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0),

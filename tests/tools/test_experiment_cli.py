@@ -334,6 +334,13 @@ def test_maps_built_in_steps_grow_together_into_the_maps_built_at_once(tmp_path,
     assert maps_at_common_budget(larger)[1] == 1200
     write_report(larger)
     assert "compares them at 1,200 evaluations" in (tmp_path / "steps" / "report.md").read_text()
+    # an operator added to the run, its maps not started: the others are still compared, and the page says so
+    joined = protocols.load(_config(tmp_path, arm.replace("evaluations = 1500", 'evaluations = 3000\n'
+                                                           'variations = ["thesis", "random"]')), tmp_path / "steps")
+    finals, budget = maps_at_common_budget(joined)
+    assert budget == 1200 and list(finals) == ["thesis"]
+    write_report(joined)
+    assert "Not in the table yet: `random`" in (tmp_path / "steps" / "report.md").read_text()
 
 
 def test_steps_go_up_to_the_budget():
