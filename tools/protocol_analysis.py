@@ -119,6 +119,8 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
             "adaptation": (_reach_section(mine) if scenarios.reaches(kind) else
                            _adaptation_section(mine, protocol.adaptation.conditions)),
             "sources": _sources_section(protocol, runs),
+            **({"sources_against": _sources_section(protocol, runs, second=True)}
+               if len(protocol.adaptation.variations) > 2 else {}),
             "base": _base_section(protocol, runs),
             "provenance": _provenance(protocol),
             "thesis": {"source": THESIS_SOURCE, "trials": THESIS_TRIALS, "seconds": THESIS_SECONDS,
@@ -254,11 +256,12 @@ def _reach_groups(runs: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]
     return _by_condition(runs, 2, ALL, lambda _: True)
 
 
-def _sources_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
+def _sources_section(protocol: Protocol, runs: list[dict[str, Any]], second: bool = False) -> dict[str, Any]:
     """IT&E from every other source against IT&E from the reference one, robot by robot (the same real robot,
     condition and trial seed): per condition the trials and the performance, with paired Wilcoxon tests of
-    both, and each source's maps."""
-    reference, *others = protocol.sources
+    both, and each source's maps. ``second``: the other operators of ``[adaptation]`` against its second
+    one instead (the first has them in the reference's section)."""
+    reference, *others = protocol.sources[1:len(protocol.adaptation.variations)] if second else protocol.sources
     paired = {(r["robot"], r["condition"]): r for r in runs if r["source"] == reference.name}
     out: dict[str, Any] = {"reference": reference.name, "sources": {}}
     for source in others:

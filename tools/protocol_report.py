@@ -235,7 +235,16 @@ def _reach_part(doc: dict[str, Any]) -> list[str]:
 
 
 def _sources_part(doc: dict[str, Any]) -> list[str]:
-    sources = doc["sources"]
+    out = _sources_table(doc["sources"], "### IT&E from other maps", "each other source", "maps above")
+    if out and "sources_against" in doc:
+        reference = doc["sources_against"]["reference"]
+        out += _sources_table(doc["sources_against"], f"### IT&E from other maps against `{reference}`",
+                              "each other operator's maps", "maps, the second the robot adapts from", figure=False)
+    return out
+
+
+def _sources_table(sources: dict[str, Any], heading: str, who: str, what: str, figure: bool = True) -> list[str]:
+    """One source section: IT&E from ``who`` against IT&E from the section's reference ``what``."""
     if not sources["sources"]:
         return []
     rows = []
@@ -252,11 +261,10 @@ def _sources_part(doc: dict[str, Any]) -> list[str]:
                          f"{_p(t['trials']['less'])}, {_p(t['trials']['greater'])}"])
     reference = sources["reference"]
     if not rows:
-        return ["### IT&E from other maps", "", f"No run from {', '.join(f'`{n}`' for n in sources['sources'])} has "
-                "finished yet.", ""]
+        return [heading, "", f"No run from {', '.join(f'`{n}`' for n in sources['sources'])} has finished yet.", ""]
     orientation = any(src["task"].endswith("-orientation") for src in sources["sources"].values())
-    return ["### IT&E from other maps", "",
-            f"IT&E from each other source against IT&E from the `{reference}` maps above, on the same real robots "
+    return [heading, "",
+            f"IT&E from {who} against IT&E from the `{reference}` {what}, on the same real robots "
             "(the same map seed, run, condition and trial seed; `runs (paired)`). Maps: how many, their coverage "
             "and best elite. `% of oracle` is against the source's own estimated oracle (its top elites on the "
             "damaged simulator, measured on the robot). `p`: Wilcoxon signed-rank, one-sided; performance "
@@ -266,7 +274,7 @@ def _sources_part(doc: dict[str, Any]) -> list[str]:
             markdown_table(["source", "maps (coverage, best)", "condition", "runs (paired)", "trials",
                             f"trials from `{reference}`", "IT&E (m)", f"IT&E from `{reference}` (m)", "% of oracle",
                             "p further, less far", "p fewer, more trials"], rows),
-            "", f"![IT&E per condition and source]({SOURCES_FIGURE})", ""]
+            "", *([f"![IT&E per condition and source]({SOURCES_FIGURE})", ""] if figure else [])]
 
 
 def _settings_text(changed: dict[str, list[Any]]) -> str:
@@ -459,12 +467,17 @@ def _walk_discussion(doc: dict[str, Any]) -> list[str]:
 
 
 def _sources_discussion(doc: dict[str, Any]) -> list[str]:
-    """IT&E from each other source against the reference source, where the paired tests say so."""
+    """IT&E from each other source against the reference source (and against the second operator adapted
+    from), where the paired tests say so."""
+    return [line for key in ("sources", "sources_against") if key in doc
+            for line in _sources_lines(doc[key], doc["protocol"]["reaches"])]
+
+
+def _sources_lines(sources: dict[str, Any], reaching: bool) -> list[str]:
     out = []
-    reaching = doc["protocol"]["reaches"]
     unit, scale = (" cm", -100.0) if reaching else (" m", 1.0)
-    reference = doc["sources"]["reference"]
-    for name, src in doc["sources"]["sources"].items():
+    reference = sources["reference"]
+    for name, src in sources["sources"].items():
         for condition in src["order"]:
             r = src["conditions"][condition]
             t = r["tests"]

@@ -526,6 +526,26 @@ def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_pa
     assert len(tied) == 2 and all("no significant difference" in line for line in tied)
 
 
+def test_with_three_operators_the_others_are_also_compared_with_the_second(tmp_path):
+    text = SMOKE.read_text().replace('variations = ["thesis", "random"]', 'variations = ["thesis", "random", "isoline"]')
+    plan = protocols.load(_config(tmp_path, text.replace('variations = ["thesis"]',
+                                                         'variations = ["thesis", "random", "isoline"]')), tmp_path)
+    gain = {"hexapod-duty/thesis": 0.0, "hexapod-duty/random": 0.2, "hexapod-duty/isoline": 0.1,
+            "hexapod-orientation/thesis": 0.0}
+    runs = [{**_unit(condition, r, 0.5 + 0.01 * r + g, 0.2), "source": source, "robot": r}
+            for source, g in gain.items() for r in range(8) for condition in ("C1", "C4:2")]
+    against = _sources_section(plan, runs, second=True)
+    assert against["reference"] == "hexapod-duty/random"
+    assert list(against["sources"]) == ["hexapod-duty/isoline"]  # not the first, not [descriptor]'s maps
+    lines = discussion(_json({"maps": {"operators": {}, "tests": {}}, "adaptation": _adaptation_section([], []),
+                              "protocol": {"reaches": False, "adaptation": {"variations": ["thesis"]}},
+                              "sources": _sources_section(plan, runs), "sources_against": against}))
+    assert any(line.startswith("C4:2: IT&E from `hexapod-duty/isoline` maps walks further than from "
+                               "`hexapod-duty/thesis`") for line in lines)
+    assert any(line.startswith("C4:2: IT&E from `hexapod-duty/isoline` maps walks less far than from "
+                               "`hexapod-duty/random`") for line in lines)
+
+
 def test_a_variant_walks_less_far_than_its_base_only_with_a_significant_paired_test():
     from learning.stats import describe
     from tools.protocol_analysis import _both_ways
