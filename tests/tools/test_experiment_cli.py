@@ -23,7 +23,7 @@ from tools.protocol_analysis import (
     _sources_section,
     maps_at_common_budget,
 )
-from tools.protocol_report import _adapted_maps, discussion, write_report
+from tools.protocol_report import _adapted_maps, _multiplicity, discussion, write_report
 
 SMOKE = Path(__file__).resolve().parents[2] / "bench" / "protocol" / "smoke.toml"
 SHIPPED = SMOKE.with_name("hexapod.toml")
@@ -488,6 +488,15 @@ def test_every_operator_is_tested_against_the_thesis_and_against_the_one_compare
     assert ("Operator `cmame` beats `isoline` on best elite and is worse on coverage, QD-score "
             "(Mann-Whitney over seeds).") in lines
     assert "against" not in _maps_section(finals, "thesis")
+
+
+def test_the_report_counts_its_tests_for_a_bonferroni_bound():
+    test = {"p": 0.01, "significant": True}
+    doc = {"maps": {"tests": {"a": [test, test]}}, "sources": {"x": {"greater": test, "less": {**test, "p": None}}},
+           "other": {"p": 0.2}}  # a p without a test's verdict, and a test without data, are not counted
+    assert _multiplicity(doc).startswith("The report makes 3 tests")
+    assert _multiplicity(doc).endswith("p < 0.02.")
+    assert _multiplicity({"one": test}) == ""
 
 
 def test_the_adaptation_says_which_maps_it_adapts_from():
