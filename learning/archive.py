@@ -304,10 +304,16 @@ class GridArchive(Archive):
             raise ValueError("bins, low and high must have one entry per descriptor dimension")
         if np.any(self.bins < 1) or np.any(self.high <= self.low):
             raise ValueError("every dimension needs at least one bin and high > low")
+        with np.errstate(over="ignore", divide="ignore"):
+            scale = self.bins / (self.high - self.low)
+            width = 1.0 / scale
+        if not (np.all(np.isfinite(scale)) and np.all(scale > 0) and np.all(np.isfinite(width))):
+            raise ValueError(f"grid bounds low={self.low.tolist()}, high={self.high.tolist()} are too far apart or "
+                             "too close for floating-point cells: give finite bounds of ordinary size")
         super().__init__(int(np.prod(self.bins)), len(self.bins), param_dim, extra_fields=extra_fields,
                          replacement=replacement)
-        self._scale = self.bins / (self.high - self.low)
-        self._width = 1.0 / self._scale
+        self._scale = scale
+        self._width = width
         self._first_centre = self.low + 0.5 * self._width
         self._last = (self.bins - 1).astype(float)
         self._strides = np.array([int(np.prod(self.bins[i + 1:])) for i in range(len(self.bins))], dtype=np.int64)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -27,6 +29,17 @@ def test_grid_cells_are_c_ordered_and_clip_at_the_edges():
     assert archive.index(d).tolist() == [0, 11, 5, 3, 6, 8, 0]
     assert archive.centres(np.array([6])).tolist() == [[1.5, 1.25]]
     assert archive.unravel(np.array([11])).tolist() == [[2, 3]]
+
+
+@pytest.mark.parametrize("low, high", [([-1e308], [1e308]), ([0.0], [5e-324]), ([0.0], [np.inf]),
+                                       ([np.nan], [1.0])])
+def test_grid_refuses_bounds_its_cell_arithmetic_cannot_hold(low, high):
+    # a span that overflows, a width below the smallest float, an infinite or missing bound: cells would be
+    # computed from inf or nan, so the archive (and a map file that holds such bounds) is refused
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="grid bounds"):
+            GridArchive([4], low, high, param_dim=1)
 
 
 def test_centred_grid_puts_cell_k_around_k_over_4():
