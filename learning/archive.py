@@ -287,6 +287,19 @@ def _arrival_levels(cells: np.ndarray) -> list[np.ndarray]:
     return [order[first], *np.split(rest[by_rank], bounds)]
 
 
+def grid_spacing(bins: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bins per unit and bin widths of a grid; ValueError where floating point cannot hold them (a span
+    that overflows, a bin narrower than the smallest float, an infinite or nan bound), since every cell
+    would then be computed from inf or nan."""
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        scale = np.asarray(bins, dtype=float) / (np.asarray(high, dtype=float) - np.asarray(low, dtype=float))
+        width = 1.0 / scale
+    if not (np.all(np.isfinite(scale)) and np.all(scale > 0) and np.all(np.isfinite(width))):
+        raise ValueError(f"grid bounds low={np.asarray(low).tolist()}, high={np.asarray(high).tolist()} are too far "
+                         "apart or too close for floating-point cells: give finite bounds of ordinary size")
+    return scale, width
+
+
 class GridArchive(Archive):
     """An N-dimensional grid: ``bins[i]`` equal bins over ``[low[i], high[i]]`` in dimension i.
 
@@ -304,12 +317,7 @@ class GridArchive(Archive):
             raise ValueError("bins, low and high must have one entry per descriptor dimension")
         if np.any(self.bins < 1) or np.any(self.high <= self.low):
             raise ValueError("every dimension needs at least one bin and high > low")
-        with np.errstate(over="ignore", divide="ignore"):
-            scale = self.bins / (self.high - self.low)
-            width = 1.0 / scale
-        if not (np.all(np.isfinite(scale)) and np.all(scale > 0) and np.all(np.isfinite(width))):
-            raise ValueError(f"grid bounds low={self.low.tolist()}, high={self.high.tolist()} are too far apart or "
-                             "too close for floating-point cells: give finite bounds of ordinary size")
+        scale, width = grid_spacing(self.bins, self.low, self.high)
         super().__init__(int(np.prod(self.bins)), len(self.bins), param_dim, extra_fields=extra_fields,
                          replacement=replacement)
         self._scale = scale

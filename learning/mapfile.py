@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from hal.errors import MISSING, AdaptError, ConfigurationError
-from learning.archive import Archive, Elites, from_definition
+from learning.archive import Archive, Elites, from_definition, grid_spacing
 
 try:
     import fcntl
@@ -365,6 +365,10 @@ def _grid(fail: _Fail, grid: dict[str, Any], grid_arrays: Mapping[str, np.ndarra
                 raise fail(f"grid.{key}", value, f"{descriptor_dim} finite numbers (one per descriptor)")
         if any(h <= lo for lo, h in zip(low, high, strict=True)):
             raise fail("grid.high", high, "values above grid.low")
+        try:
+            grid_spacing(np.array(bins), np.array(low, dtype=float), np.array(high, dtype=float))
+        except ValueError:
+            raise fail("grid.high", high, "bounds of ordinary size (their bins' widths must be finite floats)") from None
         cell_count = math.prod(bins)
     else:
         centroids = _array(fail, {f"grid.{k}": v for k, v in grid_arrays.items()}, "grid.centroids", "fiu",

@@ -52,6 +52,7 @@ def test_arrays_that_decompress_past_the_limit_are_not_read(tmp_path, monkeypatc
     (_grid(lambda g: g.update(bins=[5, 5, 5], cells=125)), "grid.bins"),
     (_grid(lambda g: g.update(low=[math.nan, 0.0])), "grid.low"),
     (_grid(lambda g: g.update(high=g["low"])), "grid.high"),
+    (_grid(lambda g: g.update(low=[-1e308, 0.0], high=[1e308, 1.0])), "grid.high"),  # span overflows
     (_grid(lambda g: g.update(cells=24)), "grid.cells"),
     (_grid(lambda g: g.update(param_dim=10**9)), "grid.param_dim"),
     (_grid(lambda g: g.update(descriptor_dim="2")), "grid.descriptor_dim"),
