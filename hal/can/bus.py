@@ -4,7 +4,9 @@ One request/reply per motor per cycle: the protocol has no broadcast and no read
 read re-sends each motor's last command (or the exit-motor-mode frame when its torque is off), which
 every firmware of this family answers with its state. Every transaction holds the bus lock, drains
 stale frames first, waits at most ``timeout`` for the reply, and retries ``retries`` times before
-naming the motor that is missing.
+naming the motor that is missing; a frame the adapter refuses (a full transmit queue, bus-off, an
+unplugged adapter) is retried the same way and then raised as a ``CommunicationError`` that names the
+channel.
 """
 
 from __future__ import annotations
@@ -20,7 +22,15 @@ import numpy as np
 from hal.can.mit import ENTER_MOTOR_MODE, EXIT_MOTOR_MODE, MitCommand, MitState, decode_state, encode_command
 from hal.can.models import MODELS, CanServoModel
 from hal.description import JointConfig, RobotDescription
-from hal.errors import ConfigurationError, MissingServo, PortError, PortNotFound, PortPermissionDenied
+from hal.errors import (
+    CommunicationError,
+    ConfigurationError,
+    HardwareError,
+    MissingServo,
+    PortError,
+    PortNotFound,
+    PortPermissionDenied,
+)
 from hal.interfaces import Clock, ServoBus, WallClock
 from hal.types import JointState
 
@@ -82,18 +92,29 @@ class CanServoBus(ServoBus):
     def _transact(self, index: int, data: bytes) -> MitState:
         joint, model = self._joints[index], self._models[index]
         message = can.Message(arbitration_id=joint.id, data=data, is_extended_id=False)
+        refused: can.CanError | None = None
         with self._lock:
             for _ in range(self._retries + 1):
-                while self._bus.recv(0) is not None:  # stale replies of an earlier, timed-out request
-                    pass
-                self._bus.send(message)
-                deadline = time.monotonic() + self._timeout
-                while (left := deadline - time.monotonic()) > 0:
-                    reply = self._bus.recv(left)
-                    if reply is not None and len(reply.data) >= 6 and reply.data[0] == joint.id:
-                        state = decode_state(bytes(reply.data), model.ranges)
-                        self._state[index] = state
-                        return state
+                try:
+                    while self._bus.recv(0) is not None:  # stale replies of an earlier, timed-out request
+                        pass
+                    self._bus.send(message)
+                    refused = None
+                    deadline = time.monotonic() + self._timeout
+                    while (left := deadline - time.monotonic()) > 0:
+                        reply = self._bus.recv(left)
+                        if reply is not None and len(reply.data) >= 6 and reply.data[0] == joint.id:
+                            state = decode_state(bytes(reply.data), model.ranges)
+                            self._state[index] = state
+                            return state
+                except can.CanError as exc:
+                    refused = exc
+                    time.sleep(self._timeout)  # a full transmit queue drains meanwhile
+        if refused is not None:
+            raise CommunicationError(
+                f"{self._channel}: the CAN adapter refused the frame for motor {joint.id} ({refused})",
+                f"check the adapter and the bus: `ip -details link show {self._channel}` should say ERROR-ACTIVE "
+                "(BUS-OFF: no motor acknowledges, so check wiring, termination and bitrate)")
         raise MissingServo(joint.id, self._channel,
                            "check power, CAN wiring and termination (120 ohm at both ends), the motor id and the bitrate")
 
@@ -133,14 +154,27 @@ class CanServoBus(ServoBus):
                 self._transact(i, encode_command(self._last[i], self._models[i].ranges))
 
     def close(self) -> None:
+        """Exit motor mode on every motor, each confirmed by its reply, then release the channel.
+
+        Every motor is tried even when one fails (a lost or refused frame must not leave the others
+        powered); those not confirmed are raised once the channel is released, so the user knows which
+        to check by hand.
+        """
         if self._closed:
             return
         self._closed = True
+        failures: list[tuple[int, HardwareError]] = []
         try:
-            for i in range(len(self._joints)):
+            for i, joint in enumerate(self._joints):
                 try:
                     self._transact(i, EXIT_MOTOR_MODE)
-                except MissingServo:
-                    pass  # an absent motor cannot be turned off; the others must still be
+                    self._torque[i] = False
+                except HardwareError as exc:
+                    failures.append((joint.id, exc))
         finally:
             self._bus.shutdown()
+        if failures:
+            ids = ", ".join(str(i) for i, _ in failures)
+            first = failures[0][1]
+            raise CommunicationError(f"{self._channel}: torque off not confirmed on motor(s) {ids}: {first}",
+                                     first.hint or "check those motors' power and wiring")

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hal import MissingServo, PortError, Robot
+from hal import CommunicationError, MissingServo, PortError, Robot
 from hal.can import MODELS, CanServoBus, MitEmulator, open_can
 from hal.can.mit import (
     MitCommand,
@@ -118,11 +118,52 @@ def test_readings_are_stamped_by_the_clock_it_is_given(chain):
 
 def test_a_silent_motor_is_named_after_bounded_retries(chain):
     bus, emulator = chain
+    bus.set_torque(True)
     emulator.silence(2)
     start = time.monotonic()
     with pytest.raises(MissingServo, match="servo id 2 does not answer"):
         bus.read_state()
     assert time.monotonic() - start < 1.0  # 3 tries x 50 ms, never a hang
+    # closing still turns the answering motor off, and says which one it could not confirm
+    with pytest.raises(CommunicationError, match=r"torque off not confirmed on motor\(s\) 2: servo id 2"):
+        bus.close()
+    assert not emulator.motors[1].enabled
+
+
+class RefusingBus:
+    """A channel whose adapter refuses every frame to one motor (as on bus-off or a full transmit queue)."""
+
+    def __init__(self, bus: can.BusABC, refused_id: int):
+        self.bus, self.refused_id, self.attempts = bus, refused_id, 0
+
+    def send(self, message: can.Message) -> None:
+        if message.arbitration_id == self.refused_id:
+            self.attempts += 1
+            raise can.CanOperationError("Transmit buffer full")
+        self.bus.send(message)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self.bus.recv(timeout)
+
+    def shutdown(self) -> None:
+        self.bus.shutdown()
+
+
+def test_refused_frames_are_retried_then_named_and_close_still_turns_the_others_off():
+    channel = f"adapt-test-{next(_channels)}"
+    motors = can.Bus(interface="virtual", channel=channel)
+    with MitEmulator(motors, {j.id: MODELS[j.model] for j in JOINTS}) as emulator:
+        host = RefusingBus(can.Bus(interface="virtual", channel=channel), refused_id=1)
+        bus = CanServoBus(host, JOINTS, timeout=0.05, retries=2, channel=channel)
+        bus.set_torque(True, ["elbow"])
+        with pytest.raises(CommunicationError, match=f"{channel}: the CAN adapter refused the frame for motor 1") as info:
+            bus.read_state()
+        assert host.attempts == 3 and "ERROR-ACTIVE" in info.value.hint  # bounded: 1 + retries
+        assert emulator.motors[2].enabled
+        with pytest.raises(CommunicationError, match=r"torque off not confirmed on motor\(s\) 1"):
+            bus.close()
+        assert not emulator.motors[2].enabled
+    motors.shutdown()
 
 
 def test_robot_safety_layer_on_the_can_bus(chain):
