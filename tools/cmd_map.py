@@ -172,11 +172,21 @@ def _summary_text(doc: dict[str, Any]) -> str:
     keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
             "sparseness_cm", "orientation_error_deg", "grid", "controller", "variation", "engine", "seed", "complete",
             "evaluated_on"]
-    shown = {"grid": grid_text, "engine": _engine_text}
+    shown = {"grid": grid_text, "engine": _engine_text, "complete": lambda _: _complete_text(doc)}
     rows = [[k, shown.get(k, _fmt)(doc[k])] for k in keys if k in doc]
     if "timing" in doc:
         rows.append(["overhead", f"{100 * doc['timing']['overhead_fraction']:.1f}% of {doc['timing']['total_s']:.1f} s"])
     return table(["", "value"], rows)
+
+
+def _complete_text(doc: dict[str, Any]) -> str:
+    """``yes`` or ``no``, with the run's target where the map records it: a checkpoint read mid-run says how
+    far it has to go."""
+    target = doc.get("target_evaluations")
+    if not target:
+        return "yes" if doc["complete"] else "no"
+    progress = f"{doc['evaluations']:,} of {target:,} evaluations"
+    return f"yes ({progress})" if doc["complete"] else f"no: {progress} (a checkpoint: resuming its run continues it)"
 
 
 def _engine_text(engine: dict[str, Any] | None) -> str:

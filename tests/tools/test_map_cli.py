@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from learning import mapfile
+from learning.archive import GridArchive
 from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask
 from tests.learning.test_tasks import FakeArm, FakeHexapod
 from tools import cli, cmd_map
@@ -50,7 +51,14 @@ def test_new_then_info_report_the_required_keys(fake_sim, capsys, tmp_path):
         assert key in info
     assert info["filled"] == len(mapfile.load(path)) and info["coverage"] == info["filled"] / 900
     code, text, _ = _run(capsys, "map", "info", str(path))
-    assert "coverage" in text and "qd_score" in text
+    assert "coverage" in text and "qd_score" in text and "yes (1,200 of 1,200 evaluations)" in text
+
+
+def test_info_on_a_checkpoint_says_how_far_its_run_has_to_go(capsys, tmp_path):
+    path = mapfile.save(tmp_path / "part.npz", GridArchive([4], [0.0], [1.0], 2),
+                        {"task": "arm", "evaluations": 60200, "target_evaluations": 100200, "complete": False})
+    code, text, _ = _run(capsys, "map", "info", str(path))
+    assert code == 0 and "no: 60,200 of 100,200 evaluations (a checkpoint: resuming its run continues it)" in text
 
 
 def test_the_real_arm_builds_a_map_and_logs_its_measures(capsys, tmp_path):
