@@ -33,6 +33,7 @@ THESIS_ARM = {"source": "Cully, Creative Adaptation through Learning, ch. 4 (Fig
               "maps": 15, "evaluations": 20_000_000, "conditions": 14, "success_cm": 5.0}
 DAMAGED = "C2-C6"  # the thesis' "five damage conditions"
 ALL = "all"  # every condition of a reaching robot together
+BUDGET_ROWS = 5  # the maps are also compared at the logged budgets nearest each fifth of the reference's largest
 
 
 
@@ -100,6 +101,36 @@ def maps_at_common_budget(protocol: Protocol) -> tuple[dict[str, list[dict[str, 
     return finals, budget
 
 
+def maps_against_budget(curves: dict[str, list[dict[str, Any]]], reference: str, seeds: int,
+                        shown: int) -> list[dict[str, Any]]:
+    """The maps' comparison at other budgets, from their curves: at the logged budgets nearest each fifth of the
+    largest one all the reference operator's maps have logged (``shown``, the maps table's own, left out),
+    every operator whose ``seeds`` maps have all logged that budget, tested against the reference as the maps
+    table is (a budget no other operator has reached is left out). Whether a lead grows, holds or closes with the
+    budget is then a row per budget, each with its test."""
+    def logged(variation: str) -> set[int]:
+        maps = curves.get(variation, [])
+        return set.intersection(*(set(c["evaluations"]) for c in maps)) if len(maps) == seeds else set()
+
+    points = sorted(logged(reference))
+    if not points:
+        return []
+    targets = [points[-1] * i / BUDGET_ROWS for i in range(1, BUDGET_ROWS + 1)]
+    budgets = sorted({min(points, key=lambda e, t=t: (abs(e - t), e)) for t in targets} - {shown})
+    out = []
+    for budget in budgets:
+        finals = {variation: [{"seed": c["seed"], **{key: c[key][c["evaluations"].index(budget)] for key in MEASURES}}
+                              for c in maps]
+                  for variation, maps in curves.items() if budget in logged(variation)}
+        if len(finals) < 2:
+            continue
+        out.append({"evaluations": budget,
+                    "operators": {variation: {key: describe([m[key] for m in maps]) for key in MEASURES}
+                                  for variation, maps in finals.items()},
+                    "tests": _operator_tests(finals, reference, ())})
+    return out
+
+
 def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """Everything the page shows, from the maps and the finished units ``runs`` (``protocol.results``)."""
     building = maps_at_common_budget(protocol)
@@ -108,6 +139,9 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     if building is not None:
         maps["budget"] = building[1]
         maps["waiting"] = [v for v in protocol.maps.variations if v not in finals]
+    curves = map_curves(protocol)
+    maps["budgets"] = maps_against_budget(curves, protocol.adaptation.variations[0], len(protocol.maps.seeds),
+                                          building[1] if building else protocol.maps.evaluations)
     reference = protocol.sources[0].name
     kind = scenarios.task_scenario(protocol.maps.task).kind
     mine = [r for r in runs if r["source"] == reference]
@@ -115,7 +149,7 @@ def analyse(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
                          **({"base": str(protocol.base)} if protocol.base else {}),
                          "reaches": scenarios.reaches(kind), "maps": vars(protocol.maps), "adaptation": vars(protocol.adaptation)},
             "maps": maps,
-            "curves": map_curves(protocol),
+            "curves": curves,
             "adaptation": (_reach_section(mine) if scenarios.reaches(kind) else
                            _adaptation_section(mine, protocol.adaptation.conditions)),
             "sources": _sources_section(protocol, runs),

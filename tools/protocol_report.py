@@ -26,6 +26,7 @@ from tools.protocol_analysis import (
     THESIS_TRIALS,
     analyse,
     base_runs,
+    ratio,
 )
 from tools.protocol_figures import (
     plot_base,
@@ -157,8 +158,37 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
         lines += ["", f"With {_count(smallest, 'finished map')} per operator a one-sided Mann-Whitney test cannot go below "
                   f"p = {1 / math.comb(2 * smallest, smallest):.2g}: a difference between operators needs more seeds "
                   "to be shown."]
+    lines += _budgets_part(doc)
     lines += ["", f"![coverage, QD-score and best elite against evaluations]({CURVES_FIGURE})", ""]
     return lines
+
+
+def _budgets_part(doc: dict[str, Any]) -> list[str]:
+    budgets = doc["maps"]["budgets"]
+    if not budgets:
+        return []
+    reference = doc["protocol"]["adaptation"]["variations"][0]
+    unit = "" if doc["protocol"]["reaches"] else " (m)"
+    rows = []
+    for budget in budgets:
+        for variation, d in budget["operators"].items():
+            rows.append([f"{budget['evaluations']:,}", f"`{variation}`", str(d["coverage"]["n"]), _cell(d["coverage"], 1, 100),
+                         _cell(d["qd_score"], 0), _cell(d["best"], 2),
+                         "-" if variation == reference else _ratios(d, budget["operators"].get(reference)),
+                         _p_cell(budget["tests"].get(variation))])
+    return ["", "### Against the budget", "",
+            f"The same comparison at other budgets, from the maps' curves: at the logged budgets nearest each fifth of "
+            f"`{reference}`'s largest, every operator whose maps have all logged it; `x {reference}` is the ratio of "
+            "the medians.", "",
+            markdown_table(["evaluations", "operator", "maps", "coverage %", "QD-score", f"best{unit}",
+                            f"x {reference}: coverage / QD / best", "p coverage / QD / best (higher, lower)"], rows)]
+
+
+def _ratios(d: dict[str, Any], reference: dict[str, Any] | None) -> str:
+    if reference is None:
+        return "-"
+    values = [ratio(d[key]["median"], reference[key]["median"]) for key in MEASURES]
+    return " / ".join("-" if r is None else f"{r:.2f}" for r in values)
 
 
 def _p_cell(tests: dict[str, Any] | None, missing: str = "reference") -> str:
@@ -389,8 +419,27 @@ def discussion(doc: dict[str, Any]) -> list[str]:
     against = doc["maps"].get("against", {"operator": None, "tests": {}})
     out += [_operator_verdict(variation, reference, tests) for variation, tests in doc["maps"]["tests"].items()]
     out += [_operator_verdict(variation, against["operator"], tests) for variation, tests in against["tests"].items()]
+    out += _budgets_discussion(doc)
     out += _reach_discussion(doc) if doc["protocol"]["reaches"] else _walk_discussion(doc)
     return out + _sources_discussion(doc) + _base_discussion(doc)
+
+
+def _budgets_discussion(doc: dict[str, Any]) -> list[str]:
+    """Per operator compared at two budgets or more: how its medians against the reference's move."""
+    budgets = doc["maps"]["budgets"]
+    reference = doc["protocol"]["adaptation"]["variations"][0]
+    out = []
+    for variation in dict.fromkeys(v for b in budgets for v in b["operators"] if v != reference):
+        seen = [b for b in budgets if variation in b["operators"] and reference in b["operators"]]
+        if len(seen) < 2:
+            continue
+        first, last = (_ratios(b["operators"][variation], b["operators"][reference]).split(" / ")
+                       for b in (seen[0], seen[-1]))
+        moves = ", ".join(f"{name} {a}x to {b}x" for name, a, b in zip(MEASURES.values(), first, last, strict=True)
+                          if "-" not in (a, b))
+        out.append(f"From {seen[0]['evaluations']:,} to {seen[-1]['evaluations']:,} evaluations, `{variation}` against "
+                   f"`{reference}` (ratio of medians): {moves}.")
+    return out
 
 
 def _operator_verdict(variation: str, reference: str, tests: dict[str, Any]) -> str:

@@ -21,6 +21,7 @@ from tools.protocol_analysis import (
     _adaptation_section,
     _maps_section,
     _sources_section,
+    maps_against_budget,
     maps_at_common_budget,
 )
 from tools.protocol_report import _adapted_maps, _multiplicity, discussion, write_report
@@ -457,7 +458,7 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     damaged = section["conditions"][DAMAGED]
     assert all(t["greater"]["significant"] and not t["less"]["significant"] for t in damaged["tests"].values())
     assert damaged["ite"]["vs_intact"]["median"] == pytest.approx(0.835)
-    doc = {"maps": {"operators": {}, "tests": {}}, "protocol": {"reaches": False, "adaptation": {"variations": ["thesis"]}},
+    doc = {"maps": {"operators": {}, "tests": {}, "budgets": []}, "protocol": {"reaches": False, "adaptation": {"variations": ["thesis"]}},
            "adaptation": section, "sources": {"reference": "hexapod-duty/thesis", "sources": {}}}
     assert any(line.startswith(f"{DAMAGED}: IT&E beats best elite") for line in discussion(_json(doc)))
 
@@ -480,7 +481,7 @@ def test_every_operator_is_tested_against_the_thesis_and_against_the_one_compare
     section = _maps_section(finals, "thesis", "isoline")
     assert set(section["tests"]) == {"isoline", "cmame"}
     assert section["against"]["operator"] == "isoline" and set(section["against"]["tests"]) == {"cmame"}
-    doc = {"maps": section, "protocol": {"reaches": True, "adaptation": {"variations": ["thesis", "isoline"]}},
+    doc = {"maps": {**section, "budgets": []}, "protocol": {"reaches": True, "adaptation": {"variations": ["thesis", "isoline"]}},
            "adaptation": {"conditions": {}, "order": []}, "sources": {"reference": "x", "sources": {}}}
     lines = discussion(_json(doc))
     assert "Operator `isoline` beats `thesis` on coverage, QD-score (Mann-Whitney over seeds)." in lines
@@ -488,6 +489,41 @@ def test_every_operator_is_tested_against_the_thesis_and_against_the_one_compare
     assert ("Operator `cmame` beats `isoline` on best elite and is worse on coverage, QD-score "
             "(Mann-Whitney over seeds).") in lines
     assert "against" not in _maps_section(finals, "thesis")
+
+
+def test_maps_are_also_compared_at_the_budgets_nearest_each_fifth_from_their_curves():
+    from scipy.stats import mannwhitneyu
+
+    logged = [1000, 2200, 3000, 4200, 5000, 6200, 7000, 8200, 9000, 10200, 11000, 12200, 13000, 14200, 15000]
+
+    def curves(scale, seeds=(1, 2, 3, 4), until=15000):
+        points = [e for e in logged if e <= until]
+        return [{"seed": s, "evaluations": points, "coverage": [scale * (e / 15000) * (1 + 0.01 * s) for e in points],
+                 "qd_score": [scale * e * (1 + 0.01 * s) for e in points], "best": [0.5 + 0.01 * s] * len(points)}
+                for s in seeds]
+
+    data = {"isoline": curves(0.3), "random": curves(0.15), "late": curves(0.5, until=5000),
+            "partial": curves(0.9, seeds=(1, 2, 3))}
+    budgets = maps_against_budget(data, "isoline", 4, shown=15000)
+    # fifths of 15,000 are 3,000, 6,000, 9,000, 12,000 and 15,000, the maps table's own budget
+    assert [b["evaluations"] for b in budgets] == [3000, 6200, 9000, 12200]
+    assert [list(b["operators"]) for b in budgets] == [["isoline", "random", "late"]] + [["isoline", "random"]] * 3
+    at = budgets[1]
+    i = logged.index(6200)
+    lower = mannwhitneyu([c["coverage"][i] for c in data["random"]], [c["coverage"][i] for c in data["isoline"]],
+                         alternative="less").pvalue
+    assert at["tests"]["random"]["coverage"]["less"]["p"] == pytest.approx(lower)
+    assert at["tests"]["random"]["coverage"]["less"]["significant"] and "isoline" not in at["tests"]
+    assert at["operators"]["random"]["coverage"]["median"] == pytest.approx(0.15 * 6200 / 15000 * 1.025)
+    doc = _json({"maps": {"operators": {}, "tests": {}, "budgets": budgets}, "adaptation": _adaptation_section([], []),
+                 "protocol": {"reaches": False, "adaptation": {"variations": ["isoline"]}},
+                 "sources": {"reference": "x", "sources": {}}})
+    lines = discussion(doc)
+    assert ("From 3,000 to 12,200 evaluations, `random` against `isoline` (ratio of medians): coverage 0.50x to "
+            "0.50x, QD-score 0.50x to 0.50x, best elite 1.00x to 1.00x.") in lines
+    assert not any("`late` against" in line for line in lines)  # met at one budget only: no trend to tell
+    assert maps_against_budget(data, "partial", 4, shown=15000) == []  # the reference's maps have not all logged
+    assert maps_against_budget({"isoline": data["isoline"]}, "isoline", 4, shown=15000) == []  # nothing to compare
 
 
 def test_the_report_counts_its_tests_for_a_bonferroni_bound():
@@ -522,7 +558,7 @@ def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_pa
         return out
 
     def lines(gain: float) -> list[str]:
-        return discussion(_json({"maps": {"operators": {}, "tests": {}}, "adaptation": _adaptation_section([], []),
+        return discussion(_json({"maps": {"operators": {}, "tests": {}, "budgets": []}, "adaptation": _adaptation_section([], []),
                                  "protocol": {"reaches": False, "adaptation": {"variations": ["thesis"]}},
                                  "sources": _sources_section(plan, runs(gain))}))
 
@@ -546,7 +582,7 @@ def test_with_three_operators_the_others_are_also_compared_with_the_second(tmp_p
     against = _sources_section(plan, runs, second=True)
     assert against["reference"] == "hexapod-duty/random"
     assert list(against["sources"]) == ["hexapod-duty/isoline"]  # not the first, not [descriptor]'s maps
-    lines = discussion(_json({"maps": {"operators": {}, "tests": {}}, "adaptation": _adaptation_section([], []),
+    lines = discussion(_json({"maps": {"operators": {}, "tests": {}, "budgets": []}, "adaptation": _adaptation_section([], []),
                               "protocol": {"reaches": False, "adaptation": {"variations": ["thesis"]}},
                               "sources": _sources_section(plan, runs), "sources_against": against}))
     assert any(line.startswith("C4:2: IT&E from `hexapod-duty/isoline` maps walks further than from "
