@@ -7,6 +7,8 @@
     python bench/bench_map_elites.py ribs --task hexapod-duty --evals 2000
     python bench/bench_map_elites.py control --task arm --evals 100000   # MAP-Elites vs random sampling
     python bench/bench_map_elites.py operators --joints 36 --evals 15000,100000  # operators vs budget
+    python bench/bench_map_elites.py emitters --evals 15000 --seeds 1,2,3,4 \
+        --baseline 'docs/protocol/maps/hexapod-duty-cmame-seed{seed}.npz'  # CMA-ME's settings on the hexapod
 
 Machines are shared and noisy: compare the figures of one run with each other (ratios), not across runs.
 ``ribs`` needs the ``bench`` extra (``pip install ribs``).
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from typing import Any
 
@@ -200,6 +203,81 @@ def bench_operators(evals: tuple[int, ...], joints: int = 36, seeds: tuple[int, 
     return rows
 
 
+EMITTER_SETTINGS = ({"emitters": 5}, {"emitters": 20}, {"sigma0": 0.05}, {"sigma0": 0.2})
+"""CMA-ME's settings tried against its defaults (10 emitters, sigma0 0.1), one at a time."""
+
+
+def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int, ...] = (1, 2, 3, 4),
+                   settings: tuple[dict[str, Any], ...] = EMITTER_SETTINGS, baseline: str | None = None,
+                   workers: int = 1) -> dict[str, Any]:
+    """CMA-ME with each of ``settings`` against its defaults on a map task, at one budget: each setting's maps
+    (one per seed, built as a protocol builds them), and Mann-Whitney one-sided tests of coverage, QD-score
+    and best elite against the default's maps. ``baseline`` (a path with ``{seed}``) reads the default's maps
+    from finished ones instead of building them, after checking their budget and settings."""
+    from learning import mapfile
+    from learning.evaluation import make_evaluator
+    from learning.stats import compare, describe
+    from learning.variation import CMAImprovement
+
+    task = _task(task_name)
+    low, high = float(task.variation().low), float(task.variation().high)
+    default = CMAImprovement(low=low, high=high)
+    rows: list[dict[str, Any]] = []
+    if baseline is not None:
+        for seed in _baseline_seeds(baseline):
+            m = mapfile.load(baseline.format(seed=seed))
+            config = (m.state or {}).get("variation", {})
+            if m.evaluations != evals or {k: config.get(k) for k in ("operator", "emitters", "sigma0", "learn_from")} != {
+                    k: default.config()[k] for k in ("operator", "emitters", "sigma0", "learn_from")}:
+                raise SystemExit(f"{baseline.format(seed=seed)}: not a default CMA-ME map of {evals} evaluations")
+            rows.append({"setting": "default", "seed": seed, **_measures(summary(
+                m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0)))})
+    todo = ([] if baseline is not None else [{}]) + list(settings)
+    with make_evaluator(task, workers=workers) as evaluator:
+        for setting in todo:
+            for seed in seeds:
+                operator = CMAImprovement(low=low, high=high, **setting)
+                driver = MapElites(task.archive(), operator, seed=seed, batch_size=task.batch_size,
+                                   initial=task.initial_batch)
+                driver.run(evals, evaluator, progress=False)
+                rows.append({"setting": _setting_name(setting), "seed": seed,
+                             **_measures(archive_summary(driver.archive, task.qd_offset))})
+                print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # a long run shows each map it finishes
+    names = list(dict.fromkeys(r["setting"] for r in rows))
+    by = {name: [r for r in rows if r["setting"] == name] for name in names}
+    table = []
+    for name in names:
+        entry: dict[str, Any] = {"setting": name, **{k: describe([r[k] for r in by[name]]) for k in MEASURE_KEYS}}
+        if name != "default":
+            entry["p"] = {k: {way: compare([r[k] for r in by[name]], [r[k] for r in by["default"]], paired=False,
+                                           alternative=way).p for way in ("greater", "less")} for k in MEASURE_KEYS}
+        table.append(entry)
+    return {"task": task_name, "evaluations": evals, "default": {"emitters": default.emitters, "sigma0": default.sigma0},
+            "rows": rows, "summary": table}
+
+
+MEASURE_KEYS = ("coverage", "qd_score", "best")
+
+
+def _measures(s: dict[str, Any]) -> dict[str, float]:
+    return {k: float(s[k]) for k in MEASURE_KEYS}
+
+
+def _setting_name(setting: dict[str, Any]) -> str:
+    return ", ".join(f"{k} {v:g}" for k, v in setting.items()) or "default"
+
+
+def _baseline_seeds(pattern: str) -> list[int]:
+    """The seeds of the files ``pattern`` (a path with ``{seed}`` in its file name) names."""
+    import re
+    from pathlib import Path
+
+    path = Path(pattern)
+    name = re.compile(re.escape(path.name).replace(re.escape("{seed}"), r"(\d+)") + "$")
+    found = (name.match(p.name) for p in path.parent.glob(path.name.replace("{seed}", "*")))
+    return sorted(int(m.group(1)) for m in found if m)
+
+
 def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float) -> dict[str, Any]:
     return {"library": name, "evaluations": evals, "filled": s["filled"], "coverage": s["coverage"],
             "qd_score": s["qd_score"], "best": s["best"], "mean": s["mean"], "wall_s": wall,
@@ -208,11 +286,20 @@ def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("what", choices=("insert", "variation", "overhead", "ribs", "control", "operators"))
+    parser.add_argument("what", choices=("insert", "variation", "overhead", "ribs", "control", "operators", "emitters"))
     parser.add_argument("--evals", default=None, help="evaluations (operators: a comma-separated list)")
     parser.add_argument("--joints", type=int, default=36, help="operators: joints of the planar arm")
     parser.add_argument("--task", default=None)
+    parser.add_argument("--seeds", default="1,2,3,4", help="emitters: map seeds, comma-separated")
+    parser.add_argument("--baseline", default=None, metavar="PATH",
+                        help="emitters: the default's finished maps, a path with {seed} (else they are built)")
+    parser.add_argument("--workers", type=int, default=1, help="emitters: local processes that evaluate")
     args = parser.parse_args()
+    if args.what == "emitters":
+        seeds = tuple(int(s) for s in args.seeds.split(","))
+        print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds,
+                                        baseline=args.baseline, workers=args.workers), indent=2))
+        return
     if args.what == "operators":
         budgets = tuple(int(b) for b in (args.evals or "15000,100000").split(","))
         print(json.dumps(bench_operators(budgets, args.joints), indent=2))

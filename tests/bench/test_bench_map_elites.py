@@ -13,3 +13,21 @@ def test_the_variation_bench_times_every_operator_a_map_can_name():
     assert [r["operator"] for r in rows] == list(CHOICES)
     for row in rows:
         assert row["ms_per_batch"] > 0 and row["us_per_offspring"] == pytest.approx(1e3 * row["ms_per_batch"] / 20)
+
+
+def test_the_emitters_bench_builds_maps_as_the_command_line_does_and_tests_each_setting(tmp_path):
+    from tools import cli
+
+    for seed in (1, 2):
+        assert cli.main(["map", "new", "--task", "arm", "--variation", "cmame", "--evals", "1200", "--seed", str(seed),
+                         "--workers", "1", "--out", str(tmp_path / f"arm-seed{seed}.npz")]) == 0
+    built = bench_map_elites.bench_emitters(1200, "arm", seeds=(1, 2), settings=({"emitters": 3},))
+    read = bench_map_elites.bench_emitters(1200, "arm", seeds=(1, 2), settings=({"emitters": 3},),
+                                           baseline=str(tmp_path / "arm-seed{seed}.npz"))
+    assert built["rows"] == read["rows"]  # the default's maps, built here, are the command line's maps
+    assert [r["setting"] for r in read["rows"]] == ["default", "default", "emitters 3", "emitters 3"]
+    other = read["summary"][1]
+    assert other["setting"] == "emitters 3" and set(other["p"]) == {"coverage", "qd_score", "best"}
+    assert all(0 < p <= 1 for ways in other["p"].values() for p in ways.values())
+    with pytest.raises(SystemExit, match="not a default CMA-ME map of 2000 evaluations"):
+        bench_map_elites.bench_emitters(2000, "arm", seeds=(1,), settings=(), baseline=str(tmp_path / "arm-seed{seed}.npz"))
