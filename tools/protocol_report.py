@@ -174,7 +174,8 @@ def _budgets_part(doc: dict[str, Any]) -> list[str]:
         for variation, d in budget["operators"].items():
             rows.append([f"{budget['evaluations']:,}", f"`{variation}`", str(d["coverage"]["n"]), _cell(d["coverage"], 1, 100),
                          _cell(d["qd_score"], 0), _cell(d["best"], 2),
-                         "-" if variation == reference else _ratios(d, budget["operators"].get(reference)),
+                         "-" if variation == reference else " / ".join(
+                             _times(r) for r in _ratios(d, budget["operators"][reference])),
                          _p_cell(budget["tests"].get(variation))])
     return ["", "### Against the budget", "",
             f"The same comparison at other budgets, from the maps' curves: at the logged budgets nearest each fifth of "
@@ -184,11 +185,13 @@ def _budgets_part(doc: dict[str, Any]) -> list[str]:
                             f"x {reference}: coverage / QD / best", "p coverage / QD / best (higher, lower)"], rows)]
 
 
-def _ratios(d: dict[str, Any], reference: dict[str, Any] | None) -> str:
-    if reference is None:
-        return "-"
-    values = [ratio(d[key]["median"], reference[key]["median"]) for key in MEASURES]
-    return " / ".join("-" if r is None else f"{r:.2f}" for r in values)
+def _ratios(d: dict[str, Any], reference: dict[str, Any]) -> list[float | None]:
+    """Each measure's median over the reference operator's, in the order of ``MEASURES``."""
+    return [ratio(d[key]["median"], reference[key]["median"]) for key in MEASURES]
+
+
+def _times(r: float | None) -> str:
+    return "-" if r is None else f"{r:.2f}"
 
 
 def _p_cell(tests: dict[str, Any] | None, missing: str = "reference") -> str:
@@ -430,13 +433,12 @@ def _budgets_discussion(doc: dict[str, Any]) -> list[str]:
     reference = doc["protocol"]["adaptation"]["variations"][0]
     out = []
     for variation in dict.fromkeys(v for b in budgets for v in b["operators"] if v != reference):
-        seen = [b for b in budgets if variation in b["operators"] and reference in b["operators"]]
+        seen = [b for b in budgets if variation in b["operators"]]  # the reference is at every budget
         if len(seen) < 2:
             continue
-        first, last = (_ratios(b["operators"][variation], b["operators"][reference]).split(" / ")
-                       for b in (seen[0], seen[-1]))
-        moves = ", ".join(f"{name} {a}x to {b}x" for name, a, b in zip(MEASURES.values(), first, last, strict=True)
-                          if "-" not in (a, b))
+        first, last = (_ratios(b["operators"][variation], b["operators"][reference]) for b in (seen[0], seen[-1]))
+        moves = ", ".join(f"{name} {_times(a)}x to {_times(b)}x"
+                          for name, a, b in zip(MEASURES.values(), first, last, strict=True) if None not in (a, b))
         out.append(f"From {seen[0]['evaluations']:,} to {seen[-1]['evaluations']:,} evaluations, `{variation}` against "
                    f"`{reference}` (ratio of medians): {moves}.")
     return out
