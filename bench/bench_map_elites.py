@@ -263,6 +263,12 @@ def _measures(s: dict[str, Any]) -> dict[str, float]:
     return {k: float(s[k]) for k in MEASURE_KEYS}
 
 
+def _setting(text: str) -> dict[str, Any]:
+    """``emitters=5,sigma0=0.2`` as CMAImprovement's keyword arguments (whole numbers as integers)."""
+    pairs = (item.split("=", 1) for item in text.split(",") if item.strip())
+    return {key.strip(): int(value) if value.strip().isdigit() else float(value) for key, value in pairs}
+
+
 def _setting_name(setting: dict[str, Any]) -> str:
     return ", ".join(f"{k} {v:g}" for k, v in setting.items()) or "default"
 
@@ -293,11 +299,15 @@ def main() -> None:
     parser.add_argument("--seeds", default="1,2,3,4", help="emitters: map seeds, comma-separated")
     parser.add_argument("--baseline", default=None, metavar="PATH",
                         help="emitters: the default's finished maps, a path with {seed} (else they are built)")
+    parser.add_argument("--settings", default=None, metavar="K=V[,K=V][;...]",
+                        help="emitters: the settings to try, e.g. 'emitters=5;sigma0=0.2' (default: emitters 5 and "
+                             "20, sigma0 0.05 and 0.2, one at a time)")
     parser.add_argument("--workers", type=int, default=1, help="emitters: local processes that evaluate")
     args = parser.parse_args()
     if args.what == "emitters":
         seeds = tuple(int(s) for s in args.seeds.split(","))
-        print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds,
+        settings = EMITTER_SETTINGS if args.settings is None else tuple(_setting(text) for text in args.settings.split(";"))
+        print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds, settings,
                                         baseline=args.baseline, workers=args.workers), indent=2))
         return
     if args.what == "operators":

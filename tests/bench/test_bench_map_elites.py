@@ -31,3 +31,9 @@ def test_the_emitters_bench_builds_maps_as_the_command_line_does_and_tests_each_
     assert all(0 < p <= 1 for ways in other["p"].values() for p in ways.values())
     with pytest.raises(SystemExit, match="not a default CMA-ME map of 2000 evaluations"):
         bench_map_elites.bench_emitters(2000, "arm", seeds=(1,), settings=(), baseline=str(tmp_path / "arm-seed{seed}.npz"))
+
+
+def test_emitter_settings_read_from_the_command_line():
+    assert bench_map_elites._setting("emitters=5, sigma0=0.2") == {"emitters": 5, "sigma0": 0.2}
+    assert isinstance(bench_map_elites._setting("emitters=5")["emitters"], int)  # CMAImprovement wants an int
+    assert bench_map_elites._setting_name({"emitters": 5, "sigma0": 0.2}) == "emitters 5, sigma0 0.2"
