@@ -30,6 +30,7 @@ from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, summary
 from learning.tasks import Task
 from learning.variation import DiscreteResample, IsoLineDD
+from tools.protocol_analysis import MEASURES
 
 
 def bench_insert(total: int = 2_000_000, batches: tuple[int, ...] = (400, 4000, 100_000)) -> list[dict[str, Any]]:
@@ -214,7 +215,6 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     (one per seed, built as a protocol builds them), and Mann-Whitney one-sided tests of coverage, QD-score
     and best elite against the default's maps. ``baseline`` (a path with ``{seed}``) reads the default's maps
     from finished ones instead of building them, after checking their budget and settings."""
-    from learning import mapfile
     from learning.evaluation import make_evaluator
     from learning.stats import compare, describe
     from learning.variation import CMAImprovement
@@ -222,16 +222,7 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     task = _task(task_name)
     low, high = float(task.variation().low), float(task.variation().high)
     default = CMAImprovement(low=low, high=high)
-    rows: list[dict[str, Any]] = []
-    if baseline is not None:
-        for seed in _baseline_seeds(baseline):
-            m = mapfile.load(baseline.format(seed=seed))
-            config = (m.state or {}).get("variation", {})
-            if m.evaluations != evals or {k: config.get(k) for k in ("operator", "emitters", "sigma0", "learn_from")} != {
-                    k: default.config()[k] for k in ("operator", "emitters", "sigma0", "learn_from")}:
-                raise SystemExit(f"{baseline.format(seed=seed)}: not a default CMA-ME map of {evals} evaluations")
-            rows.append({"setting": "default", "seed": seed, **_measures(summary(
-                m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0)))})
+    rows = [] if baseline is None else _baseline_rows(baseline, evals, default)
     todo = ([] if baseline is not None else [{}]) + list(settings)
     with make_evaluator(task, workers=workers) as evaluator:
         for setting in todo:
@@ -247,20 +238,38 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     by = {name: [r for r in rows if r["setting"] == name] for name in names}
     table = []
     for name in names:
-        entry: dict[str, Any] = {"setting": name, **{k: describe([r[k] for r in by[name]]) for k in MEASURE_KEYS}}
+        entry: dict[str, Any] = {"setting": name, **{k: describe([r[k] for r in by[name]]) for k in MEASURES}}
         if name != "default":
             entry["p"] = {k: {way: compare([r[k] for r in by[name]], [r[k] for r in by["default"]], paired=False,
-                                           alternative=way).p for way in ("greater", "less")} for k in MEASURE_KEYS}
+                                           alternative=way).p for way in ("greater", "less")} for k in MEASURES}
         table.append(entry)
     return {"task": task_name, "evaluations": evals, "default": {"emitters": default.emitters, "sigma0": default.sigma0},
             "rows": rows, "summary": table}
 
 
-MEASURE_KEYS = ("coverage", "qd_score", "best")
+def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any]]:
+    """The measures of the finished maps ``pattern`` names, each checked to be a default CMA-ME map of ``evals``
+    evaluations (a map of other settings or budget would make the comparison a different one)."""
+    from learning import mapfile
+
+    seeds = _baseline_seeds(pattern)
+    if not seeds:
+        raise SystemExit(f"{pattern}: no map matches")
+    keys = ("operator", "emitters", "sigma0", "learn_from")
+    rows = []
+    for seed in seeds:
+        path = pattern.format(seed=seed)
+        m = mapfile.load(path)
+        config = (m.state or {}).get("variation", {})
+        if m.evaluations != evals or any(config.get(k) != default.config()[k] for k in keys):
+            raise SystemExit(f"{path}: not a default CMA-ME map of {evals} evaluations")
+        rows.append({"setting": "default", "seed": seed, **_measures(summary(
+            m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0)))})
+    return rows
 
 
 def _measures(s: dict[str, Any]) -> dict[str, float]:
-    return {k: float(s[k]) for k in MEASURE_KEYS}
+    return {k: float(s[k]) for k in MEASURES}
 
 
 def _setting(text: str) -> dict[str, Any]:

@@ -31,6 +31,8 @@ def test_the_emitters_bench_builds_maps_as_the_command_line_does_and_tests_each_
     assert all(0 < p <= 1 for ways in other["p"].values() for p in ways.values())
     with pytest.raises(SystemExit, match="not a default CMA-ME map of 2000 evaluations"):
         bench_map_elites.bench_emitters(2000, "arm", seeds=(1,), settings=(), baseline=str(tmp_path / "arm-seed{seed}.npz"))
+    with pytest.raises(SystemExit, match="no map matches"):
+        bench_map_elites.bench_emitters(1200, "arm", seeds=(1,), settings=(), baseline=str(tmp_path / "x-seed{seed}.npz"))
 
 
 def test_emitter_settings_read_from_the_command_line():
