@@ -243,8 +243,11 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
             entry["p"] = {k: {way: compare([r[k] for r in by[name]], [r[k] for r in by["default"]], paired=False,
                                            alternative=way).p for way in ("greater", "less")} for k in MEASURES}
         table.append(entry)
-    return {"task": task_name, "evaluations": evals, "default": {"emitters": default.emitters, "sigma0": default.sigma0},
-            "rows": rows, "summary": table}
+    from tools.common import run_provenance
+
+    return {"task": task_name, "evaluations": evals, "seeds": list(seeds), "baseline": baseline,
+            "default": {"emitters": default.emitters, "sigma0": default.sigma0}, "rows": rows, "summary": table,
+            "provenance": run_provenance()}
 
 
 def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any]]:
