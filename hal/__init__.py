@@ -16,6 +16,7 @@ from hal.errors import (
     RobotStopped,
     SafetyError,
     ServoError,
+    TorqueOffNotConfirmed,
 )
 from hal.interfaces import Camera, Clock, Odometry, ServoBus, WallClock
 from hal.robot import JointLimits, Robot
@@ -25,6 +26,7 @@ __all__ = [
     "AdaptError", "Camera", "CameraIntrinsics", "Clock", "CommunicationError", "CommunicationTimeout",
     "ConfigurationError", "CorruptPacket", "Frame", "HardwareError", "JointLimitError", "JointLimits",
     "JointState", "MissingServo", "Odometry", "PortError", "PortNotFound", "PortPermissionDenied", "Pose2D",
-    "Robot", "RobotDescription", "RobotStopped", "SafetyError", "ServoBus", "ServoError", "WallClock",
+    "Robot", "RobotDescription", "RobotStopped", "SafetyError", "ServoBus", "ServoError", "TorqueOffNotConfirmed",
+    "WallClock",
     "load_description", "shipped",
 ]

@@ -6,7 +6,7 @@ Every error carries a ``hint`` (the fix) so the command-line tools can print one
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 
 class AdaptError(Exception):
@@ -34,6 +34,16 @@ class HardwareError(AdaptError):
 
 class CommunicationError(HardwareError):
     """A transaction on a bus failed."""
+
+
+class TorqueOffNotConfirmed(CommunicationError):
+    """Closing a bus could not confirm that these actuators went limp (each was tried): check them by hand."""
+
+    def __init__(self, where: str, failures: Sequence[tuple[int, HardwareError]], unit: str = "servo"):
+        self.ids = [i for i, _ in failures]
+        first = failures[0][1]
+        super().__init__(f"{where}: torque off not confirmed on {unit}(s) {', '.join(map(str, self.ids))}: {first}",
+                         first.hint or f"check those {unit}s' power and cabling")
 
 
 class CommunicationTimeout(CommunicationError):

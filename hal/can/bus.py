@@ -30,6 +30,7 @@ from hal.errors import (
     PortError,
     PortNotFound,
     PortPermissionDenied,
+    TorqueOffNotConfirmed,
 )
 from hal.interfaces import Clock, ServoBus, WallClock
 from hal.types import JointState
@@ -174,7 +175,4 @@ class CanServoBus(ServoBus):
         finally:
             self._bus.shutdown()
         if failures:
-            ids = ", ".join(str(i) for i, _ in failures)
-            first = failures[0][1]
-            raise CommunicationError(f"{self._channel}: torque off not confirmed on motor(s) {ids}: {first}",
-                                     first.hint or "check those motors' power and wiring")
+            raise TorqueOffNotConfirmed(self._channel, failures, unit="motor")

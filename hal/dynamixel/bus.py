@@ -19,7 +19,13 @@ from hal.description import JointConfig, RobotDescription
 from hal.dynamixel.port import DynamixelPort, SlotReply
 from hal.dynamixel.tables import SHIPPED, Model, Register, RegisterError
 from hal.dynamixel.transport import SerialTransport, Transport
-from hal.errors import CommunicationError, ConfigurationError, CorruptPacket, HardwareError, MissingServo
+from hal.errors import (
+    ConfigurationError,
+    CorruptPacket,
+    HardwareError,
+    MissingServo,
+    TorqueOffNotConfirmed,
+)
 from hal.interfaces import Clock, ServoBus, WallClock
 from hal.robot import Robot
 from hal.types import JointState
@@ -319,10 +325,7 @@ class DynamixelBus(ServoBus):
         finally:
             self.port.close()
         if failures:
-            ids = ", ".join(str(i) for i, _ in failures)
-            first = failures[0][1]
-            raise CommunicationError(f"{self.port.name}: torque off not confirmed on servo(s) {ids}: {first}",
-                                     first.hint or "check those servos' power and cabling")
+            raise TorqueOffNotConfirmed(self.port.name, failures)
 
     def _confirm_torque_off(self) -> list[tuple[int, HardwareError]]:
         """A SYNC WRITE gets no reply, so read each servo's torque back and write it off again where a lost

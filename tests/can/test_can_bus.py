@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hal import CommunicationError, MissingServo, PortError, Robot
+from hal import CommunicationError, MissingServo, PortError, Robot, TorqueOffNotConfirmed
 from hal.can import MODELS, CanServoBus, MitEmulator, open_can
 from hal.can.mit import (
     MitCommand,
@@ -125,8 +125,9 @@ def test_a_silent_motor_is_named_after_bounded_retries(chain):
         bus.read_state()
     assert time.monotonic() - start < 1.0  # 3 tries x 50 ms, never a hang
     # closing still turns the answering motor off, and says which one it could not confirm
-    with pytest.raises(CommunicationError, match=r"torque off not confirmed on motor\(s\) 2: servo id 2"):
+    with pytest.raises(TorqueOffNotConfirmed, match=r"torque off not confirmed on motor\(s\) 2: servo id 2") as info:
         bus.close()
+    assert info.value.ids == [2] and "CAN wiring" in info.value.hint
     assert not emulator.motors[1].enabled
 
 
