@@ -27,7 +27,7 @@ import numpy as np
 from learning.archive import GridArchive, Replacement
 from learning.evaluation import Evaluator
 from learning.map_elites import MapElites, MetricsLog
-from learning.metrics import archive_summary, summary
+from learning.metrics import archive_summary, map_summary, summary
 from learning.tasks import Task
 from learning.variation import DiscreteResample, IsoLineDD
 from tools.protocol_analysis import MEASURES
@@ -266,8 +266,7 @@ def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any
         config = (m.state or {}).get("variation", {})
         if m.evaluations != evals or any(config.get(k) != default.config()[k] for k in keys):
             raise SystemExit(f"{path}: not a default CMA-ME map of {evals} evaluations")
-        rows.append({"setting": "default", "seed": seed, **_measures(summary(
-            m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0)))})
+        rows.append({"setting": "default", "seed": seed, **_measures(map_summary(m))})
     return rows
 
 

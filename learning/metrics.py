@@ -42,6 +42,11 @@ def archive_summary(archive: Any, qd_offset: float = 0.0) -> dict[str, Any]:
     return summary(archive.performance[archive.filled], archive.cells, qd_offset)
 
 
+def map_summary(m: Any) -> dict[str, Any]:
+    """:func:`summary` of a :class:`learning.mapfile.Map`, with the QD-score offset its run recorded."""
+    return summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
+
+
 def arc_length(points: np.ndarray) -> np.ndarray:
     """Curvilinear abscissa of each point along the circle through the start, centred on the lateral
     axis, that reaches it (forwards or backwards): chord * psi / sin(psi), psi the chord's angle to the

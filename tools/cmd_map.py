@@ -28,7 +28,7 @@ import numpy as np
 from hal.errors import AdaptError
 from learning import mapfile
 from learning.legged import TASKS as LEGGED_TASKS
-from learning.metrics import mean_orientation_error, sparseness, summary
+from learning.metrics import map_summary, mean_orientation_error, sparseness
 from learning.variation import CHOICES
 from tools import scenarios
 from tools.common import (
@@ -143,7 +143,7 @@ def _task_name(args: argparse.Namespace) -> str:
 
 def _summary(m: mapfile.Map) -> dict[str, Any]:
     meta = m.metadata
-    doc = summary(m.performance, m.cell_count, float(meta.get("qd_offset", 0.0) or 0.0))
+    doc = map_summary(m)
     doc.update(evaluations=m.evaluations, complete=bool(meta.get("complete", False)),
                target_evaluations=meta.get("target_evaluations"), seed=meta.get("seed"),
                controller=meta.get("controller"), model_hash=meta.get("model_hash"),
@@ -301,7 +301,7 @@ def cmd_plot(args: argparse.Namespace) -> Result:
         points = _nested(ax, m, names)
         layout = "nested grids"
     fig.colorbar(points, ax=ax, label=m.metadata.get("performance") or "performance")
-    s = summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
+    s = map_summary(m)
     ax.set_title(f"{m.metadata.get('task', 'map')}: {s['filled']} / {s['cells']} cells, "
                  f"{m.evaluations} evaluations")
     save(fig, args.out)

@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from learning import mapfile
-from learning.metrics import summary
+from learning.metrics import map_summary
 from learning.stats import compare, compare_successes, describe, proportion_ci
 from tools import scenarios
 from tools.protocol import BUILD_KEYS, METHODS, Protocol, Source, curve_points, load, results
@@ -69,7 +69,7 @@ def map_finals(protocol: Protocol, source: Source | None = None) -> dict[str, li
             m = mapfile.load(path)
             if m.evaluations < evaluations:
                 continue
-            doc = summary(m.performance, m.cell_count, float(m.metadata.get("qd_offset", 0.0) or 0.0))
+            doc = map_summary(m)
             finals.setdefault(variation, []).append({"seed": seed, "evaluations": m.evaluations, **doc})
     return finals
 
@@ -108,11 +108,9 @@ def maps_against_budget(curves: dict[str, list[dict[str, Any]]], reference: str,
     every operator whose ``seeds`` maps have all logged that budget, tested against the reference as the maps
     table is (a budget no other operator has reached is left out). Whether a lead grows, holds or closes with the
     budget is then a row per budget, each with its test."""
-    def logged(variation: str) -> set[int]:
-        maps = curves.get(variation, [])
-        return set.intersection(*(set(c["evaluations"]) for c in maps)) if len(maps) == seeds else set()
-
-    points = sorted(logged(reference))
+    logged = {variation: set.intersection(*(set(c["evaluations"]) for c in maps)) if len(maps) == seeds else set()
+              for variation, maps in curves.items()}
+    points = sorted(logged.get(reference, ()))
     if not points:
         return []
     targets = [points[-1] * i / BUDGET_ROWS for i in range(1, BUDGET_ROWS + 1)]
@@ -121,7 +119,7 @@ def maps_against_budget(curves: dict[str, list[dict[str, Any]]], reference: str,
     for budget in budgets:
         finals = {variation: [{"seed": c["seed"], **{key: c[key][c["evaluations"].index(budget)] for key in MEASURES}}
                               for c in maps]
-                  for variation, maps in curves.items() if budget in logged(variation)}
+                  for variation, maps in curves.items() if budget in logged[variation]}
         if len(finals) < 2:
             continue
         out.append({"evaluations": budget,

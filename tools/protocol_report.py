@@ -126,7 +126,7 @@ def _provenance_lines(entries: list[dict[str, Any]]) -> list[str]:
 def _maps_part(doc: dict[str, Any]) -> list[str]:
     maps, plan = doc["maps"], doc["protocol"]["maps"]
     thesis = THESIS_ARM if doc["protocol"]["reaches"] else THESIS_MAPS
-    unit = "" if doc["protocol"]["reaches"] else " (m)"
+    unit = _unit(doc)
     against = maps.get("against")
     reference = doc["protocol"]["adaptation"]["variations"][0]
     also = f", and against `{against['operator']}`, the second one" if against else ""
@@ -143,8 +143,8 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
                   "logged its first curve point).", ""]
     rows = []
     for variation, d in maps["operators"].items():
-        row = [f"`{variation}`", str(d["evaluations"]["n"]), _cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0),
-               _cell(d["best"], 2), _cell(d["mean"], 2), _p_cell(maps["tests"].get(variation))]
+        row = [f"`{variation}`", str(d["evaluations"]["n"]), *_measure_cells(d), _cell(d["mean"], 2),
+               _p_cell(maps["tests"].get(variation))]
         rows.append(row + ([_p_cell(against["tests"].get(variation), "-")] if against else []))
     if not doc["protocol"]["reaches"]:
         lo, hi = THESIS_MAPS["best_m"]
@@ -168,12 +168,10 @@ def _budgets_part(doc: dict[str, Any]) -> list[str]:
     if not budgets:
         return []
     reference = doc["protocol"]["adaptation"]["variations"][0]
-    unit = "" if doc["protocol"]["reaches"] else " (m)"
     rows = []
     for budget in budgets:
         for variation, d in budget["operators"].items():
-            rows.append([f"{budget['evaluations']:,}", f"`{variation}`", str(d["coverage"]["n"]), _cell(d["coverage"], 1, 100),
-                         _cell(d["qd_score"], 0), _cell(d["best"], 2),
+            rows.append([f"{budget['evaluations']:,}", f"`{variation}`", str(d["coverage"]["n"]), *_measure_cells(d),
                          "-" if variation == reference else " / ".join(
                              _times(r) for r in _ratios(d, budget["operators"][reference])),
                          _p_cell(budget["tests"].get(variation))])
@@ -181,8 +179,18 @@ def _budgets_part(doc: dict[str, Any]) -> list[str]:
             f"The same comparison at other budgets, from the maps' curves: at the logged budgets nearest each fifth of "
             f"`{reference}`'s largest, every operator whose maps have all logged it; `x {reference}` is the ratio of "
             "the medians.", "",
-            markdown_table(["evaluations", "operator", "maps", "coverage %", "QD-score", f"best{unit}",
+            markdown_table(["evaluations", "operator", "maps", "coverage %", "QD-score", f"best{_unit(doc)}",
                             f"x {reference}: coverage / QD / best", "p coverage / QD / best (higher, lower)"], rows)]
+
+
+def _measure_cells(d: dict[str, Any]) -> list[str]:
+    """A map operator's coverage (%), QD-score and best elite, as every maps table prints them."""
+    return [_cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0), _cell(d["best"], 2)]
+
+
+def _unit(doc: dict[str, Any]) -> str:
+    """The unit of a map's performance in a column header: metres walked, or none for a reaching robot."""
+    return "" if doc["protocol"]["reaches"] else " (m)"
 
 
 def _ratios(d: dict[str, Any], reference: dict[str, Any]) -> list[float | None]:
