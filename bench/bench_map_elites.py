@@ -9,6 +9,8 @@
     python bench/bench_map_elites.py operators --joints 36 --evals 15000,100000  # operators vs budget
     python bench/bench_map_elites.py emitters --evals 15000 --seeds 1,2,3,4 \
         --baseline 'docs/protocol/maps/hexapod-duty-cmame-seed{seed}.npz'  # CMA-ME's settings on the hexapod
+    python bench/bench_map_elites.py emitters --evals 100200 --seeds 1,2,3 --settings sigma0=0.2 \
+        --baseline 'docs/protocol-million/maps/hexapod-duty-cmame-seed{seed}.npz'  # the million run's, on its curves
 
 Machines are shared and noisy: compare the figures of one run with each other (ratios), not across runs.
 ``ribs`` needs the ``bench`` extra (``pip install ribs``).
@@ -251,9 +253,13 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
 
 
 def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any]]:
-    """The measures of the finished maps ``pattern`` names, each checked to be a default CMA-ME map of ``evals``
-    evaluations (a map of other settings or budget would make the comparison a different one)."""
+    """The measures of the maps ``pattern`` names at ``evals`` evaluations, each checked to be a default CMA-ME
+    map (a map of other settings would make the comparison a different one). A map that has gone past the
+    budget (a long run's checkpoint) is measured from its curve, the ``.metrics.jsonl`` beside it."""
+    from pathlib import Path
+
     from learning import mapfile
+    from tools.protocol import curve_points
 
     seeds = _baseline_seeds(pattern)
     if not seeds:
@@ -261,12 +267,20 @@ def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any
     keys = ("operator", "emitters", "sigma0", "learn_from")
     rows = []
     for seed in seeds:
-        path = pattern.format(seed=seed)
+        path = Path(pattern.format(seed=seed))
         m = mapfile.load(path)
         config = (m.state or {}).get("variation", {})
-        if m.evaluations != evals or any(config.get(k) != default.config()[k] for k in keys):
-            raise SystemExit(f"{path}: not a default CMA-ME map of {evals} evaluations")
-        rows.append({"setting": "default", "seed": seed, **_measures(map_summary(m))})
+        if m.evaluations < evals or any(config.get(k) != default.config()[k] for k in keys):
+            raise SystemExit(f"{path}: not a default CMA-ME map of {evals} evaluations or more")
+        if m.evaluations == evals:
+            measures = map_summary(m)
+        else:
+            curve = path.with_suffix(".metrics.jsonl")
+            measures = curve_points(curve).get(evals) if curve.exists() else None
+            if measures is None:
+                raise SystemExit(f"{path}: a map of {m.evaluations} evaluations, and no curve beside it ({curve.name}) "
+                                 f"logs its measures at {evals}; give a budget its curve logs")
+        rows.append({"setting": "default", "seed": seed, **_measures(measures)})
     return rows
 
 
@@ -309,7 +323,8 @@ def main() -> None:
     parser.add_argument("--task", default=None)
     parser.add_argument("--seeds", default="1,2,3,4", help="emitters: map seeds, comma-separated")
     parser.add_argument("--baseline", default=None, metavar="PATH",
-                        help="emitters: the default's finished maps, a path with {seed} (else they are built)")
+                        help="emitters: the default's maps, a path with {seed} (else they are built); maps past "
+                             "--evals are measured from their curves (.metrics.jsonl)")
     parser.add_argument("--settings", default=None, metavar="K=V[,K=V][;...]",
                         help="emitters: the settings to try, e.g. 'emitters=5;sigma0=0.2' (default: emitters 5 and "
                              "20, sigma0 0.05 and 0.2, one at a time)")
