@@ -220,7 +220,9 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     from learning.evaluation import make_evaluator
     from learning.stats import compare, describe
     from learning.variation import CMAImprovement
+    from tools.common import run_provenance
 
+    provenance = run_provenance()  # the code that builds the maps, not the tree hours later
     task = _task(task_name)
     low, high = float(task.variation().low), float(task.variation().high)
     default = CMAImprovement(low=low, high=high)
@@ -245,11 +247,93 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
             entry["p"] = {k: {way: compare([r[k] for r in by[name]], [r[k] for r in by["default"]], paired=False,
                                            alternative=way).p for way in ("greater", "less")} for k in MEASURES}
         table.append(entry)
-    from tools.common import run_provenance
-
     return {"task": task_name, "evaluations": evals, "seeds": list(seeds), "baseline": baseline,
             "default": {"emitters": default.emitters, "sigma0": default.sigma0}, "rows": rows, "summary": table,
-            "provenance": run_provenance()}
+            "provenance": provenance}
+
+
+def emitters_page(docs: list[dict[str, Any]]) -> str:
+    """The page of stored ``emitters`` runs: a table per budget, what each setting's tests say, and how a
+    setting tried at several budgets moves against the default."""
+    from tools.common import markdown_table, provenance_text
+
+    docs = sorted(docs, key=lambda d: d["evaluations"])
+    first = docs[0]
+    default = ", ".join(f"{k} {v:g}" for k, v in first["default"].items())
+    text = [f"# CMA-ME's settings on the `{first['task']}` map", "",
+            f"CMA-ME (`--variation cmame`) with one setting changed at a time, against its defaults ({default}); "
+            "every map is built as `adapt map new --variation cmame --seed S` builds it. Medians [5th; 95th "
+            "percentile] over the maps; ratio: the setting's median over the default's; p: one-sided Mann-Whitney "
+            "tests, higher then lower, each at 0.05 uncorrected (with n maps against m, none can be below "
+            "1 / C(n + m, n)). `python bench/bench_map_elites.py emitters --from-json FILE [FILE...] --page PAGE` "
+            "rewrites this page."]
+    for doc in docs:
+        text += ["", f"## {doc['evaluations']:,} evaluations", "", _emitters_source(doc, provenance_text), "",
+                 markdown_table(["setting", "maps", "coverage %", "QD-score", "best elite", "ratio coverage / QD / best",
+                                 "p coverage / QD / best"], [_emitters_row(doc, entry) for entry in doc["summary"]]),
+                 ""]
+        text += [f"- `{entry['setting']}`: " + ", ".join(_verdict(MEASURES[k], entry["p"][k]) for k in MEASURES) + "."
+                 for entry in doc["summary"] if "p" in entry]
+    text += _emitters_budgets(docs)
+    return "\n".join(text) + "\n"
+
+
+def _emitters_source(doc: dict[str, Any], provenance_text: Any) -> str:
+    settings = ";".join(e["setting"].replace(", ", ",").replace(" ", "=") for e in doc["summary"] if "p" in e)
+    seeds = ",".join(str(s) for s in doc["seeds"])
+    command = (f"python bench/bench_map_elites.py emitters --evals {doc['evaluations']} --seeds {seeds} "
+               f"--settings '{settings}'" + (f" --baseline '{doc['baseline']}'" if doc.get("baseline") else ""))
+    ran = (f"run on {provenance_text(doc['provenance'])}" if "provenance" in doc
+           else "run before the bench recorded its provenance")
+    return f"`{command}` ({ran}{'' if doc.get('baseline') else '; the default maps built by the same run'})."
+
+
+def _emitters_row(doc: dict[str, Any], entry: dict[str, Any]) -> list[str]:
+    reference = next(e for e in doc["summary"] if "p" not in e)
+
+    def cell(d: dict[str, Any], digits: int, scale: float = 1.0) -> str:
+        return f"{scale * d['median']:.{digits}f} [{scale * d['p5']:.{digits}f}; {scale * d['p95']:.{digits}f}]"
+
+    ratios = " / ".join(f"{entry[k]['median'] / reference[k]['median']:.2f}" for k in MEASURES)
+    tests = (" / ".join(f"{entry['p'][k]['greater']:.2g}, {entry['p'][k]['less']:.2g}" for k in MEASURES)
+             if "p" in entry else "reference")
+    return [entry["setting"], str(entry["coverage"]["n"]), cell(entry["coverage"], 1, 100), cell(entry["qd_score"], 0),
+            cell(entry["best"], 2), ratios if "p" in entry else "1", tests]
+
+
+def _verdict(measure: str, p: dict[str, float]) -> str:
+    word, test = _direction(p)
+    return f"{measure} {word} ({test})"
+
+
+def _direction(p: dict[str, float]) -> tuple[str, str]:
+    """What a pair of one-sided tests (higher, lower) says at 0.05, and the p behind it."""
+    if p["greater"] < 0.05:
+        return "higher", f"p {p['greater']:.2g}"
+    if p["less"] < 0.05:
+        return "lower", f"p {p['less']:.2g}"
+    return "no difference at 0.05", f"p {min(p.values()):.2g} {'higher' if p['greater'] < p['less'] else 'lower'}"
+
+
+def _emitters_budgets(docs: list[dict[str, Any]]) -> list[str]:
+    """A setting measured at more than one budget: its ratios to the default at each, with their tests."""
+    at: dict[str, list[tuple[dict[str, Any], ...]]] = {}
+    for doc in docs:
+        reference = next(e for e in doc["summary"] if "p" not in e)
+        for entry in doc["summary"]:
+            if "p" in entry:
+                at.setdefault(entry["setting"], []).append((doc, entry, reference))
+    lines = []
+    for setting, seen in at.items():
+        if len(seen) < 2:
+            continue
+        parts = []
+        for key, name in MEASURES.items():
+            steps = [f"{e[key]['median'] / r[key]['median']:.2f}x at {d['evaluations']:,} ({', '.join(_direction(e['p'][key]))})"
+                     for d, e, r in seen]
+            parts.append(f"{name} " + ", ".join(steps))
+        lines.append(f"- `{setting}` against the default (ratio of medians): " + "; ".join(parts) + ".")
+    return ["", "## Across budgets", "", *lines] if lines else []
 
 
 def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any]]:
@@ -329,7 +413,16 @@ def main() -> None:
                         help="emitters: the settings to try, e.g. 'emitters=5;sigma0=0.2' (default: emitters 5 and "
                              "20, sigma0 0.05 and 0.2, one at a time)")
     parser.add_argument("--workers", type=int, default=1, help="emitters: local processes that evaluate")
+    parser.add_argument("--from-json", nargs="+", default=None, metavar="FILE",
+                        help="emitters: run nothing, write --page from stored runs (one per budget)")
+    parser.add_argument("--page", default=None, metavar="PAGE", help="emitters: the page --from-json writes")
     args = parser.parse_args()
+    if args.what == "emitters" and args.from_json:
+        from pathlib import Path
+
+        page = emitters_page([json.loads(Path(f).read_text()) for f in args.from_json])
+        Path(args.page or "docs/cmame-settings-hexapod.md").write_text(page)
+        return
     if args.what == "emitters":
         seeds = tuple(int(s) for s in args.seeds.split(","))
         settings = EMITTER_SETTINGS if args.settings is None else tuple(_setting(text) for text in args.settings.split(";"))

@@ -59,3 +59,28 @@ def test_the_emitters_bench_measures_a_longer_run_on_its_curve_at_the_budget(tmp
     assert past_it["rows"] == at_budget["rows"]  # the long run's maps, as they were at 1,200 evaluations
     with pytest.raises(SystemExit, match="logs its measures at 1000"):
         bench_map_elites.bench_emitters(1000, "arm", seeds=(1,), settings=(), baseline=long)
+
+
+def test_the_emitters_page_says_what_each_test_found_and_follows_a_setting_across_budgets():
+    runs = [bench_map_elites.bench_emitters(evals, "arm", seeds=(1, 2), settings=({"emitters": 3},)) for evals in (1200, 800)]
+    page = bench_map_elites.emitters_page(runs)
+    assert page.index("## 800 evaluations") < page.index("## 1,200 evaluations") < page.index("## Across budgets")
+    assert "--evals 800 --seeds 1,2 --settings 'emitters=3'" in page and "built by the same run" in page
+    across = page[page.index("## Across budgets"):]
+    assert across.count("- `emitters 3` against the default") == 1
+    for run in runs:
+        entry = run["summary"][1]
+        p = entry["p"]["coverage"]
+        said = ("higher" if p["greater"] < 0.05 else "lower" if p["less"] < 0.05 else "no difference at 0.05")
+        assert f"- `emitters 3`: coverage {said}" in page
+        ratio = entry["coverage"]["median"] / run["summary"][0]["coverage"]["median"]
+        assert f"{ratio:.2f}x at {run['evaluations']:,} (" in across
+
+
+def test_the_committed_emitters_page_is_what_from_json_writes():
+    import json
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    runs = [json.loads(path.read_text()) for path in sorted(docs.glob("cmame-settings-hexapod*.json"))]
+    assert (docs / "cmame-settings-hexapod.md").read_text() == bench_map_elites.emitters_page(runs)
