@@ -32,7 +32,7 @@ from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, map_summary, summary
 from learning.tasks import Task
 from learning.variation import DiscreteResample, IsoLineDD
-from tools.protocol_analysis import MEASURES
+from tools.protocol_analysis import MEASURES, ratio
 
 
 def bench_insert(total: int = 2_000_000, batches: tuple[int, ...] = (400, 4000, 100_000)) -> list[dict[str, Any]]:
@@ -289,16 +289,19 @@ def _emitters_source(doc: dict[str, Any], provenance_text: Any) -> str:
 
 
 def _emitters_row(doc: dict[str, Any], entry: dict[str, Any]) -> list[str]:
+    from tools.protocol_report import measure_cells
+
     reference = next(e for e in doc["summary"] if "p" not in e)
-
-    def cell(d: dict[str, Any], digits: int, scale: float = 1.0) -> str:
-        return f"{scale * d['median']:.{digits}f} [{scale * d['p5']:.{digits}f}; {scale * d['p95']:.{digits}f}]"
-
-    ratios = " / ".join(f"{entry[k]['median'] / reference[k]['median']:.2f}" for k in MEASURES)
+    ratios = " / ".join(_ratio_text(entry, reference, k) for k in MEASURES)
     tests = (" / ".join(f"{entry['p'][k]['greater']:.2g}, {entry['p'][k]['less']:.2g}" for k in MEASURES)
              if "p" in entry else "reference")
-    return [entry["setting"], str(entry["coverage"]["n"]), cell(entry["coverage"], 1, 100), cell(entry["qd_score"], 0),
-            cell(entry["best"], 2), ratios if "p" in entry else "1", tests]
+    return [entry["setting"], str(entry["coverage"]["n"]), *measure_cells(entry), ratios if "p" in entry else "1", tests]
+
+
+def _ratio_text(entry: dict[str, Any], reference: dict[str, Any], key: str) -> str:
+    """A setting's median over the default's ("-" where the default's is not positive)."""
+    r = ratio(entry[key]["median"], reference[key]["median"])
+    return "-" if r is None else f"{r:.2f}"
 
 
 def _verdict(measure: str, p: dict[str, float]) -> str:
@@ -329,7 +332,7 @@ def _emitters_budgets(docs: list[dict[str, Any]]) -> list[str]:
             continue
         parts = []
         for key, name in MEASURES.items():
-            steps = [f"{e[key]['median'] / r[key]['median']:.2f}x at {d['evaluations']:,} ({', '.join(_direction(e['p'][key]))})"
+            steps = [f"{_ratio_text(e, r, key)}x at {d['evaluations']:,} ({', '.join(_direction(e['p'][key]))})"
                      for d, e, r in seen]
             parts.append(f"{name} " + ", ".join(steps))
         lines.append(f"- `{setting}` against the default (ratio of medians): " + "; ".join(parts) + ".")

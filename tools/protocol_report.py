@@ -143,7 +143,7 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
                   "logged its first curve point).", ""]
     rows = []
     for variation, d in maps["operators"].items():
-        row = [f"`{variation}`", str(d["evaluations"]["n"]), *_measure_cells(d), _cell(d["mean"], 2),
+        row = [f"`{variation}`", str(d["evaluations"]["n"]), *measure_cells(d), _cell(d["mean"], 2),
                _p_cell(maps["tests"].get(variation))]
         rows.append(row + ([_p_cell(against["tests"].get(variation), "-")] if against else []))
     if not doc["protocol"]["reaches"]:
@@ -171,7 +171,7 @@ def _budgets_part(doc: dict[str, Any]) -> list[str]:
     rows = []
     for budget in budgets:
         for variation, d in budget["operators"].items():
-            rows.append([f"{budget['evaluations']:,}", f"`{variation}`", str(d["coverage"]["n"]), *_measure_cells(d),
+            rows.append([f"{budget['evaluations']:,}", f"`{variation}`", str(d["coverage"]["n"]), *measure_cells(d),
                          "-" if variation == reference else " / ".join(
                              _times(r) for r in _ratios(d, budget["operators"][reference])),
                          _p_cell(budget["tests"].get(variation))])
@@ -183,7 +183,7 @@ def _budgets_part(doc: dict[str, Any]) -> list[str]:
                             f"x {reference}: coverage / QD / best", "p coverage / QD / best (higher, lower)"], rows)]
 
 
-def _measure_cells(d: dict[str, Any]) -> list[str]:
+def measure_cells(d: dict[str, Any]) -> list[str]:
     """A map operator's coverage (%), QD-score and best elite, as every maps table prints them."""
     return [_cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0), _cell(d["best"], 2)]
 
