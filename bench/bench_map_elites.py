@@ -255,7 +255,7 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
 def emitters_page(docs: list[dict[str, Any]]) -> str:
     """The page of stored ``emitters`` runs: a table per budget, what each setting's tests say, and how a
     setting tried at several budgets moves against the default."""
-    from tools.common import markdown_table, provenance_text
+    from tools.common import markdown_table
 
     docs = sorted(docs, key=lambda d: d["evaluations"])
     first = docs[0]
@@ -268,7 +268,7 @@ def emitters_page(docs: list[dict[str, Any]]) -> str:
             "1 / C(n + m, n)). `python bench/bench_map_elites.py emitters --from-json FILE [FILE...] --page PAGE` "
             "rewrites this page."]
     for doc in docs:
-        text += ["", f"## {doc['evaluations']:,} evaluations", "", _emitters_source(doc, provenance_text), "",
+        text += ["", f"## {doc['evaluations']:,} evaluations", "", _emitters_source(doc), "",
                  markdown_table(["setting", "maps", "coverage %", "QD-score", "best elite", "ratio coverage / QD / best",
                                  "p coverage / QD / best"], [_emitters_row(doc, entry) for entry in doc["summary"]]),
                  ""]
@@ -278,7 +278,10 @@ def emitters_page(docs: list[dict[str, Any]]) -> str:
     return "\n".join(text) + "\n"
 
 
-def _emitters_source(doc: dict[str, Any], provenance_text: Any) -> str:
+def _emitters_source(doc: dict[str, Any]) -> str:
+    """The command line that reruns a stored run, and what it ran on."""
+    from tools.common import provenance_text
+
     settings = ";".join(e["setting"].replace(", ", ",").replace(" ", "=") for e in doc["summary"] if "p" in e)
     seeds = ",".join(str(s) for s in doc["seeds"])
     command = (f"python bench/bench_map_elites.py emitters --evals {doc['evaluations']} --seeds {seeds} "
