@@ -9,6 +9,7 @@
     python bench/bench_map_elites.py operators --joints 36 --evals 15000,100000  # operators vs budget
     python bench/bench_map_elites.py emitters --evals 15000 --seeds 1,2,3,4 \
         --baseline 'docs/protocol/maps/hexapod-duty-cmame-seed{seed}.npz'  # CMA-ME's settings on the hexapod
+    python bench/bench_map_elites.py optimum --evals 10000 --seeds 1,2,3 --workers 2  # distance alone, by CMA-ES
     python bench/bench_map_elites.py emitters --evals 100200 --seeds 1,2,3 --settings sigma0=0.2 \
         --baseline 'docs/protocol-million/maps/hexapod-duty-cmame-seed{seed}.npz'  # the million run's, on its curves
 
@@ -252,6 +253,57 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
             "provenance": provenance}
 
 
+def bench_optimum(evals: int, seeds: tuple[int, ...] = (1, 2, 3), starts: tuple[str, ...] = ("tripod", "random"),
+                  population: int = 40, sigma0: float = 0.1, workers: int = 1) -> dict[str, Any]:
+    """How far a 36-parameter gait walks in the learning simulator when nothing but distance is sought: CMA-ES
+    on the hexapod duty map's performance (forward displacement in 5 s, invalid episodes never chosen), from
+    the reference tripod and from random gaits, restarted at the best point when worn out. It puts the
+    maps' best elites (and the thesis' 2.09-2.3 m) beside what this robot and simulator allow."""
+    from controllers import TRIPOD_PARAMS
+    from learning.cmaes import CMAES
+    from learning.evaluation import make_evaluator
+    from tools.common import run_provenance
+
+    provenance = run_provenance()
+    task = _task("hexapod-duty")
+    runs = []
+    with make_evaluator(task, workers=workers) as evaluator:
+        tripod = evaluator(TRIPOD_PARAMS[None].astype(float))
+        for start in starts:
+            for seed in seeds:
+                rng = np.random.default_rng(seed)
+                mean = TRIPOD_PARAMS.astype(float) if start == "tripod" else rng.uniform(0.0, 1.0, TRIPOD_PARAMS.size)
+                search = CMAES.start(mean, sigma0)
+                best, best_params, done, curve = -np.inf, mean, 0, []
+                while done < evals:
+                    drawn = search.sample(rng, min(population, evals - done))
+                    if done == 0:
+                        drawn[0] = mean  # the start itself: the search never ends below it
+                    e = evaluator(np.clip(drawn, 0.0, 1.0))
+                    done += len(drawn)
+                    score = np.where(e.valid, e.performance, -np.inf)
+                    order = np.argsort(-score)
+                    if score[order[0]] > best:
+                        best, best_params = float(score[order[0]]), np.clip(drawn[order[0]], 0.0, 1.0)
+                    curve.append([done, best])
+                    chosen = order[: len(order) // 2][np.isfinite(score[order[: len(order) // 2]])]
+                    if chosen.size:
+                        search.update(drawn[chosen])  # from the drawn points, as CMA-ME's searches learn
+                    if chosen.size == 0 or search.worn_out():
+                        search = CMAES.start(best_params, sigma0)
+                duty = task.evaluate(best_params[None]).descriptors[0]
+                runs.append({"start": start, "seed": seed, "best": best, "params": best_params.tolist(),
+                             "duty": duty.tolist(), "curve": curve})
+                print(json.dumps({k: runs[-1][k] for k in ("start", "seed", "best", "duty")}), file=sys.stderr, flush=True)
+    from learning.stats import describe
+
+    return {"task": "hexapod-duty", "evaluations": evals, "population": population, "sigma0": sigma0,
+            "tripod": {"performance": float(tripod.performance[0]), "valid": bool(tripod.valid[0]),
+                       "duty": tripod.descriptors[0].tolist()},
+            "summary": {start: describe([r["best"] for r in runs if r["start"] == start]) for start in starts},
+            "runs": runs, "provenance": provenance}
+
+
 def emitters_page(docs: list[dict[str, Any]]) -> str:
     """The page of stored ``emitters`` runs: a table per budget, what each setting's tests say, and how a
     setting tried at several budgets moves against the default."""
@@ -407,7 +459,8 @@ def _row(name: str, s: dict[str, Any], evals: int, wall: float, simulate: float)
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("what", choices=("insert", "variation", "overhead", "ribs", "control", "operators", "emitters"))
+    parser.add_argument("what", choices=("insert", "variation", "overhead", "ribs", "control", "operators", "emitters",
+                                         "optimum"))
     parser.add_argument("--evals", default=None, help="evaluations (operators: a comma-separated list)")
     parser.add_argument("--joints", type=int, default=36, help="operators: joints of the planar arm")
     parser.add_argument("--task", default=None)
@@ -434,6 +487,10 @@ def main() -> None:
         settings = EMITTER_SETTINGS if args.settings is None else tuple(_setting(text) for text in args.settings.split(";"))
         print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds, settings,
                                         baseline=args.baseline, workers=args.workers), indent=2))
+        return
+    if args.what == "optimum":
+        seeds = tuple(int(s) for s in args.seeds.split(","))
+        print(json.dumps(bench_optimum(int(args.evals or 10_000), seeds, workers=args.workers), indent=2))
         return
     if args.what == "operators":
         budgets = tuple(int(b) for b in (args.evals or "15000,100000").split(","))

@@ -84,3 +84,14 @@ def test_the_committed_emitters_page_is_what_from_json_writes():
     docs = Path(__file__).resolve().parents[2] / "docs"
     runs = [json.loads(path.read_text()) for path in sorted(docs.glob("cmame-settings-hexapod*.json"))]
     assert (docs / "cmame-settings-hexapod.md").read_text() == bench_map_elites.emitters_page(runs)
+
+
+def test_the_optimum_bench_never_ends_below_its_start_and_repeats_with_its_seed():
+    first = bench_map_elites.bench_optimum(60, seeds=(1,), starts=("tripod",), population=20)
+    again = bench_map_elites.bench_optimum(60, seeds=(1,), starts=("tripod",), population=20)
+    run = first["runs"][0]
+    assert first["tripod"]["valid"] and run["best"] >= first["tripod"]["performance"]
+    assert [e for e, _ in run["curve"]] == [20, 40, 60]
+    assert all(a <= b for (_, a), (_, b) in zip(run["curve"], run["curve"][1:]))
+    assert run["best"] == run["curve"][-1][1] and run == again["runs"][0]
+    assert first["summary"]["tripod"]["median"] == run["best"]
