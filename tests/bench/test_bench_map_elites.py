@@ -92,6 +92,6 @@ def test_the_optimum_bench_never_ends_below_its_start_and_repeats_with_its_seed(
     run = first["runs"][0]
     assert first["tripod"]["valid"] and run["best"] >= first["tripod"]["performance"]
     assert [e for e, _ in run["curve"]] == [20, 40, 60]
-    assert all(a <= b for (_, a), (_, b) in zip(run["curve"], run["curve"][1:]))
+    assert all(a <= b for (_, a), (_, b) in zip(run["curve"], run["curve"][1:], strict=False))
     assert run["best"] == run["curve"][-1][1] and run == again["runs"][0]
     assert first["summary"]["tripod"]["median"] == run["best"]
