@@ -71,7 +71,8 @@ def bench_variation(batch: int = 400, dim: int = 36, batches: int = 200) -> list
             offspring = operator(rng, parents)
             if operator.observes:
                 status = rng.choice([0, 1, 2], size=batch, p=[0.8, 0.1, 0.1])
-                operator.observe(offspring, status, rng.random(batch))
+                values = rng.random(batch)
+                operator.observe(offspring, status, values, values)
         seconds = (time.perf_counter() - start) / batches
         rows.append({"operator": name, "batch": batch, "params": dim, "ms_per_batch": 1e3 * seconds,
                      "us_per_offspring": 1e6 * seconds / batch})
@@ -401,18 +402,21 @@ def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any
     from pathlib import Path
 
     from learning import mapfile
+    from learning.variation import from_config
     from tools.protocol import curve_points
 
     seeds = _baseline_seeds(pattern)
     if not seeds:
         raise SystemExit(f"{pattern}: no map matches")
-    keys = ("operator", "emitters", "sigma0", "learn_from")
     rows = []
     for seed in seeds:
         path = Path(pattern.format(seed=seed))
         m = mapfile.load(path)
-        config = (m.state or {}).get("variation", {})
-        if m.evaluations < evals or any(config.get(k) != default.config()[k] for k in keys):
+        try:  # read back with its defaults: a map saved before a setting existed ran without it
+            config = from_config((m.state or {}).get("variation", {})).config()
+        except ValueError:
+            config = {}
+        if m.evaluations < evals or config != default.config():
             raise SystemExit(f"{path}: not a default CMA-ME map of {evals} evaluations or more")
         if m.evaluations == evals:
             measures = map_summary(m)

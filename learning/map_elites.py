@@ -109,7 +109,9 @@ class MapElites:
             performance = np.asarray(evaluation.performance, dtype=float).reshape(-1)
             with np.errstate(invalid="ignore"):  # rejected candidates: cell -1, gain unused
                 gain = np.where(result.status == NEW, performance, performance - before[result.cells])
-            self.variation.observe(np.asarray(params, dtype=float), result.status, gain)
+            valid = np.asarray(evaluation.valid, dtype=bool).reshape(-1)
+            self.variation.observe(np.asarray(params, dtype=float), result.status, gain,
+                                   np.where(valid, performance, np.nan))
         self.evaluations += len(params)
         self.batches += 1
         self.invalid += int(np.count_nonzero(~np.asarray(evaluation.valid, dtype=bool)))

@@ -74,11 +74,11 @@ class Variation(ABC):
                 out[name] = value.tolist() if isinstance(value, np.ndarray) else value
         return out
 
-    def observe(self, offspring: np.ndarray, status: np.ndarray, gain: np.ndarray) -> None:
+    def observe(self, offspring: np.ndarray, status: np.ndarray, gain: np.ndarray, performance: np.ndarray) -> None:
         """What the archive did with the offspring of the last call: each one's insertion status
-        (``learning.archive``: NEW, IMPROVED, REJECTED) and its ``gain`` (for an offspring that filled a cell,
-        its performance; for one that replaced an elite, by how much it beat it). Only operators that
-        ``observe`` use it; the others ignore it."""
+        (``learning.archive``: NEW, IMPROVED, REJECTED), its ``gain`` (for an offspring that filled a cell,
+        its performance; for one that replaced an elite, by how much it beat it) and its ``performance``
+        (NaN for an invalid one). Only operators that ``observe`` use it; the others ignore it."""
         return None
 
     def state(self) -> Any:
@@ -223,18 +223,27 @@ class CMAImprovement(Variation):
     gains nothing and is not chosen). ``"clipped"``: the point the archive saw, which squeezes the
     covariance against the range's edges. A fifth of a hexapod duty map's parameters lie on an edge, and
     almost every offspring of a search started there has a clipped coordinate. Maps saved before this
-    setting existed learnt from clipped points, and resume so."""
+    setting existed learnt from clipped points, and resume so.
+
+    The last ``optimizing`` of the searches are the paper's optimizing emitters: they rank their valid
+    offspring by performance alone, whatever the archive did with them, and move towards the better half,
+    so that a few searches climb towards the fastest gaits while the others fill and improve the map."""
 
     emitters: int = 10
     sigma0: float = 0.1
     low: float = 0.0
     high: float = 1.0
     learn_from: str = "drawn"
+    optimizing: int = 0
     observes = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.emitters, int) or isinstance(self.emitters, bool) or self.emitters < 1:
             raise ValueError(f"emitters must be an integer >= 1, got {self.emitters!r}")
+        if (not isinstance(self.optimizing, int) or isinstance(self.optimizing, bool)
+                or not 0 <= self.optimizing <= self.emitters):
+            raise ValueError(f"optimizing must be an integer from 0 to emitters ({self.emitters}), "
+                             f"got {self.optimizing!r}")
         if not (0.0 < float(self.sigma0) < math.inf):
             raise ValueError(f"sigma0 must be > 0, got {self.sigma0!r}")
         if self.learn_from not in LEARN_FROM:
@@ -260,7 +269,7 @@ class CMAImprovement(Variation):
         self._drawn = out
         return np.clip(out, self.low, self.high)
 
-    def observe(self, offspring: np.ndarray, status: np.ndarray, gain: np.ndarray) -> None:
+    def observe(self, offspring: np.ndarray, status: np.ndarray, gain: np.ndarray, performance: np.ndarray) -> None:
         shares, self._shares = self._shares, []
         drawn, self._drawn = self._drawn, None
         if sum(s.stop - s.start for s in shares) != len(offspring):
@@ -269,15 +278,20 @@ class CMAImprovement(Variation):
             offspring = drawn
         for i, share in enumerate(shares):
             search = self._searches[i]
-            taken = share.start + np.flatnonzero(status[share] != 0)
             if search is None or share.stop == share.start:
                 continue
-            if taken.size == 0:
+            if i >= self.emitters - self.optimizing:
+                valid = share.start + np.flatnonzero(np.isfinite(performance[share]))
+                # the better half of the valid offspring, best first (at least the best one)
+                chosen = valid[np.argsort(-performance[valid], kind="stable")][: max(1, (share.stop - share.start) // 2)]
+            else:
+                taken = share.start + np.flatnonzero(status[share] != 0)
+                # best first: every new cell (status NEW = 2) before every improvement (1), each by its gain
+                chosen = taken[np.lexsort((-gain[taken], -status[taken].astype(int)))]
+            if chosen.size == 0:
                 self._searches[i] = None
                 continue
-            # best first: every new cell (status NEW = 2) before every improvement (1), each by its gain
-            order = np.lexsort((-gain[taken], -status[taken].astype(int)))
-            search.update(offspring[taken[order]])
+            search.update(offspring[chosen])
             if search.worn_out():
                 self._searches[i] = None
 

@@ -89,7 +89,7 @@ def test_emitters_rank_new_cells_before_improvements_by_gain():
     gain = np.array([5.0, 0.1, 9.0, 0.2, 1.0, 9.0])
     expected = CMAES.from_state(search.state(), 2)
     expected.update(offspring[[3, 1, 0, 4]])  # new (0.2, 0.1), then improved (5.0, 1.0); rejected ones left out
-    op.observe(offspring, status, gain)
+    op.observe(offspring, status, gain, gain)
     assert np.array_equal(op._searches[0].mean, expected.mean)
     assert np.array_equal(op._searches[0].cov, expected.cov)
 
@@ -106,14 +106,14 @@ def test_a_search_learns_from_the_points_it_drew_or_from_what_the_archive_saw(le
     gain = np.arange(8.0)
     expected = CMAES.start(parents[0], 0.3)
     expected.update((drawn if learn_from == "drawn" else children)[::-1])  # best (largest gain) first
-    op.observe(children, status, gain)
+    op.observe(children, status, gain, gain)
     assert np.array_equal(op._searches[0].mean, expected.mean)
     assert np.array_equal(op._searches[0].cov, expected.cov)
 
 
 def test_a_search_whose_offspring_were_all_rejected_restarts_at_an_elite():
     op = _one_search()
-    op.observe(np.zeros((6, 2)), np.full(6, REJECTED), np.zeros(6))
+    op.observe(np.zeros((6, 2)), np.full(6, REJECTED), np.zeros(6), np.zeros(6))
     assert op._searches[0] is None
     op(np.random.default_rng(1), np.tile([0.2, 0.9], (6, 1)))
     assert np.array_equal(op._searches[0].mean, [0.2, 0.9]) and op._searches[0].sigma == pytest.approx(0.1)
@@ -130,16 +130,35 @@ def test_emitters_share_the_batch_and_stay_inside_the_range():
     assert op._searches[0].sigma == pytest.approx(1.5)
 
 
+def test_an_optimizing_search_climbs_on_performance_whatever_the_archive_did():
+    # two searches of six offspring each: an improvement emitter, then an optimizing one
+    op = CMAImprovement(emitters=2, sigma0=0.1, learn_from="clipped", optimizing=1)
+    children = op(np.random.default_rng(0), np.full((12, 2), 0.5))
+    optimizer = CMAES.from_state(op._searches[1].state(), 2)
+    status = np.full(12, REJECTED)  # the archive took nothing: no cell was new or improved
+    performance = np.array([1.0, 2, 3, 4, 5, 6, 0.3, np.nan, 0.9, 0.1, np.nan, 0.5])  # NaN: invalid episodes
+    op.observe(children, status, np.zeros(12), performance)
+    assert op._searches[0] is None  # the improvement emitter restarts
+    optimizer.update(children[[6 + 2, 6 + 5, 6 + 0]])  # the better half of its six (three), best first
+    assert np.array_equal(op._searches[1].mean, optimizer.mean) and np.array_equal(op._searches[1].cov, optimizer.cov)
+    op(np.random.default_rng(1), np.full((12, 2), 0.2))
+    op.observe(children, status, np.zeros(12), np.full(12, np.nan))
+    assert op._searches[1] is None  # no valid offspring: it restarts at an elite too
+
+
 def test_the_emitters_config_records_settings_not_what_they_learnt():
     op = named("cmame", CMAImprovement(low=-2.0, high=3.0))
     assert isinstance(op, CMAImprovement) and (op.low, op.high) == (-2.0, 3.0)
     op(np.random.default_rng(0), np.zeros((20, 3)))
     assert op.config() == {"operator": "CMAImprovement", "emitters": 10, "sigma0": 0.1, "low": -2.0, "high": 3.0,
-                           "learn_from": "drawn"}
+                           "learn_from": "drawn", "optimizing": 0}
     assert from_config(op.config()).config() == op.config()
+    older = {k: v for k, v in op.config().items() if k != "optimizing"}  # saved before the setting existed
+    assert from_config(older).optimizing == 0
     op.check(3)
     assert op.state()[0] is not None  # check ran on a copy: the live operator is untouched
-    for bad in ({"emitters": 0}, {"sigma0": -1.0}, {"learn_from": "mean"}):
+    for bad in ({"emitters": 0}, {"sigma0": -1.0}, {"learn_from": "mean"}, {"optimizing": 11}, {"optimizing": -1},
+                {"optimizing": 1.5}):
         with pytest.raises(ValueError, match="not an operator configuration"):
             from_config({**op.config(), **bad})
 
@@ -160,6 +179,24 @@ def test_a_resumed_cmame_map_is_the_uninterrupted_one(tmp_path):
     resumed.run(8000, Evaluator(task), progress=False)
     for key in ("filled", "performance", "params"):
         assert np.array_equal(getattr(whole.archive, key), getattr(resumed.archive, key))
+    assert resumed.state() == whole.state() | {"timing": resumed.state()["timing"]}
+
+
+def test_a_resumed_map_with_optimizing_searches_is_the_uninterrupted_one(tmp_path):
+    task = ArmTask(FakeArm(), bins=100)
+
+    def run() -> MapElites:
+        operator = CMAImprovement(low=task.variation().low, high=task.variation().high, optimizing=4)
+        return MapElites(task.archive(), operator, seed=2, initial=task.initial_batch, batch_size=task.batch_size)
+
+    whole, first = run(), run()
+    whole.run(6000, Evaluator(task), progress=False)
+    first.run(3200, Evaluator(task), progress=False)
+    path = mapfile.save(tmp_path / "half.npz", first.archive, run_metadata(task, first, 6000), first.state())
+    resumed = MapElites.from_map(mapfile.load(path))
+    assert resumed.variation.optimizing == 4
+    resumed.run(6000, Evaluator(task), progress=False)
+    assert np.array_equal(whole.archive.params, resumed.archive.params)
     assert resumed.state() == whole.state() | {"timing": resumed.state()["timing"]}
 
 
