@@ -305,6 +305,66 @@ def bench_optimum(evals: int, seeds: tuple[int, ...] = (1, 2, 3), starts: tuple[
             "runs": runs, "provenance": provenance}
 
 
+def optimum_page(doc: dict[str, Any], figure_name: str) -> str:
+    """The page of a stored ``optimum`` run: the furthest gaits distance alone finds, beside the reference
+    tripod and the thesis' maps."""
+    from tools.common import markdown_table, provenance_text
+    from tools.protocol_analysis import THESIS_MAPS, THESIS_SOURCE, ratio
+    from tools.protocol_report import spread_cell
+
+    tripod = doc["tripod"]["performance"]
+    rows = []
+    for start, d in doc["summary"].items():
+        runs = [r for r in doc["runs"] if r["start"] == start]
+        furthest = max(runs, key=lambda r: r["best"])
+        rows.append([start, str(d["n"]), spread_cell(d, 2), f"{furthest['best']:.2f}",
+                     f"{ratio(d['median'], tripod):.2f}", " ".join(f"{v:.2f}" for v in furthest["duty"])])
+    rows.append(["the reference tripod itself", "1", f"{tripod:.2f}", f"{tripod:.2f}", "1",
+                 " ".join(f"{v:.2f}" for v in doc["tripod"]["duty"])])
+    low, high = THESIS_MAPS["best_m"]
+    rows.append([f"the thesis' maps' best elites ({THESIS_MAPS['evaluations'] / 1e6:g} M evaluations)",
+                 str(THESIS_MAPS["maps"]), f"{low:g}-{high:g}", "-", "-", "-"])
+    lines = [f"- From `{start}`: a median {d['median']:.2f} m after {doc['evaluations']:,} evaluations, "
+             f"{ratio(d['median'], tripod):.2f}x the tripod's {tripod:.2f} m and {d['median'] / high:.2f}x to "
+             f"{d['median'] / low:.2f}x the thesis' best elites." for start, d in doc["summary"].items()]
+    return "\n".join([
+        "# How far a gait walks in the learning simulator: CMA-ES on distance alone", "",
+        f"`python bench/bench_map_elites.py optimum --evals {doc['evaluations']} --seeds "
+        f"{','.join(str(s) for s in sorted({r['seed'] for r in doc['runs']}))}` (run on "
+        f"{provenance_text(doc['provenance'])}). CMA-ES (population {doc['population']}, step {doc['sigma0']:g} "
+        "of the range, the better half of the valid offspring as parents, restarted at its best point when worn "
+        f"out) on the `{doc['task']}` map's performance, the forward displacement in 5 s (an invalid episode is "
+        "never chosen), from the reference tripod and from uniform random gaits; each run evaluates its start "
+        "first. Median [5th; 95th percentile] over the runs; duty factors: those of each start's furthest gait, "
+        "legs 0-5. The maps' own best elites are on the protocol pages (`docs/protocol*/report.md`). Thesis: "
+        f"{THESIS_SOURCE}. `python bench/bench_map_elites.py optimum --from-json FILE --page PAGE` rewrites "
+        "this page and its figure.", "",
+        markdown_table(["start", "runs", "best (m)", "furthest (m)", "x tripod", "duty factors of the furthest"], rows),
+        "", *lines, "", f"![best so far against evaluations]({figure_name})", ""])
+
+
+def plot_optimum(doc: dict[str, Any], path: Any) -> None:
+    """Each run's furthest gait so far against evaluations, the tripod and the thesis' best elites."""
+    from tools.plots import figure, save
+    from tools.protocol_analysis import THESIS_MAPS
+
+    fig, axes = figure(1, 6.0, 3.8)
+    ax = axes[0]
+    colours = {}
+    for r in doc["runs"]:
+        x, y = np.asarray(r["curve"], dtype=float).T
+        (line,) = ax.plot(x, y, color=colours.get(r["start"]), lw=1.2,
+                          label=None if r["start"] in colours else f"from {r['start']}")
+        colours[r["start"]] = line.get_color()
+    ax.axhline(doc["tripod"]["performance"], color="0.3", ls=":", label="the reference tripod")
+    ax.axhspan(*THESIS_MAPS["best_m"], color="0.8", alpha=0.5, label="thesis' best elites")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("furthest so far (m in 5 s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save(fig, path, dpi=110)
+
+
 def emitters_page(docs: list[dict[str, Any]]) -> str:
     """The page of stored ``emitters`` runs: a table per budget, what each setting's tests say, and how a
     setting tried at several budgets moves against the default."""
@@ -477,8 +537,8 @@ def main() -> None:
                              "20, sigma0 0.05 and 0.2, one at a time)")
     parser.add_argument("--workers", type=int, default=1, help="emitters: local processes that evaluate")
     parser.add_argument("--from-json", nargs="+", default=None, metavar="FILE",
-                        help="emitters: run nothing, write --page from stored runs (one per budget)")
-    parser.add_argument("--page", default=None, metavar="PAGE", help="emitters: the page --from-json writes")
+                        help="emitters, optimum: run nothing, write --page from stored runs (emitters: one per budget)")
+    parser.add_argument("--page", default=None, metavar="PAGE", help="emitters, optimum: the page --from-json writes")
     args = parser.parse_args()
     if args.what == "emitters" and args.from_json:
         from pathlib import Path
@@ -491,6 +551,14 @@ def main() -> None:
         settings = EMITTER_SETTINGS if args.settings is None else tuple(_setting(text) for text in args.settings.split(";"))
         print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds, settings,
                                         baseline=args.baseline, workers=args.workers), indent=2))
+        return
+    if args.what == "optimum" and args.from_json:
+        from pathlib import Path
+
+        page = Path(args.page or "docs/gait-optimum-hexapod.md")
+        doc = json.loads(Path(args.from_json[0]).read_text())
+        page.write_text(optimum_page(doc, page.with_suffix(".png").name))
+        plot_optimum(doc, page.with_suffix(".png"))
         return
     if args.what == "optimum":
         seeds = tuple(int(s) for s in args.seeds.split(","))

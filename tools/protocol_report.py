@@ -41,7 +41,8 @@ CURVES_FIGURE, TRIALS_FIGURE, PERFORMANCE_FIGURE = "maps-curves.png", "trials.pn
 SOURCES_FIGURE, BASE_FIGURE = "sources.png", "base.png"
 
 
-def _cell(d: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
+def spread_cell(d: dict[str, Any], digits: int = 1, scale: float = 1.0) -> str:
+    """A described sample as the reports print it: median [5th; 95th percentile], "-" when empty."""
     if d["n"] == 0 or d["median"] is None:
         return "-"
     return (f"{scale * d['median']:.{digits}f} [{scale * d['p5']:.{digits}f}; {scale * d['p95']:.{digits}f}]")
@@ -143,7 +144,7 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
                   "logged its first curve point).", ""]
     rows = []
     for variation, d in maps["operators"].items():
-        row = [f"`{variation}`", str(d["evaluations"]["n"]), *measure_cells(d), _cell(d["mean"], 2),
+        row = [f"`{variation}`", str(d["evaluations"]["n"]), *measure_cells(d), spread_cell(d["mean"], 2),
                _p_cell(maps["tests"].get(variation))]
         rows.append(row + ([_p_cell(against["tests"].get(variation), "-")] if against else []))
     if not doc["protocol"]["reaches"]:
@@ -185,7 +186,7 @@ def _budgets_part(doc: dict[str, Any]) -> list[str]:
 
 def measure_cells(d: dict[str, Any]) -> list[str]:
     """A map operator's coverage (%), QD-score and best elite, as every maps table prints them."""
-    return [_cell(d["coverage"], 1, 100), _cell(d["qd_score"], 0), _cell(d["best"], 2)]
+    return [spread_cell(d["coverage"], 1, 100), spread_cell(d["qd_score"], 0), spread_cell(d["best"], 2)]
 
 
 def _unit(doc: dict[str, Any]) -> str:
@@ -212,12 +213,12 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
     rows_t, rows_p, rows_b = [], [], []
     for name in a["order"]:
         r = a["conditions"][name]
-        rows_t.append([name, f"{r['runs']} ({_count(r['maps'], 'map')})", _cell(r["trials"]), _ci(r["trials"]),
-                       _thesis(THESIS_TRIALS, name), _cell(r["robot_seconds"], 0), _thesis(THESIS_SECONDS, name)])
-        rows_p.append([name, _cell(r["oracle"], 2),
-                       _cell(r["ite"]["best"], 2), _cell(r["ite"]["vs_oracle"], 0, 100), _ci(r["ite"]["vs_oracle"], 0, 100),
-                       _cell(r["ite"]["vs_intact"], 0, 100)])
-        rows_b.append([name] + [f"{_cell(r[m]['vs_oracle'], 0, 100)} ({_cell(r[m]['trials'], 0)})" for m in METHODS]
+        rows_t.append([name, f"{r['runs']} ({_count(r['maps'], 'map')})", spread_cell(r["trials"]), _ci(r["trials"]),
+                       _thesis(THESIS_TRIALS, name), spread_cell(r["robot_seconds"], 0), _thesis(THESIS_SECONDS, name)])
+        rows_p.append([name, spread_cell(r["oracle"], 2),
+                       spread_cell(r["ite"]["best"], 2), spread_cell(r["ite"]["vs_oracle"], 0, 100), _ci(r["ite"]["vs_oracle"], 0, 100),
+                       spread_cell(r["ite"]["vs_intact"], 0, 100)])
+        rows_b.append([name] + [f"{spread_cell(r[m]['vs_oracle'], 0, 100)} ({spread_cell(r[m]['trials'], 0)})" for m in METHODS]
                       + [_p(r["tests"][m]["greater"]) for m in METHODS if m != "ite"])
     lines = ["## Adaptation", "",
              f"{a['runs']} runs: {_adapted_maps(doc)}, {plan['runs']} runs per map and "
@@ -266,7 +267,7 @@ def _reach_part(doc: dict[str, Any]) -> list[str]:
         r = a["conditions"][name]
         rows.append([name, f"{r['runs']} ({_count(r['maps'], 'map')})", _rate(r["oracle"], r["runs"])]
                     + [_rate(r[m], r["runs"]) for m in METHODS]
-                    + [_cell(r["ite"]["trials"], 0), _cell(r["ite"]["distance_cm"])]
+                    + [spread_cell(r["ite"]["trials"], 0), spread_cell(r["ite"]["distance_cm"])]
                     + [_p(r["tests"][m]) for m in METHODS if m != "ite"])
     return ["## Adaptation", "",
             f"{a['runs']} runs: {_adapted_maps(doc)}, {plan['runs']} targets per map "
@@ -302,14 +303,14 @@ def _sources_table(sources: dict[str, Any], heading: str, who: str, what: str, f
     rows = []
     for name, src in sources["sources"].items():
         m = src["maps"]
-        maps = (f"{m['evaluations']['n']}: {_cell(m['coverage'], 1, 100)}%, {_cell(m['best'], 2)} m"
+        maps = (f"{m['evaluations']['n']}: {spread_cell(m['coverage'], 1, 100)}%, {spread_cell(m['best'], 2)} m"
                 if m["evaluations"]["n"] else "-")
         for condition in src["order"]:
             r = src["conditions"][condition]
             t = r["tests"]
-            rows.append([f"`{name}`", maps, condition, f"{r['runs']} ({r['paired']})", _cell(r["trials"]),
-                         _cell(r["reference_trials"]), _cell(r["ite"], 2), _cell(r["reference_ite"], 2),
-                         _cell(r["vs_oracle"], 0, 100), f"{_p(t['performance']['greater'])}, {_p(t['performance']['less'])}",
+            rows.append([f"`{name}`", maps, condition, f"{r['runs']} ({r['paired']})", spread_cell(r["trials"]),
+                         spread_cell(r["reference_trials"]), spread_cell(r["ite"], 2), spread_cell(r["reference_ite"], 2),
+                         spread_cell(r["vs_oracle"], 0, 100), f"{_p(t['performance']['greater'])}, {_p(t['performance']['less'])}",
                          f"{_p(t['trials']['less'])}, {_p(t['trials']['greater'])}"])
     reference = sources["reference"]
     if not rows:
@@ -352,13 +353,13 @@ def _base_part(doc: dict[str, Any]) -> list[str]:
         for condition in src["order"]:
             r = src["conditions"][condition]
             rows.append([f"`{name}`", condition, f"{r['runs']} ({r['paired']}, {r['same_trials']})",
-                         _cell(r["ite"]["here"], 2),
-                         _cell(r["ite"]["base"], 2),
+                         spread_cell(r["ite"]["here"], 2),
+                         spread_cell(r["ite"]["base"], 2),
                          f"{_p(r['ite']['tests']['greater'])}, {_p(r['ite']['tests']['less'])}",
-                         _cell(r["vs_oracle"]["here"], 0, 100), _cell(r["vs_oracle"]["base"], 0, 100),
-                         _cell(r["trials"]["here"]), _cell(r["trials"]["base"]),
+                         spread_cell(r["vs_oracle"]["here"], 0, 100), spread_cell(r["vs_oracle"]["base"], 0, 100),
+                         spread_cell(r["trials"]["here"]), spread_cell(r["trials"]["base"]),
                          f"{_p(r['trials']['tests']['less'])}, {_p(r['trials']['tests']['greater'])}",
-                         _cell(r["best"]["here"], 2), _cell(r["best"]["base"], 2),
+                         spread_cell(r["best"]["here"], 2), spread_cell(r["best"]["base"], 2),
                          f"{_p(r['best']['tests']['greater'])}, {_p(r['best']['tests']['less'])}"])
     lines = _base_intro(base, "higher, then lower here than in the base (trials: fewer, then more)")
     if not rows:
@@ -397,11 +398,11 @@ def _base_reach_part(base: dict[str, Any]) -> list[str]:
             rows.append([f"`{name}`", condition, f"{r['runs']} ({r['paired']}, {r['same_trials']})",
                          f"{won['here']}", f"{won['base']}",
                          f"{_p(won['tests']['greater'])}, {_p(won['tests']['less'])}",
-                         _cell(r["ite"]["here"]), _cell(r["ite"]["base"]),
+                         spread_cell(r["ite"]["here"]), spread_cell(r["ite"]["base"]),
                          f"{_p(r['ite']['tests']['less'])}, {_p(r['ite']['tests']['greater'])}",
-                         _cell(r["trials"]["here"], 0), _cell(r["trials"]["base"], 0),
+                         spread_cell(r["trials"]["here"], 0), spread_cell(r["trials"]["base"], 0),
                          f"{_p(r['trials']['tests']['less'])}, {_p(r['trials']['tests']['greater'])}",
-                         _cell(r["best"]["here"]), _cell(r["best"]["base"]),
+                         spread_cell(r["best"]["here"]), spread_cell(r["best"]["base"]),
                          f"{_p(r['best']['tests']['less'])}, {_p(r['best']['tests']['greater'])}"])
     lines = _base_intro(base, "closer, then farther here than in the base (trials: fewer, then more); successes: "
                         f"IT&E within {THESIS_ARM['success_cm']:g} cm on the paired runs, exact McNemar, more, then fewer here")

@@ -86,7 +86,7 @@ def test_the_committed_emitters_page_is_what_from_json_writes():
     assert (docs / "cmame-settings-hexapod.md").read_text() == bench_map_elites.emitters_page(runs)
 
 
-def test_the_optimum_bench_never_ends_below_its_start_and_repeats_with_its_seed():
+def test_the_optimum_bench_never_ends_below_its_start_and_repeats_with_its_seed(tmp_path):
     first = bench_map_elites.bench_optimum(60, seeds=(1,), starts=("tripod",), population=20)
     again = bench_map_elites.bench_optimum(60, seeds=(1,), starts=("tripod",), population=20)
     run = first["runs"][0]
@@ -95,3 +95,10 @@ def test_the_optimum_bench_never_ends_below_its_start_and_repeats_with_its_seed(
     assert all(a <= b for (_, a), (_, b) in zip(run["curve"], run["curve"][1:], strict=False))
     assert run["best"] == run["curve"][-1][1] and run == again["runs"][0]
     assert first["summary"]["tripod"]["median"] == run["best"]
+    page = bench_map_elites.optimum_page(first, "optimum.png")
+    tripod = first["tripod"]["performance"]
+    assert f"| tripod | 1 | {run['best']:.2f} [{run['best']:.2f}; {run['best']:.2f}] | {run['best']:.2f} |" in page
+    assert f"| the reference tripod itself | 1 | {tripod:.2f} |" in page and "| 2.09-2.3 |" in page
+    assert f"{run['best'] / tripod:.2f}x the tripod's {tripod:.2f} m" in page
+    bench_map_elites.plot_optimum(first, tmp_path / "optimum.png")
+    assert (tmp_path / "optimum.png").stat().st_size > 0
