@@ -102,3 +102,12 @@ def test_the_optimum_bench_never_ends_below_its_start_and_repeats_with_its_seed(
     assert f"{run['best'] / tripod:.2f}x the tripod's {tripod:.2f} m" in page
     bench_map_elites.plot_optimum(first, tmp_path / "optimum.png")
     assert (tmp_path / "optimum.png").stat().st_size > 0
+
+
+def test_the_committed_optimum_page_is_what_from_json_writes():
+    import json
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    doc = json.loads((docs / "gait-optimum-hexapod.json").read_text())
+    assert (docs / "gait-optimum-hexapod.md").read_text() == bench_map_elites.optimum_page(doc, "gait-optimum-hexapod.png")
