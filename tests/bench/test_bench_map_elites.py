@@ -64,7 +64,7 @@ def test_the_emitters_bench_measures_a_longer_run_on_its_curve_at_the_budget(tmp
 def test_the_emitters_page_says_what_each_test_found_and_follows_a_setting_across_budgets():
     runs = [bench_map_elites.bench_emitters(evals, "arm", seeds=(1, 2), settings=({"emitters": 3},)) for evals in (1200, 800)]
     page = bench_map_elites.emitters_page(runs)
-    assert page.index("## 800 evaluations") < page.index("## 1,200 evaluations") < page.index("## Across budgets")
+    assert page.index("## 800 evaluations: emitters 3") < page.index("## 1,200 evaluations: emitters 3") < page.index("## Across")
     assert "--evals 800 --seeds 1,2 --settings 'emitters=3'" in page and "built by the same run" in page
     across = page[page.index("## Across budgets"):]
     assert across.count("- `emitters 3` against the default") == 1
