@@ -11,7 +11,8 @@
         --baseline 'docs/protocol/maps/hexapod-duty-cmame-seed{seed}.npz'  # CMA-ME's settings on the hexapod
     python bench/bench_map_elites.py optimum --evals 10000 --seeds 1,2,3 --workers 2  # distance alone, by CMA-ES
     python bench/bench_map_elites.py emitters --evals 100200 --seeds 1,2,3 --settings sigma0=0.2 \
-        --baseline 'docs/protocol-million/maps/hexapod-duty-cmame-seed{seed}.npz'  # the million run's, on its curves
+        --baseline 'docs/protocol-million/maps/hexapod-duty-cmame-seed{seed}.npz' \
+        --rows sigma0-100k.jsonl  # the million run's maps, on their curves; started again, it skips finished maps
 
 Machines are shared and noisy: compare the figures of one run with each other (ratios), not across runs.
 ``ribs`` needs the ``bench`` extra (``pip install ribs``).
@@ -214,11 +215,13 @@ EMITTER_SETTINGS = ({"emitters": 5}, {"emitters": 20}, {"sigma0": 0.05}, {"sigma
 
 def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int, ...] = (1, 2, 3, 4),
                    settings: tuple[dict[str, Any], ...] = EMITTER_SETTINGS, baseline: str | None = None,
-                   workers: int = 1) -> dict[str, Any]:
+                   workers: int = 1, rows_file: Any = None) -> dict[str, Any]:
     """CMA-ME with each of ``settings`` against its defaults on a map task, at one budget: each setting's maps
     (one per seed, built as a protocol builds them), and Mann-Whitney one-sided tests of coverage, QD-score
     and best elite against the default's maps. ``baseline`` (a path with ``{seed}``) reads the default's maps
-    from finished ones instead of building them, after checking their budget and settings."""
+    from finished ones instead of building them, after checking their budget and settings. ``rows_file`` keeps
+    each finished map's measures (a JSON line each): a run cut off and started again with it builds only the
+    maps it lacks."""
     from learning.evaluation import make_evaluator
     from learning.stats import compare, describe
     from learning.variation import CMAImprovement
@@ -230,16 +233,24 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     default = CMAImprovement(low=low, high=high)
     rows = [] if baseline is None else _baseline_rows(baseline, evals, default)
     todo = ([] if baseline is not None else [{}]) + list(settings)
+    finished = _finished_rows(rows_file, task_name, evals)
     with make_evaluator(task, workers=workers) as evaluator:
         for setting in todo:
             for seed in seeds:
+                name = _setting_name(setting)
+                if (name, seed) in finished:
+                    rows.append(finished[name, seed])
+                    continue
                 operator = CMAImprovement(low=low, high=high, **setting)
                 driver = MapElites(task.archive(), operator, seed=seed, batch_size=task.batch_size,
                                    initial=task.initial_batch)
                 driver.run(evals, evaluator, progress=False)
-                rows.append({"setting": _setting_name(setting), "seed": seed,
+                rows.append({"setting": name, "seed": seed,
                              **_measures(archive_summary(driver.archive, task.qd_offset))})
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # a long run shows each map it finishes
+                if rows_file is not None:
+                    with open(rows_file, "a") as out:
+                        out.write(json.dumps({"task": task_name, "evaluations": evals, **rows[-1]}) + "\n")
     names = list(dict.fromkeys(r["setting"] for r in rows))
     by = {name: [r for r in rows if r["setting"] == name] for name in names}
     table = []
@@ -491,6 +502,31 @@ def _baseline_rows(pattern: str, evals: int, default: Any) -> list[dict[str, Any
     return rows
 
 
+def _finished_rows(path: Any, task_name: str, evals: int) -> dict[tuple[str, int], dict[str, Any]]:
+    """The maps an earlier run with the same rows file finished, by setting and seed. A last line cut off by a
+    crash is removed (its map is built again); a map of another task or budget is refused, since mixing them
+    would compare different studies."""
+    from pathlib import Path
+
+    if path is None or not Path(path).exists():
+        return {}
+    lines = Path(path).read_text().splitlines()
+    finished = {}
+    for number, line in enumerate(lines, 1):
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            if number == len(lines):  # drop it, so the next row starts a line of its own
+                Path(path).write_text("".join(f"{kept}\n" for kept in lines[:-1]))
+                break
+            raise SystemExit(f"{path}:{number}: not a JSON line; remove it to build its map again") from None
+        if (row.get("task"), row.get("evaluations")) != (task_name, evals):
+            raise SystemExit(f"{path}:{number}: a map of {row.get('task')} at {row.get('evaluations')} evaluations, "
+                             f"where this run builds {task_name} at {evals}: give this run another --rows file")
+        finished[row["setting"], row["seed"]] = {k: row[k] for k in ("setting", "seed", *MEASURES)}
+    return finished
+
+
 def _measures(s: dict[str, Any]) -> dict[str, float]:
     return {k: float(s[k]) for k in MEASURES}
 
@@ -537,6 +573,9 @@ def main() -> None:
                         help="emitters: the settings to try, e.g. 'emitters=5;sigma0=0.2' (default: emitters 5 and "
                              "20, sigma0 0.05 and 0.2, one at a time)")
     parser.add_argument("--workers", type=int, default=1, help="emitters: local processes that evaluate")
+    parser.add_argument("--rows", default=None, metavar="FILE",
+                        help="emitters: append each finished map's measures here, and skip the maps it already "
+                             "holds (a long study cut off continues where it stopped)")
     parser.add_argument("--from-json", nargs="+", default=None, metavar="FILE",
                         help="emitters, optimum: run nothing, write --page from stored runs (emitters: one per budget)")
     parser.add_argument("--page", default=None, metavar="PAGE", help="emitters, optimum: the page --from-json writes")
@@ -551,7 +590,8 @@ def main() -> None:
         seeds = tuple(int(s) for s in args.seeds.split(","))
         settings = EMITTER_SETTINGS if args.settings is None else tuple(_setting(text) for text in args.settings.split(";"))
         print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds, settings,
-                                        baseline=args.baseline, workers=args.workers), indent=2))
+                                        baseline=args.baseline, workers=args.workers, rows_file=args.rows),
+                         indent=2))
         return
     if args.what == "optimum" and args.from_json:
         from pathlib import Path

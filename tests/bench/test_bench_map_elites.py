@@ -35,6 +35,22 @@ def test_the_emitters_bench_builds_maps_as_the_command_line_does_and_tests_each_
         bench_map_elites.bench_emitters(1200, "arm", seeds=(1,), settings=(), baseline=str(tmp_path / "x-seed{seed}.npz"))
 
 
+def test_an_emitters_study_cut_off_builds_only_the_maps_it_lacks(tmp_path, monkeypatch):
+    rows = tmp_path / "rows.jsonl"
+    whole = bench_map_elites.bench_emitters(800, "arm", seeds=(1, 2), settings=({"emitters": 3},), rows_file=rows)
+    lines = rows.read_text().splitlines()
+    assert len(lines) == 4  # one per map: the default's two, the setting's two
+    rows.write_text("\n".join(lines[:2]) + "\n" + lines[2][:25])  # killed while writing the third
+    built = []
+    run = bench_map_elites.MapElites.run
+    monkeypatch.setattr(bench_map_elites.MapElites, "run", lambda self, *a, **k: built.append(1) or run(self, *a, **k))
+    again = bench_map_elites.bench_emitters(800, "arm", seeds=(1, 2), settings=({"emitters": 3},), rows_file=rows)
+    assert len(built) == 2 and again["rows"] == whole["rows"] and again["summary"] == whole["summary"]
+    assert rows.read_text().splitlines() == lines  # the cut-off line gave way to its map's whole one
+    with pytest.raises(SystemExit, match="arm at 800 evaluations, where this run builds arm at 1200"):
+        bench_map_elites.bench_emitters(1200, "arm", seeds=(1,), settings=(), rows_file=rows)
+
+
 def test_emitter_settings_read_from_the_command_line():
     assert bench_map_elites._setting("emitters=5, sigma0=0.2") == {"emitters": 5, "sigma0": 0.2}
     assert isinstance(bench_map_elites._setting("emitters=5")["emitters"], int)  # CMAImprovement wants an int
