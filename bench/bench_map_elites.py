@@ -33,7 +33,7 @@ from learning.evaluation import Evaluator
 from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, map_summary, summary
 from learning.tasks import Task
-from learning.variation import DiscreteResample, IsoLineDD
+from learning.variation import DiscreteResample, IsoLineDD, named, parse_settings
 from tools.protocol_analysis import MEASURES, ratio
 
 
@@ -60,7 +60,7 @@ def bench_insert(total: int = 2_000_000, batches: tuple[int, ...] = (400, 4000, 
 def bench_variation(batch: int = 400, dim: int = 36, batches: int = 200) -> list[dict[str, Any]]:
     """Time each operator takes to make a batch of offspring (and, for CMA-ME, to learn from what the archive
     did with them: a tenth new cells, a tenth improvements): its share of a map's time beside the episodes."""
-    from learning.variation import CHOICES, named
+    from learning.variation import CHOICES
 
     rows = []
     for name in CHOICES:
@@ -192,7 +192,6 @@ def bench_operators(evals: tuple[int, ...], joints: int = 36, seeds: tuple[int, 
     operator pays depends on the dimension and the budget (CMA-ME's searches learn their covariance
     over generations, so they need more of them in 36 dimensions than in 8)."""
     from learning.tasks import ArmTask
-    from learning.variation import named
 
     task = ArmTask(PlanarArm(joints), bins=100, extent=1.0)
     task.param_dim = joints
@@ -224,13 +223,16 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     maps it lacks."""
     from learning.evaluation import make_evaluator
     from learning.stats import compare, describe
-    from learning.variation import CMAImprovement
     from tools.common import run_provenance
 
     provenance = run_provenance()  # the code that builds the maps, not the tree hours later
     task = _task(task_name)
-    low, high = float(task.variation().low), float(task.variation().high)
-    default = CMAImprovement(low=low, high=high)
+    default = named("cmame", task.variation())
+    try:  # every setting tried before the first map is built
+        for setting in settings:
+            named("cmame", task.variation(), setting)
+    except ValueError as exc:
+        raise SystemExit(f"--settings: {exc}") from None
     rows = [] if baseline is None else _baseline_rows(baseline, evals, default)
     todo = ([] if baseline is not None else [{}]) + list(settings)
     finished = _finished_rows(rows_file, task_name, evals)
@@ -241,7 +243,7 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
                 if (name, seed) in finished:
                     rows.append(finished[name, seed])
                     continue
-                operator = CMAImprovement(low=low, high=high, **setting)
+                operator = named("cmame", task.variation(), setting)
                 driver = MapElites(task.archive(), operator, seed=seed, batch_size=task.batch_size,
                                    initial=task.initial_batch)
                 driver.run(evals, evaluator, progress=False)
@@ -531,14 +533,8 @@ def _measures(s: dict[str, Any]) -> dict[str, float]:
     return {k: float(s[k]) for k in MEASURES}
 
 
-def _setting(text: str) -> dict[str, Any]:
-    """``emitters=5,sigma0=0.2`` as CMAImprovement's keyword arguments (whole numbers as integers)."""
-    pairs = (item.split("=", 1) for item in text.split(",") if item.strip())
-    return {key.strip(): int(value) if value.strip().isdigit() else float(value) for key, value in pairs}
-
-
 def _setting_name(setting: dict[str, Any]) -> str:
-    return ", ".join(f"{k} {v:g}" for k, v in setting.items()) or "default"
+    return ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}" for k, v in setting.items()) or "default"
 
 
 def _baseline_seeds(pattern: str) -> list[int]:
@@ -588,7 +584,7 @@ def main() -> None:
         return
     if args.what == "emitters":
         seeds = tuple(int(s) for s in args.seeds.split(","))
-        settings = EMITTER_SETTINGS if args.settings is None else tuple(_setting(text) for text in args.settings.split(";"))
+        settings = EMITTER_SETTINGS if args.settings is None else tuple(parse_settings(text) for text in args.settings.split(";"))
         print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds, settings,
                                         baseline=args.baseline, workers=args.workers, rows_file=args.rows),
                          indent=2))

@@ -15,7 +15,7 @@ from __future__ import annotations
 import copy
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -312,19 +312,68 @@ CHOICES = ("thesis", "isoline", "random", "cmame")
 the random-sampling control, and CMA-ME's improvement emitters over the same range."""
 
 
-def named(name: str, task_operator: Variation) -> Variation:
+def named(name: str, task_operator: Variation, settings: dict[str, Any] | None = None) -> Variation:
     """The operator of :data:`CHOICES` called ``name``, over ``task_operator``'s range (and its discrete
-    values, for random sampling)."""
-    if name == "thesis":
-        return task_operator
+    values, for random sampling), with ``settings`` changed from its defaults (see :func:`with_settings`)."""
     low, high = float(task_operator.low), float(task_operator.high)
-    if name == "isoline":
-        return IsoLineDD(low=low, high=high)
-    if name == "random":
-        return RandomSampling(values=getattr(task_operator, "values", None), low=low, high=high)
-    if name == "cmame":
-        return CMAImprovement(low=low, high=high)
-    raise ValueError(f"unknown operator {name!r}; choose one of {', '.join(CHOICES)}")
+    if name == "thesis":
+        operator = task_operator
+    elif name == "isoline":
+        operator = IsoLineDD(low=low, high=high)
+    elif name == "random":
+        operator = RandomSampling(values=getattr(task_operator, "values", None), low=low, high=high)
+    elif name == "cmame":
+        operator = CMAImprovement(low=low, high=high)
+    else:
+        raise ValueError(f"unknown operator {name!r}; choose one of {', '.join(CHOICES)}")
+    return with_settings(operator, settings) if settings else operator
+
+
+RANGE_FIELDS = ("low", "high", "values", "parents")
+"""What the task fixes (the parameter range and values) or the operator's kind does (its parents): not a setting."""
+
+
+def settings_of(operator: Variation) -> dict[str, Any]:
+    """The settings a user may change on ``operator``, with their values (e.g. CMA-ME's emitters, sigma0)."""
+    return {f.name: getattr(operator, f.name) for f in fields(operator)  # type: ignore[arg-type]
+            if f.init and f.name not in RANGE_FIELDS}
+
+
+def with_settings(operator: Variation, settings: dict[str, Any]) -> Variation:
+    """A copy of ``operator`` with ``settings`` changed; a ValueError names a setting it lacks (and those it
+    has) or a value it refuses."""
+    known = settings_of(operator)
+    unknown = [key for key in settings if key not in known]
+    if unknown:
+        have = ", ".join(f"{k} (default {v})" for k, v in known.items()) or "none"
+        raise ValueError(f"{type(operator).__name__} has no setting {', '.join(unknown)}; its settings: {have}")
+    try:
+        return replace(operator, **settings)  # type: ignore[type-var]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{type(operator).__name__}: {exc}") from None
+
+
+def parse_settings(text: str) -> dict[str, Any]:
+    """``emitters=5,sigma0=0.2`` as an operator's keyword arguments: whole numbers as integers, other
+    numbers as floats, anything else as text (ValueError for an item that is not KEY=VALUE)."""
+    out: dict[str, Any] = {}
+    for item in (part.strip() for part in text.split(",")):
+        key, sep, value = (s.strip() for s in item.partition("="))
+        if not item:
+            continue
+        if not sep or not key or not value or "=" in value:
+            raise ValueError(f"{item!r} is not KEY=VALUE (e.g. sigma0=0.2)")
+        out[key] = _value(value)
+    return out
+
+
+def _value(text: str) -> Any:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def from_config(config: dict[str, Any]) -> Variation:

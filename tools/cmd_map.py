@@ -29,7 +29,7 @@ from hal.errors import AdaptError
 from learning import mapfile
 from learning.legged import TASKS as LEGGED_TASKS
 from learning.metrics import map_summary, mean_orientation_error, sparseness
-from learning.variation import CHOICES
+from learning.variation import CHOICES, RANGE_FIELDS, from_config, parse_settings, settings_of
 from tools import scenarios
 from tools.common import (
     SEED,
@@ -77,6 +77,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(every offspring a fresh random individual: the random-sampling control); default: the task's, cmame for "
                         "hexapod-duty (it beat isoline and the thesis' operator on coverage and QD-score: "
                         "docs/protocol/report.md), thesis elsewhere")
+    p.add_argument("--variation-settings", type=_settings, default=None, metavar="K=V[,K=V...]",
+                   help="change the operator's settings from their defaults, e.g. 'sigma0=0.2,optimizing=2' for "
+                        "cmame (emitters: its CMA-ES searches; sigma0: their first step, a fraction of the range; "
+                        "optimizing: how many of them climb on performance alone) or 'sigma_line=0.1' for isoline; "
+                        "a wrong name lists the operator's settings; the map records them and a resumed run keeps "
+                        "them (docs/cmame-settings-hexapod.md measures cmame's)")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
     p.add_argument("--checkpoint-every", type=integer(1), default=10_000, metavar="K",
@@ -112,7 +118,7 @@ def cmd_new(args: argparse.Namespace) -> Result:
     out = Path(args.out)
     engine = engine_options(args)
     run = MapRun(args.task, args.evals, seed=args.seed, batch=args.batch, cvt=args.cvt, variation=args.variation,
-                 resume=args.resume, force=args.force, checkpoint_every=args.checkpoint_every, metrics=args.metrics,
+                 settings=args.variation_settings, resume=args.resume, force=args.force, checkpoint_every=args.checkpoint_every, metrics=args.metrics,
                  workers=args.workers, dask=dask_options(args), progress=False if args.no_progress else None,
                  engine=engine["engine"])
     built = build_map(out, run, lambda: build_task(args.task, **engine))
@@ -122,6 +128,13 @@ def cmd_new(args: argparse.Namespace) -> Result:
     doc["timing"] = {"total_s": timing.total, "simulate_s": timing.simulate,
                      "overhead_fraction": timing.overhead_fraction(built.workers)}
     return Result(doc, _summary_text(doc))
+
+
+def _settings(text: str) -> dict[str, Any]:
+    try:
+        return parse_settings(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _task_name(args: argparse.Namespace) -> str:
@@ -149,11 +162,20 @@ def _summary(m: mapfile.Map) -> dict[str, Any]:
                controller=meta.get("controller"), model_hash=meta.get("model_hash"),
                performance_name=meta.get("performance"), grid=_grid_doc(m.grid), param_dim=int(m.params.shape[1]),
                package_version=meta.get("package_version"), resumable=m.state is not None,
-               engine=meta.get("engine"), variation=(meta.get("variation") or {}).get("operator"))
+               engine=meta.get("engine"), variation=(meta.get("variation") or {}).get("operator"),
+               variation_settings=_saved_settings(meta.get("variation") or {}))
     if _is_endpoint_map(m):
         doc["sparseness_cm"] = 100.0 * sparseness(m.descriptors)
         doc["orientation_error_deg"] = mean_orientation_error(m.descriptors, m.extras["yaw"])
     return doc
+
+
+def _saved_settings(config: dict[str, Any]) -> dict[str, Any]:
+    """The settings a map's operator ran with, its defaults filled in as a resume reads them."""
+    try:
+        return settings_of(from_config(config))
+    except ValueError:  # an operator this version does not know: what the map says
+        return {k: v for k, v in config.items() if k != "operator" and k not in RANGE_FIELDS}
 
 
 def _is_endpoint_map(m: mapfile.Map) -> bool:
@@ -172,11 +194,19 @@ def _summary_text(doc: dict[str, Any]) -> str:
     keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
             "sparseness_cm", "orientation_error_deg", "grid", "controller", "variation", "engine", "seed", "complete",
             "evaluated_on"]
-    shown = {"grid": grid_text, "engine": _engine_text, "complete": lambda _: _complete_text(doc)}
+    shown = {"grid": grid_text, "engine": _engine_text, "complete": lambda _: _complete_text(doc),
+             "variation": lambda name: _variation_text(name, doc.get("variation_settings"))}
     rows = [[k, shown.get(k, _fmt)(doc[k])] for k in keys if k in doc]
     if "timing" in doc:
         rows.append(["overhead", f"{100 * doc['timing']['overhead_fraction']:.1f}% of {doc['timing']['total_s']:.1f} s"])
     return table(["", "value"], rows)
+
+
+def _variation_text(name: str | None, settings: dict[str, Any] | None) -> str:
+    """``CMAImprovement (emitters 10, sigma0 0.1, ...)``, or the name alone for an operator with no settings."""
+    if not settings:
+        return _fmt(name)
+    return f"{name} ({', '.join(f'{k} {_fmt(v)}' for k, v in settings.items())})"
 
 
 def _complete_text(doc: dict[str, Any]) -> str:

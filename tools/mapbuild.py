@@ -15,13 +15,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from hal.errors import AdaptError, ConfigurationError
+from hal.errors import MISSING, AdaptError, ConfigurationError
 from learning import mapfile
 from learning.archive import Archive, CVTArchive, GridArchive
 from learning.evaluation import DaskOptions, make_evaluator
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.tasks import Task
-from learning.variation import named
+from learning.variation import named, settings_of
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,7 @@ class MapRun:
     batch: int | None = None
     cvt: int | None = None
     variation: str | None = None
+    settings: dict[str, Any] | None = None
     resume: bool = False
     force: bool = False
     checkpoint_every: int = 10_000
@@ -64,10 +65,10 @@ def build_map(out: Path, run: MapRun, make_task: Callable[[], Task]) -> Built:
             raise AdaptError(f"{out} exists", "pass --resume to continue its run, or --force to start over")
         task = make_task()
         if resumed is not None:
-            driver = _check_resumed(out, *resumed, task, run.variation)
+            driver = _check_resumed(out, *resumed, task, run.variation, run.settings)
         else:
             seed = 0 if run.seed is None else run.seed
-            operator = named(run.variation or task.default_variation, task.variation())
+            operator = _operator(run, task)
             driver = MapElites(_archive(task, run.cvt, seed), operator, seed=seed,
                                batch_size=run.batch or task.batch_size, initial=task.initial_batch)
         default_workers = 1 if run.engine == "warp" else (os.cpu_count() or 1)  # the device is the parallelism
@@ -88,6 +89,18 @@ def build_map(out: Path, run: MapRun, make_task: Callable[[], Task]) -> Built:
             used = evaluator.workers
         checkpoint.save(driver)
     return Built(driver, task, where, used)
+
+
+def _operator(run: MapRun, task: Task) -> Any:
+    """The operator a new run names, with its settings, tried before any evaluation."""
+    name = run.variation or task.default_variation
+    try:
+        operator = named(name, task.variation(), run.settings)
+        operator.check(task.param_dim)
+    except ValueError as exc:
+        raise AdaptError(f"--variation {name}: {exc}", "give --variation-settings only settings the operator "
+                         "has, with values it accepts") from None
+    return operator
 
 
 def _resume(out: Path, run: MapRun) -> tuple[mapfile.Map, MapElites]:
@@ -141,7 +154,7 @@ def check_model(out: Path, saved: dict[str, Any], task: Task) -> None:
 
 
 def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
-                   variation: str | None = None) -> MapElites:
+                   variation: str | None = None, settings: dict[str, Any] | None = None) -> MapElites:
     """``driver``, unless the task's robot model, grid or parameter range is not the saved run's."""
     check_model(out, saved.metadata, task)
     expected, _ = task.archive().definition()
@@ -157,6 +170,12 @@ def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
     if variation is not None and named(variation, operator).config()["operator"] != driver.variation.config()["operator"]:
         raise ConfigurationError(str(out), "state.variation", driver.variation.config()["operator"],
                                  f"--variation {variation}", "drop --variation to resume")
+    saved_settings = settings_of(driver.variation)
+    for key, value in (settings or {}).items():
+        if saved_settings.get(key, MISSING) != value:
+            raise ConfigurationError(str(out), f"state.variation.{key}", saved_settings.get(key, MISSING),
+                                     f"--variation-settings {key}={value}",
+                                     "drop --variation-settings to resume: a run keeps the settings it started with")
     if driver.variation.low < operator.low or driver.variation.high > operator.high:
         raise ConfigurationError(str(out), "state.variation", f"parameters in [{driver.variation.low:g}, "
                                  f"{driver.variation.high:g}]", f"the {task.name} task's [{operator.low:g}, "

@@ -51,10 +51,14 @@ def test_an_emitters_study_cut_off_builds_only_the_maps_it_lacks(tmp_path, monke
         bench_map_elites.bench_emitters(1200, "arm", seeds=(1,), settings=(), rows_file=rows)
 
 
-def test_emitter_settings_read_from_the_command_line():
-    assert bench_map_elites._setting("emitters=5, sigma0=0.2") == {"emitters": 5, "sigma0": 0.2}
-    assert isinstance(bench_map_elites._setting("emitters=5")["emitters"], int)  # CMAImprovement wants an int
+def test_emitter_settings_are_named_and_a_wrong_one_is_refused_before_any_map(tmp_path):
     assert bench_map_elites._setting_name({"emitters": 5, "sigma0": 0.2}) == "emitters 5, sigma0 0.2"
+    assert bench_map_elites._setting_name({"learn_from": "clipped"}) == "learn_from clipped"
+    rows = tmp_path / "rows.jsonl"
+    with pytest.raises(SystemExit, match="--settings: CMAImprovement has no setting sigma; its settings: emitters"):
+        bench_map_elites.bench_emitters(800, "arm", seeds=(1,), settings=({"emitters": 3}, {"sigma": 0.2}),
+                                        rows_file=rows)
+    assert not rows.exists()
 
 
 def test_the_emitters_bench_measures_a_longer_run_on_its_curve_at_the_budget(tmp_path):

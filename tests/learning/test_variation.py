@@ -7,6 +7,7 @@ import pytest
 
 from learning.variation import (
     THESIS_VALUES,
+    CMAImprovement,
     DiscreteResample,
     GaussianMutation,
     IsoLineDD,
@@ -14,7 +15,9 @@ from learning.variation import (
     RandomSampling,
     from_config,
     named,
+    parse_settings,
     polynomial_delta,
+    settings_of,
 )
 
 
@@ -104,3 +107,29 @@ def test_named_operators_keep_the_tasks_range():
     assert samples.min() >= -1.0 and samples.max() <= 2.0 and samples.min() < 0.0 and samples.max() > 1.0
     with pytest.raises(ValueError, match="unknown operator"):
         named("cma", task_op)
+
+
+def test_settings_text_reads_as_keyword_arguments():
+    assert parse_settings("emitters=5, sigma0=0.2,learn_from=clipped,") == {
+        "emitters": 5, "sigma0": 0.2, "learn_from": "clipped"}
+    assert isinstance(parse_settings("optimizing=2")["optimizing"], int)
+    assert parse_settings("") == {}
+    for bad in ("sigma0", "=0.2", "sigma0=", "emitters=5;sigma0=0.2"):
+        with pytest.raises(ValueError, match="KEY=VALUE"):
+            parse_settings(bad)
+
+
+def test_named_operators_take_settings_but_not_the_tasks_range():
+    task_op = DiscreteResample()
+    cma = named("cmame", PolynomialMutation(low=-1.0, high=2.0), {"sigma0": 0.2, "optimizing": 2})
+    assert cma.config() == CMAImprovement(low=-1.0, high=2.0, sigma0=0.2, optimizing=2).config()
+    assert named("thesis", task_op, {"rate": 0.1}).rate == 0.1 and task_op.rate == 0.05  # a copy
+    assert named("isoline", task_op, {"sigma_line": 0.1}).sigma_line == 0.1
+    assert settings_of(CMAImprovement()) == {"emitters": 10, "sigma0": 0.1, "learn_from": "drawn", "optimizing": 0}
+    assert "low" not in settings_of(IsoLineDD()) and "parents" not in settings_of(IsoLineDD())
+    with pytest.raises(ValueError, match=r"no setting sigma\b.*emitters \(default 10\)"):
+        named("cmame", task_op, {"sigma": 0.2})
+    with pytest.raises(ValueError, match="no setting high"):  # the range is the task's
+        named("isoline", task_op, {"high": 5.0})
+    with pytest.raises(ValueError, match="CMAImprovement: optimizing must be"):
+        named("cmame", task_op, {"optimizing": 11})

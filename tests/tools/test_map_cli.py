@@ -149,6 +149,40 @@ def test_a_map_resumes_with_the_settings_it_began_with_under_the_operator_s_name
     assert mapfile.load(path).state["variation"]["learn_from"] == "clipped"
 
 
+def test_operator_settings_change_the_run_are_recorded_and_kept_on_resume(fake_sim, capsys, tmp_path):
+    path, default = tmp_path / "wide.npz", tmp_path / "default.npz"
+    _new(capsys, path, "hexapod-duty", 800, "--variation", "cmame", "--batch", "200",
+         "--variation-settings", "sigma0=0.3,optimizing=2")
+    _new(capsys, default, "hexapod-duty", 800, "--variation", "cmame", "--batch", "200")
+    saved = mapfile.load(path).state["variation"]
+    assert (saved["sigma0"], saved["optimizing"], saved["emitters"]) == (0.3, 2, 10)
+    assert not np.array_equal(mapfile.load(path).params, mapfile.load(default).params)
+    code, info, _ = _run(capsys, "map", "info", str(path), "--json")
+    assert info["variation_settings"] == {"emitters": 10, "sigma0": 0.3, "learn_from": "drawn", "optimizing": 2}
+    code, text, _ = _run(capsys, "map", "info", str(path))
+    assert "CMAImprovement (emitters 10, sigma0 0.3, learn_from drawn, optimizing 2)" in text
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "1000", "--out", str(path),
+                        "--resume", "--variation-settings", "sigma0=0.1")
+    assert code == 2 and "state.variation.sigma0: expected --variation-settings sigma0=0.1, found 0.3" in err
+    assert "drop --variation-settings to resume" in err
+    _new(capsys, path, "hexapod-duty", 1000, "--resume", "--variation-settings", "sigma0=0.3")
+    assert mapfile.load(path).evaluations == 1000
+
+
+def test_a_setting_the_operator_lacks_is_refused_before_any_evaluation(fake_sim, capsys, tmp_path):
+    path = tmp_path / "bad.npz"
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "400", "--out", str(path),
+                        "--variation", "isoline", "--variation-settings", "sigma0=0.2")
+    assert code == 2 and "IsoLineDD has no setting sigma0; its settings: sigma_iso (default 0.01)" in err
+    assert not path.exists()
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "400", "--out", str(path),
+                        "--variation", "isoline", "--variation-settings", "sigma_iso=wide")
+    assert code == 2 and "IsoLineDD does not run" in err and not path.exists()
+    code, _, err = _run(capsys, "map", "new", "--task", "arm", "--evals", "400", "--out", str(path),
+                        "--variation-settings", "rate")
+    assert code == 2 and "--variation-settings: 'rate' is not KEY=VALUE" in err and not path.exists()
+
+
 def test_the_operator_is_chosen_recorded_and_kept_on_resume(fake_sim, capsys, tmp_path):
     path = tmp_path / "random.npz"
     doc = _new(capsys, path, "hexapod-duty", 800, "--variation", "random", "--batch", "200")
