@@ -170,17 +170,24 @@ def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
     if variation is not None and named(variation, operator).config()["operator"] != driver.variation.config()["operator"]:
         raise ConfigurationError(str(out), "state.variation", driver.variation.config()["operator"],
                                  f"--variation {variation}", "drop --variation to resume")
-    saved_settings = settings_of(driver.variation)
-    for key, value in (settings or {}).items():
-        if saved_settings.get(key, MISSING) != value:
-            raise ConfigurationError(str(out), f"state.variation.{key}", saved_settings.get(key, MISSING),
-                                     f"--variation-settings {key}={value}",
-                                     "drop --variation-settings to resume: a run keeps the settings it started with")
+    check_settings(out, driver.variation, settings)
     if driver.variation.low < operator.low or driver.variation.high > operator.high:
         raise ConfigurationError(str(out), "state.variation", f"parameters in [{driver.variation.low:g}, "
                                  f"{driver.variation.high:g}]", f"the {task.name} task's [{operator.low:g}, "
                                  f"{operator.high:g}]", "start a new map")
     return driver
+
+
+def check_settings(out: Path, operator: Any, settings: dict[str, Any] | None) -> None:
+    """Refuse to resume a run whose operator (``operator``, as saved) does not have the ``settings`` asked for:
+    a map is one run of one operator, whatever a default or a config says later."""
+    saved = settings_of(operator)
+    for key, value in (settings or {}).items():
+        if saved.get(key, MISSING) != value:
+            raise ConfigurationError(str(out), f"state.variation.{key}", saved.get(key, MISSING), f"{key} {value}, "
+                                     "as asked", "a run keeps the settings it started with: resume it with its own "
+                                     "(drop --variation-settings, or restore the protocol's [maps.operators]), "
+                                     "or start a new map")
 
 
 def _archive(task: Task, cvt_cells: int | None, seed: int) -> Archive:

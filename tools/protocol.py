@@ -4,7 +4,8 @@ A protocol (a TOML file, see ``bench/protocol/hexapod.toml``) has two stages:
 
 * **maps**: one MAP-Elites run per operator and seed (``[maps]``), each checkpointed into
   ``OUT/maps/TASK-VARIATION-seedS.npz`` with its curve in ``.metrics.jsonl`` beside it: the operator
-  comparison and the independent maps the robot adapts from;
+  comparison and the independent maps the robot adapts from (``[maps.operators]`` names an operator with
+  settings of its own, so that two settings of one operator are compared as two operators);
 * **adaptation**: for every map the robot adapts from (the maps of each operator of ``[adaptation]``, and the
   maps of another behaviour descriptor of ``[descriptor]`` on their conditions), every damage condition and
   every run, a fresh "real robot"
@@ -28,6 +29,7 @@ import hashlib
 import json
 import math
 import os
+import re
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -43,12 +45,12 @@ from learning import mapfile
 from learning.archive import Elites
 from learning.evaluation import DaskOptions, dask_client, process_pool
 from learning.ite import Recovery, RobotTrials, random_search, recover, try_cells
-from learning.map_elites import batch_end
+from learning.map_elites import MapElites, batch_end
 from learning.progress import progress_bar
-from learning.variation import CHOICES
+from learning.variation import CHOICES, named
 from tools import scenarios
 from tools.common import duration_text, engine_keywords, provenance_text, run_provenance, to_jsonable
-from tools.mapbuild import MapRun, build_map, check_model
+from tools.mapbuild import MapRun, build_map, check_model, check_settings
 
 try:
     import tomllib
@@ -81,10 +83,18 @@ class MapsPlan:
     engine: str = "cpu"  # or "warp" (MuJoCo Warp: a GPU, with a batch in the thousands)
     device: str = ""  # warp: cuda, cuda:N or cpu ("": a GPU if Warp sees one)
     worlds: int | None = None  # warp: episodes stepped together (None: as many as fit)
+    operators: dict[str, Any] = field(default_factory=dict)  # [maps.operators]: labels of operators with settings
 
     def engine_options(self) -> dict[str, Any]:
         """``sim.BatchSimulator``'s engine keywords."""
         return engine_keywords(self.engine, self.device or None, self.worlds)
+
+    def operator(self, variation: str) -> tuple[str, dict[str, Any]]:
+        """The operator a name of ``variations`` builds its maps with, and its settings: a label of
+        ``[maps.operators]`` (e.g. ``cmame-optimizing = { operator = "cmame", optimizing = 2 }``), else the
+        operator of that name with its defaults."""
+        settings = dict(self.operators.get(variation, {"operator": variation}))
+        return settings.pop("operator"), settings
 
 
 @dataclass(frozen=True)
@@ -293,6 +303,29 @@ def _section(source: str, name: str, data: Any, plan: type, defaults: Any = None
     return replace(defaults, **values)
 
 
+LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
+
+
+def _check_operators(source: str, maps: MapsPlan) -> None:
+    """``[maps.operators]``: each label a file-name word of its own, naming an operator and settings of plain
+    values, used by ``variations``. Whether the operator has those settings is asked once the task is built,
+    before any map is (``build_maps``)."""
+    for label, entry in maps.operators.items():
+        key = f"maps.operators.{label}"
+        if not LABEL.fullmatch(label) or label in CHOICES:
+            raise ConfigurationError(source, key, label, "a label of letters, digits, - and _ that is not an "
+                                     f"operator's own name ({', '.join(CHOICES)})")
+        if not isinstance(entry, dict) or entry.get("operator") not in CHOICES:
+            raise ConfigurationError(source, f"{key}.operator", entry.get("operator") if isinstance(entry, dict)
+                                     else entry, f"one of {', '.join(CHOICES)}, with the settings beside it")
+        for name, value in entry.items():
+            if not isinstance(value, (int, float, str)):
+                raise ConfigurationError(source, f"{key}.{name}", value, "a number or a string")
+        if label not in maps.variations:
+            raise ConfigurationError(source, key, label, f"a label that maps.variations uses "
+                                     f"({', '.join(maps.variations)})", "add it to variations, or remove it")
+
+
 def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan, descriptor: DescriptorPlan) -> None:
     for key, value, low in (("maps.evaluations", maps.evaluations, 1), ("maps.checkpoint_every", maps.checkpoint_every, 1),
                             ("maps.step", maps.step, 0),
@@ -315,10 +348,12 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan, descriptor: 
         raise ConfigurationError(source, "adaptation.noise", adaptation.noise, "a variance >= 0 (0: the task's)")
     if not (math.isfinite(adaptation.settle) and adaptation.settle >= 0):
         raise ConfigurationError(source, "adaptation.settle", adaptation.settle, "seconds >= 0")
+    _check_operators(source, maps)
     for key, variations in (("maps.variations", maps.variations), ("descriptor.variation", (descriptor.variation,))):
         for variation in variations:
-            if variation not in CHOICES:
-                raise ConfigurationError(source, key, variation, f"one of {', '.join(CHOICES)}")
+            if variation not in CHOICES and variation not in maps.operators:
+                raise ConfigurationError(source, key, variation, f"one of {', '.join(CHOICES)}"
+                                         + "".join(f", {label}" for label in maps.operators))
     if not set(adaptation.seeds) <= set(maps.seeds):
         raise ConfigurationError(source, "adaptation.seeds", list(adaptation.seeds),
                                  f"seeds of the maps ({', '.join(map(str, maps.seeds))})")
@@ -595,8 +630,16 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
 
     for task, variation, seed, evaluations in protocol.builds:  # before hours of building: can each continue?
         path = protocol.map_path(variation, seed, task)
+        operator, settings = plan.operator(variation)
         if path.exists() and (saved := mapfile.load(path)).evaluations < evaluations:
             check_model(path, saved.metadata, made_task(task))
+            check_settings(path, MapElites.from_map(saved).variation, settings)
+        elif not path.exists():
+            try:
+                named(operator, made_task(task).variation(), settings).check(made_task(task).param_dim)
+            except ValueError as exc:
+                raise ConfigurationError(str(protocol.source), f"maps.operators.{variation}", settings,
+                                         f"settings the {operator} operator has ({exc})") from None
     ran: set[Path] = set()
     for goal in build_goals(plan.step, max(e for *_, e in protocol.builds)):
         for task, variation, seed, evaluations in protocol.builds:
@@ -610,7 +653,8 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
                 continue
             log(f"map {path.name}: building to {target:,} of {evaluations:,} evaluations")
             path.parent.mkdir(parents=True, exist_ok=True)
-            run = MapRun(task, target, seed=seed, batch=plan.batch, variation=variation,
+            operator, settings = plan.operator(variation)
+            run = MapRun(task, target, seed=seed, batch=plan.batch, variation=operator, settings=settings or None,
                          resume=path.exists(), checkpoint_every=plan.checkpoint_every,
                          metrics=protocol.metrics_path(variation, seed, task), dask=dask, progress=progress,
                          workers=1 if plan.engine == "warp" and not dask else workers, engine=plan.engine)

@@ -136,6 +136,11 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
              f"each (thesis: {thesis['maps']} maps of about {thesis['evaluations']:,}). Median [5th; 95th "
              f"percentile] over seeds; `p` tests each operator against `{reference}`, the first one the robot adapts "
              f"from{also} (Mann-Whitney, one-sided: higher, then lower).", ""]
+    if plan.get("operators"):
+        lines += ["Operators with settings of their own: " + "; ".join(
+            f"`{label}` is `{entry['operator']}` with "
+            + (", ".join(f"{k} {v}" for k, v in entry.items() if k != "operator") or "its defaults")
+            for label, entry in plan["operators"].items()) + ".", ""]
     if maps.get("budget"):
         lines += [f"The maps are still being built: the table compares them at {maps['budget']:,} evaluations, "
                   "the largest budget every map has reached (from their curves).", ""]

@@ -86,6 +86,14 @@ def test_the_gpu_protocol_builds_its_maps_on_the_warp_engine():
     ("[maps]\nworlds = 64\n", "maps.worlds: expected nothing on the cpu engine"),
     ("colour = 1\n", "colour: expected one of name, seed, out"),
     ("[maps\n", "is not valid TOML"),
+    ("[maps]\nvariations = ['x']\n[maps.operators]\nx = { operator = 'cma' }\n",
+     "maps.operators.x.operator: expected one of thesis, isoline, random, cmame"),
+    ("[maps.operators]\nwide = { operator = 'cmame', sigma0 = 0.2 }\n",
+     "maps.operators.wide: expected a label that maps.variations uses"),
+    ("[maps]\nvariations = ['cmame']\n[maps.operators]\ncmame = { operator = 'cmame' }\n",
+     "maps.operators.cmame: expected a label of letters"),
+    ("[maps]\nvariations = ['wide']\n[maps.operators]\nwide = { operator = 'cmame', sigma0 = [0.2] }\n",
+     "maps.operators.wide.sigma0: expected a number or a string"),
 ])
 def test_a_wrong_protocol_file_is_one_line_that_names_the_key(tmp_path, capsys, text, message):
     code, _, err = _run(capsys, "experiment", "run", str(_config(tmp_path, text)))
@@ -259,6 +267,29 @@ def test_maps_stage_checks_every_map_can_continue_before_it_builds_any(smoke, tm
                         "--only", "maps")
     assert code == 2 and last.name in err and "pip install mujoco==0.0.1" in err and err.count("\n") == 1
     assert [mapfile.load(plan.map_path(v, s, t)).evaluations for t, v, s, _ in plan.builds] == [60, 60, 60]
+
+
+def test_an_operator_label_builds_its_maps_with_its_settings_and_keeps_them(tmp_path, capsys):
+    text = SMOKE.read_text().split("[descriptor]")[0]  # the duty maps alone
+    text = text.replace('variations = ["thesis", "random"]', 'variations = ["thesis", "wide"]')
+    text = text.replace("evaluations = 60", "evaluations = 40") + '[maps.operators]\nwide = { operator = "cmame", sigma0 = 0.3 }\n'
+    config, out = _config(tmp_path, text), tmp_path / "out"
+    code, doc, err = _run(capsys, "experiment", "run", str(config), "--out", str(out), "--workers", "1", "--only", "maps")
+    assert code == 0, err
+    wide = mapfile.load(out / "maps" / "hexapod-duty-wide-seed1.npz")
+    assert (wide.state["variation"]["operator"], wide.state["variation"]["sigma0"]) == ("CMAImprovement", 0.3)
+    code, _, err = _run(capsys, "experiment", "report", str(config), "--out", str(out))
+    assert code == 0 and "`wide` is `cmame` with sigma0 0.3" in (out / "report.md").read_text()
+    changed = text.replace("sigma0 = 0.3", "sigma0 = 0.2").replace("evaluations = 40", "evaluations = 60")
+    code, _, err = _run(capsys, "experiment", "run", str(_config(tmp_path, changed)), "--out", str(out), "--workers",
+                        "1", "--only", "maps")
+    assert code == 2 and "state.variation.sigma0: expected sigma0 0.2, as asked, found 0.3" in err
+    assert mapfile.load(out / "maps" / "hexapod-duty-thesis-seed1.npz").evaluations == 40  # none built further
+    wrong = text.replace("sigma0 = 0.3", "sigma = 0.3")
+    code, _, err = _run(capsys, "experiment", "run", str(_config(tmp_path, wrong)), "--out", str(tmp_path / "new"),
+                        "--workers", "1", "--only", "maps")
+    assert code == 2 and "maps.operators.wide" in err and "CMAImprovement has no setting sigma" in err
+    assert not (tmp_path / "new" / "maps").exists() or not any((tmp_path / "new" / "maps").iterdir())
 
 
 def _variant(smoke: Path, tmp_path: Path, text: str) -> Path:

@@ -163,8 +163,8 @@ def test_operator_settings_change_the_run_are_recorded_and_kept_on_resume(fake_s
     assert "CMAImprovement (emitters 10, sigma0 0.3, learn_from drawn, optimizing 2)" in text
     code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "1000", "--out", str(path),
                         "--resume", "--variation-settings", "sigma0=0.1")
-    assert code == 2 and "state.variation.sigma0: expected --variation-settings sigma0=0.1, found 0.3" in err
-    assert "drop --variation-settings to resume" in err
+    assert code == 2 and "state.variation.sigma0: expected sigma0 0.1, as asked, found 0.3" in err
+    assert "drop --variation-settings" in err
     _new(capsys, path, "hexapod-duty", 1000, "--resume", "--variation-settings", "sigma0=0.3")
     assert mapfile.load(path).evaluations == 1000
 
