@@ -394,7 +394,7 @@ def emitters_page(docs: list[dict[str, Any]]) -> str:
             "1 / C(n + m, n)). `python bench/bench_map_elites.py emitters --from-json FILE [FILE...] --page PAGE` "
             "rewrites this page."]
     for doc in docs:
-        tried = ", ".join(e["setting"] for e in doc["summary"] if "p" in e)
+        tried = "; ".join(e["setting"] for e in doc["summary"] if "p" in e)
         text += ["", f"## {doc['evaluations']:,} evaluations: {tried}", "", _emitters_source(doc), "",
                  markdown_table(["setting", "maps", "coverage %", "QD-score", "best elite", "ratio coverage / QD / best",
                                  "p coverage / QD / best"], [_emitters_row(doc, entry) for entry in doc["summary"]]),
