@@ -21,7 +21,7 @@ from learning.archive import Archive, CVTArchive, GridArchive
 from learning.evaluation import DaskOptions, make_evaluator
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.tasks import Task
-from learning.variation import named, settings_of
+from learning.variation import Variation, named, settings_of
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ def build_map(out: Path, run: MapRun, make_task: Callable[[], Task]) -> Built:
     return Built(driver, task, where, used)
 
 
-def _operator(run: MapRun, task: Task) -> Any:
+def _operator(run: MapRun, task: Task) -> Variation:
     """The operator a new run names, with its settings, tried before any evaluation."""
     name = run.variation or task.default_variation
     try:
@@ -178,7 +178,7 @@ def _check_resumed(out: Path, saved: mapfile.Map, driver: MapElites, task: Task,
     return driver
 
 
-def check_settings(out: Path, operator: Any, settings: dict[str, Any] | None) -> None:
+def check_settings(out: Path, operator: Variation, settings: dict[str, Any] | None) -> None:
     """Refuse to resume a run whose operator (``operator``, as saved) does not have the ``settings`` asked for:
     a map is one run of one operator, whatever a default or a config says later."""
     saved = settings_of(operator)
