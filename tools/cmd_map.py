@@ -119,8 +119,8 @@ def cmd_new(args: argparse.Namespace) -> Result:
     engine = engine_options(args)
     run = MapRun(args.task, args.evals, seed=args.seed, batch=args.batch, cvt=args.cvt, variation=args.variation,
                  settings=args.variation_settings, resume=args.resume, force=args.force,
-                 checkpoint_every=args.checkpoint_every, metrics=args.metrics, workers=args.workers, dask=dask_options(args), progress=False if args.no_progress else None,
-                 engine=engine["engine"])
+                 checkpoint_every=args.checkpoint_every, metrics=args.metrics, workers=args.workers,
+                 dask=dask_options(args), progress=False if args.no_progress else None, engine=engine["engine"])
     built = build_map(out, run, lambda: build_task(args.task, **engine))
     doc = {"file": str(out), "task": built.task.name, "evaluated_on": built.evaluated_on,
            **_summary(mapfile.load(out))}
