@@ -306,9 +306,9 @@ def _section(source: str, name: str, data: Any, plan: type, defaults: Any = None
 LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
 
 
-def _check_operators(source: str, maps: MapsPlan) -> None:
+def _check_operators(source: str, maps: MapsPlan, descriptor: DescriptorPlan) -> None:
     """``[maps.operators]``: each label a file-name word of its own, naming an operator and settings of plain
-    values, used by ``variations``. Whether the operator has those settings is asked once the task is built,
+    values, used by ``variations`` or ``[descriptor]``. Whether the operator has those settings is asked once the task is built,
     before any map is (``build_maps``)."""
     for label, entry in maps.operators.items():
         key = f"maps.operators.{label}"
@@ -321,9 +321,10 @@ def _check_operators(source: str, maps: MapsPlan) -> None:
         for name, value in entry.items():
             if not isinstance(value, (int, float, str)):
                 raise ConfigurationError(source, f"{key}.{name}", value, "a number or a string")
-        if label not in maps.variations:
+        if label not in (*maps.variations, descriptor.variation):
             raise ConfigurationError(source, key, label, f"a label that maps.variations uses "
-                                     f"({', '.join(maps.variations)})", "add it to variations, or remove it")
+                                     f"({', '.join(maps.variations)}) or descriptor.variation",
+                                     "add it to variations, or remove it")
 
 
 def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan, descriptor: DescriptorPlan) -> None:
@@ -348,7 +349,7 @@ def _check(source: str, maps: MapsPlan, adaptation: AdaptationPlan, descriptor: 
         raise ConfigurationError(source, "adaptation.noise", adaptation.noise, "a variance >= 0 (0: the task's)")
     if not (math.isfinite(adaptation.settle) and adaptation.settle >= 0):
         raise ConfigurationError(source, "adaptation.settle", adaptation.settle, "seconds >= 0")
-    _check_operators(source, maps)
+    _check_operators(source, maps, descriptor)
     for key, variations in (("maps.variations", maps.variations), ("descriptor.variation", (descriptor.variation,))):
         for variation in variations:
             if variation not in CHOICES and variation not in maps.operators:
