@@ -12,7 +12,8 @@
     python bench/bench_map_elites.py optimum --evals 10000 --seeds 1,2,3 --workers 2  # distance alone, by CMA-ES
     python bench/bench_map_elites.py emitters --evals 100200 --seeds 1,2,3 --settings sigma0=0.2 \
         --baseline 'docs/protocol-million/maps/hexapod-duty-cmame-seed{seed}.npz' \
-        --rows sigma0-100k.jsonl  # the million run's maps, on their curves; started again, it skips finished maps
+        --rows sigma0-100k.jsonl --maps sigma0-100k  # the million run's maps, on their curves; started
+        # again, it skips the finished maps and continues the one it was building from its checkpoint
 
 Machines are shared and noisy: compare the figures of one run with each other (ratios), not across runs.
 ``ribs`` needs the ``bench`` extra (``pip install ribs``).
@@ -34,6 +35,7 @@ from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, map_summary, summary
 from learning.tasks import Task
 from learning.variation import DiscreteResample, IsoLineDD, named, parse_settings
+from tools.mapbuild import MapRun, build_map
 from tools.protocol_analysis import MEASURES, ratio
 
 
@@ -214,14 +216,20 @@ EMITTER_SETTINGS = ({"emitters": 5}, {"emitters": 20}, {"sigma0": 0.05}, {"sigma
 
 def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int, ...] = (1, 2, 3, 4),
                    settings: tuple[dict[str, Any], ...] = EMITTER_SETTINGS, baseline: str | None = None,
-                   workers: int = 1, rows_file: Any = None) -> dict[str, Any]:
+                   workers: int = 1, rows_file: Any = None, maps_dir: Any = None,
+                   checkpoint_every: int = 10_000) -> dict[str, Any]:
     """CMA-ME with each of ``settings`` against its defaults on a map task, at one budget: each setting's maps
-    (one per seed, built as a protocol builds them), and Mann-Whitney one-sided tests of coverage, QD-score
-    and best elite against the default's maps. ``baseline`` (a path with ``{seed}``) reads the default's maps
-    from finished ones instead of building them, after checking their budget and settings. ``rows_file`` keeps
-    each finished map's measures (a JSON line each): a run cut off and started again with it builds only the
-    maps it lacks."""
-    from learning.evaluation import make_evaluator
+    (one per seed, built as ``adapt map new`` builds them), and Mann-Whitney one-sided tests of coverage,
+    QD-score and best elite against the default's maps. ``baseline`` (a path with ``{seed}``) reads the
+    default's maps from finished ones instead of building them, after checking their budget and settings.
+    ``rows_file`` keeps each finished map's measures (a JSON line each): a run cut off and started again with
+    it builds only the maps it lacks. ``maps_dir`` keeps the maps, checkpointed every ``checkpoint_every``
+    evaluations, so that the map being built when a run is cut off continues from its checkpoint (else they
+    live in a temporary folder)."""
+    import contextlib
+    import tempfile
+    from pathlib import Path
+
     from learning.stats import compare, describe
     from tools.common import run_provenance
 
@@ -236,19 +244,21 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     rows = [] if baseline is None else _baseline_rows(baseline, evals, default)
     todo = ([] if baseline is not None else [{}]) + list(settings)
     finished = _finished_rows(rows_file, task_name, evals)
-    with make_evaluator(task, workers=workers) as evaluator:
+    with contextlib.ExitStack() as stack:
+        folder = Path(maps_dir) if maps_dir is not None else Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        folder.mkdir(parents=True, exist_ok=True)
         for setting in todo:
             for seed in seeds:
                 name = _setting_name(setting)
                 if (name, seed) in finished:
                     rows.append(finished[name, seed])
                     continue
-                operator = named("cmame", task.variation(), setting)
-                driver = MapElites(task.archive(), operator, seed=seed, batch_size=task.batch_size,
-                                   initial=task.initial_batch)
-                driver.run(evals, evaluator, progress=False)
+                path = folder / f"{task_name}-cmame-{_setting_slug(setting)}-seed{seed}.npz"
+                run = MapRun(task_name, evals, seed=seed, variation="cmame", settings=setting or None,
+                             resume=path.exists(), checkpoint_every=checkpoint_every, workers=workers, progress=False)
+                built = build_map(path, run, lambda: task)
                 rows.append({"setting": name, "seed": seed,
-                             **_measures(archive_summary(driver.archive, task.qd_offset))})
+                             **_measures(archive_summary(built.driver.archive, task.qd_offset))})
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # a long run shows each map it finishes
                 if rows_file is not None:
                     with open(rows_file, "a") as out:
@@ -533,6 +543,13 @@ def _measures(s: dict[str, Any]) -> dict[str, float]:
     return {k: float(s[k]) for k in MEASURES}
 
 
+def _setting_slug(setting: dict[str, Any]) -> str:
+    """A setting as a file-name word: ``sigma0-0.2-optimizing-2`` (``default`` for none)."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9.]+", "-", _setting_name(setting)).strip("-")
+
+
 def _setting_name(setting: dict[str, Any]) -> str:
     return ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}" for k, v in setting.items()) or "default"
 
@@ -572,6 +589,9 @@ def main() -> None:
     parser.add_argument("--rows", default=None, metavar="FILE",
                         help="emitters: append each finished map's measures here, and skip the maps it already "
                              "holds (a long study cut off continues where it stopped)")
+    parser.add_argument("--maps", default=None, metavar="DIR",
+                        help="emitters: keep the maps here, checkpointed every 10,000 evaluations, so that a study "
+                             "cut off continues the map it was building (with --rows, the finished ones are skipped)")
     parser.add_argument("--from-json", nargs="+", default=None, metavar="FILE",
                         help="emitters, optimum: run nothing, write --page from stored runs (emitters: one per budget)")
     parser.add_argument("--page", default=None, metavar="PAGE", help="emitters, optimum: the page --from-json writes")
@@ -586,7 +606,8 @@ def main() -> None:
         seeds = tuple(int(s) for s in args.seeds.split(","))
         settings = EMITTER_SETTINGS if args.settings is None else tuple(parse_settings(text) for text in args.settings.split(";"))
         print(json.dumps(bench_emitters(int(args.evals or 15000), args.task or "hexapod-duty", seeds, settings,
-                                        baseline=args.baseline, workers=args.workers, rows_file=args.rows),
+                                        baseline=args.baseline, workers=args.workers, rows_file=args.rows,
+                                        maps_dir=args.maps),
                          indent=2))
         return
     if args.what == "optimum" and args.from_json:

@@ -51,9 +51,28 @@ def test_an_emitters_study_cut_off_builds_only_the_maps_it_lacks(tmp_path, monke
         bench_map_elites.bench_emitters(1200, "arm", seeds=(1,), settings=(), rows_file=rows)
 
 
+def test_an_emitters_study_cut_off_mid_map_continues_it_from_its_checkpoint(tmp_path):
+    from learning import mapfile
+    from tools.mapbuild import MapRun, build_map
+    from tools.scenarios import map_task
+
+    whole = bench_map_elites.bench_emitters(1200, "arm", seeds=(1,), settings=({"emitters": 3},))
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    cut = maps / "arm-cmame-emitters-3-seed1.npz"  # as a run cut off at its checkpoint of 800 leaves it
+    build_map(cut, MapRun("arm", 800, seed=1, variation="cmame", settings={"emitters": 3}, workers=1,
+                          checkpoint_every=400), lambda: map_task("arm"))
+    again = bench_map_elites.bench_emitters(1200, "arm", seeds=(1,), settings=({"emitters": 3},), maps_dir=maps)
+    assert again["rows"] == whole["rows"]  # continued, it is the map an uninterrupted run builds
+    assert mapfile.load(cut).evaluations == 1200 and (maps / "arm-cmame-default-seed1.npz").exists()
+    assert mapfile.load(cut).state["variation"]["emitters"] == 3
+
+
 def test_emitter_settings_are_named_and_a_wrong_one_is_refused_before_any_map(tmp_path):
     assert bench_map_elites._setting_name({"emitters": 5, "sigma0": 0.2}) == "emitters 5, sigma0 0.2"
     assert bench_map_elites._setting_name({"learn_from": "clipped"}) == "learn_from clipped"
+    assert bench_map_elites._setting_slug({"sigma0": 0.2, "optimizing": 2}) == "sigma0-0.2-optimizing-2"
+    assert bench_map_elites._setting_slug({}) == "default"
     rows = tmp_path / "rows.jsonl"
     with pytest.raises(SystemExit, match="--settings: CMAImprovement has no setting sigma; its settings: emitters"):
         bench_map_elites.bench_emitters(800, "arm", seeds=(1,), settings=({"emitters": 3}, {"sigma": 0.2}),
