@@ -35,7 +35,7 @@ from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, map_summary, summary
 from learning.tasks import Task
 from learning.variation import DiscreteResample, IsoLineDD, named, parse_settings
-from tools.mapbuild import MapRun, build_map
+from tools.mapbuild import MapRun, build_map, new_operator
 from tools.protocol_analysis import MEASURES, ratio
 
 
@@ -238,7 +238,7 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     default = named("cmame", task.variation())
     try:  # every setting tried before the first map is built
         for setting in settings:
-            named("cmame", task.variation(), setting)
+            new_operator("cmame", task, setting)
     except ValueError as exc:
         raise SystemExit(f"--settings: {exc}") from None
     rows = [] if baseline is None else _baseline_rows(baseline, evals, default)

@@ -91,12 +91,19 @@ def build_map(out: Path, run: MapRun, make_task: Callable[[], Task]) -> Built:
     return Built(driver, task, where, used)
 
 
+def new_operator(name: str, task: Task, settings: dict[str, Any] | None = None) -> Variation:
+    """The operator ``name`` with ``settings`` for a new map of ``task``, tried on the task's parameters before
+    any evaluation (ValueError when it lacks a setting or does not run)."""
+    operator = named(name, task.variation(), settings)
+    operator.check(task.param_dim)
+    return operator
+
+
 def _operator(run: MapRun, task: Task) -> Variation:
     """The operator a new run names, with its settings, tried before any evaluation."""
     name = run.variation or task.default_variation
     try:
-        operator = named(name, task.variation(), run.settings)
-        operator.check(task.param_dim)
+        operator = new_operator(name, task, run.settings)
     except ValueError as exc:
         raise AdaptError(f"--variation {name}: {exc}", "give --variation-settings only settings the operator "
                          "has, with values it accepts") from None

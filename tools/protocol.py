@@ -47,10 +47,10 @@ from learning.evaluation import DaskOptions, dask_client, process_pool
 from learning.ite import Recovery, RobotTrials, random_search, recover, try_cells
 from learning.map_elites import MapElites, batch_end
 from learning.progress import progress_bar
-from learning.variation import CHOICES, named
+from learning.variation import CHOICES
 from tools import scenarios
 from tools.common import duration_text, engine_keywords, provenance_text, run_provenance, to_jsonable
-from tools.mapbuild import MapRun, build_map, check_model, check_settings
+from tools.mapbuild import MapRun, build_map, check_model, check_settings, new_operator
 
 try:
     import tomllib
@@ -637,7 +637,7 @@ def build_maps(protocol: Protocol, workers: int, dask: DaskOptions | str | None,
             check_settings(path, MapElites.from_map(saved).variation, settings)
         elif not path.exists():
             try:
-                named(operator, made_task(task).variation(), settings).check(made_task(task).param_dim)
+                new_operator(operator, made_task(task), settings)
             except ValueError as exc:
                 raise ConfigurationError(str(protocol.source), f"maps.operators.{variation}", settings,
                                          f"settings the {operator} operator has ({exc})") from None
