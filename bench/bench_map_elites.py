@@ -34,7 +34,7 @@ from learning.evaluation import Evaluator
 from learning.map_elites import MapElites, MetricsLog
 from learning.metrics import archive_summary, map_summary, summary
 from learning.tasks import Task
-from learning.variation import DiscreteResample, IsoLineDD, named, parse_settings
+from learning.variation import DiscreteResample, IsoLineDD, named, parse_settings, settings_text
 from tools.mapbuild import MapRun, build_map, new_operator
 from tools.protocol_analysis import MEASURES, ratio
 
@@ -551,7 +551,7 @@ def _setting_slug(setting: dict[str, Any]) -> str:
 
 
 def _setting_name(setting: dict[str, Any]) -> str:
-    return ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) else f"{k} {v}" for k, v in setting.items()) or "default"
+    return settings_text(setting) or "default"
 
 
 def _baseline_seeds(pattern: str) -> list[int]:

@@ -353,6 +353,12 @@ def with_settings(operator: Variation, settings: dict[str, Any]) -> Variation:
         raise ValueError(f"{type(operator).__name__}: {exc}") from None
 
 
+def settings_text(settings: dict[str, Any]) -> str:
+    """``sigma0 0.2, optimizing 2``: settings as the pages, ``adapt map info`` and the benches name them."""
+    return ", ".join(f"{k} {v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else f"{k} {v}"
+                     for k, v in settings.items())
+
+
 def parse_settings(text: str) -> dict[str, Any]:
     """``emitters=5,sigma0=0.2`` as an operator's keyword arguments: whole numbers as integers, other
     numbers as floats, anything else as text (ValueError for an item that is not KEY=VALUE)."""

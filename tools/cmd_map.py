@@ -29,7 +29,7 @@ from hal.errors import AdaptError
 from learning import mapfile
 from learning.legged import TASKS as LEGGED_TASKS
 from learning.metrics import map_summary, mean_orientation_error, sparseness
-from learning.variation import CHOICES, RANGE_FIELDS, from_config, parse_settings, settings_of
+from learning.variation import CHOICES, RANGE_FIELDS, from_config, parse_settings, settings_of, settings_text
 from tools import scenarios
 from tools.common import (
     SEED,
@@ -206,7 +206,7 @@ def _variation_text(name: str | None, settings: dict[str, Any] | None) -> str:
     """``CMAImprovement (emitters 10, sigma0 0.1, ...)``, or the name alone for an operator with no settings."""
     if not settings:
         return _fmt(name)
-    return f"{name} ({', '.join(f'{k} {_fmt(v)}' for k, v in settings.items())})"
+    return f"{name} ({settings_text(settings)})"
 
 
 def _complete_text(doc: dict[str, Any]) -> str:

@@ -12,6 +12,7 @@ import math
 from typing import Any
 
 from learning.stats import SIGNIFICANCE
+from learning.variation import settings_text
 from tools.common import commit_text, markdown_table, physics_text, to_jsonable
 from tools.protocol import BUILD_KEYS, METHODS, Protocol, results
 from tools.protocol_analysis import (
@@ -139,7 +140,7 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
     if plan.get("operators"):
         lines += ["Operators with settings of their own: " + "; ".join(
             f"`{label}` is `{entry['operator']}` with "
-            + (", ".join(f"{k} {v}" for k, v in entry.items() if k != "operator") or "its defaults")
+            + (settings_text({k: v for k, v in entry.items() if k != "operator"}) or "its defaults")
             for label, entry in plan["operators"].items()) + ".", ""]
     if maps.get("budget"):
         lines += [f"The maps are still being built: the table compares them at {maps['budget']:,} evaluations, "
