@@ -255,7 +255,7 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
                     continue
                 path = folder / f"{task_name}-cmame-{_setting_slug(setting)}-seed{seed}.npz"
                 run = MapRun(task_name, evals, seed=seed, variation="cmame", settings=setting or None,
-                             resume=path.exists(), checkpoint_every=checkpoint_every, workers=workers, progress=False)
+                             resume=path.exists(), checkpoint_every=checkpoint_every, workers=workers)
                 built = build_map(path, run, lambda: task)
                 rows.append({"setting": name, "seed": seed,
                              **_measures(archive_summary(built.driver.archive, task.qd_offset))})

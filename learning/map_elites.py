@@ -23,7 +23,7 @@ import numpy as np
 
 from hal.errors import MISSING, ConfigurationError
 from learning.archive import NEW, AddResult, Archive
-from learning.progress import progress_bar
+from learning.progress import ProgressLog, progress_bar
 from learning.tasks import Evaluation, Task
 from learning.variation import Variation, from_config
 
@@ -123,11 +123,13 @@ class MapElites:
             callbacks: Iterable[Callback] = (), progress: bool | None = None, desc: str = "map") -> Archive:
         """Ask, evaluate, tell until ``evaluations`` have been done in total (the last batch is cut to fit).
 
-        ``progress``: a progress bar (``learning.progress``); None shows it in a terminal or a notebook.
+        ``progress``: a progress bar (``learning.progress``); None shows it in a terminal or a notebook, and
+        elsewhere (a log) a line every few minutes.
         """
         callbacks = list(callbacks)
         bar = progress_bar(evaluations, desc, "eval", min(self.evaluations, evaluations), progress)
         show = not bar.disable
+        log = ProgressLog(evaluations, desc, "evaluations", self.evaluations) if progress is None and not show else None
         try:
             while self.evaluations < evaluations:
                 start = time.perf_counter()
@@ -143,6 +145,8 @@ class MapElites:
                 if show:
                     bar.update(n)
                     bar.set_postfix(filled=self.archive.filled_count, best=f"{self._best():.3g}", refresh=False)
+                elif log is not None:
+                    log.update(self.evaluations, f"{self.archive.filled_count:,} cells filled, best {self._best():.3g}")
         finally:
             bar.close()
         return self.archive

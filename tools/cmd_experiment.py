@@ -17,6 +17,7 @@ import argparse
 import math
 import os
 
+from learning.progress import duration_text
 from tools import protocol as protocols
 from tools.common import (
     Result,
@@ -24,7 +25,6 @@ from tools.common import (
     add_dask_arguments,
     add_group,
     dask_options,
-    duration_text,
     integer,
     table,
 )

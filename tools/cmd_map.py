@@ -87,7 +87,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
     p.add_argument("--checkpoint-every", type=integer(1), default=10_000, metavar="K",
                    help="evaluations between checkpoints (default 10000)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar (it is off when stderr is not a tty)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar in a terminal, nor the line every 5 min that a log gets")
     p.add_argument("--metrics", metavar="FILE", help="append the map's measures as JSON lines at every checkpoint")
     add_engine_arguments(p)
     add_model_arguments(p)

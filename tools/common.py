@@ -282,11 +282,6 @@ def add_group(sub: argparse._SubParsersAction, name: str, help: str) -> argparse
     return parser.add_subparsers(dest=f"{name}_command", metavar="COMMAND")
 
 
-def duration_text(seconds: float) -> str:
-    """A time left as people read it: ``42 min`` or, from two hours on, ``63.5 h``."""
-    return f"{seconds / 60:.0f} min" if seconds < 7200 else f"{seconds / 3600:.1f} h"
-
-
 def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
     """A table for a report page (``table`` is the terminal's)."""
     lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]

@@ -46,10 +46,10 @@ from learning.archive import Elites
 from learning.evaluation import DaskOptions, dask_client, process_pool
 from learning.ite import Recovery, RobotTrials, random_search, recover, try_cells
 from learning.map_elites import MapElites, batch_end
-from learning.progress import progress_bar
+from learning.progress import ProgressLog, progress_bar
 from learning.variation import CHOICES
 from tools import scenarios
-from tools.common import duration_text, engine_keywords, provenance_text, run_provenance, to_jsonable
+from tools.common import engine_keywords, provenance_text, run_provenance, to_jsonable
 from tools.mapbuild import MapRun, build_map, check_model, check_settings, new_operator
 
 try:
@@ -588,17 +588,13 @@ def _run_all(pool: cf.Executor | None, jobs: Sequence[tuple[Callable[..., Any], 
     """Run ``jobs`` (function, arguments), calling ``done(index, result)`` in this process as each ends. A
     progress bar in a terminal; elsewhere (a log file) one line per job with the time left."""
     bar = progress_bar(len(jobs), desc, "run", 0, show)
-    start = time.perf_counter()
-    finished_jobs = [0]
+    log = ProgressLog(len(jobs), desc, "done", every=0) if bar.disable else None
 
     def finish(i: int, result: Any) -> None:
         done(i, result)
         bar.update(1)
-        finished_jobs[0] += 1
-        if bar.disable:
-            count = finished_jobs[0]
-            left = (time.perf_counter() - start) / count * (len(jobs) - count)
-            print(f"{desc}: {count}/{len(jobs)} done, about {duration_text(left)} left", file=sys.stderr, flush=True)
+        if log is not None:
+            log.update(bar.n)
 
     try:
         if pool is None:
