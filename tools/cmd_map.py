@@ -163,7 +163,7 @@ def _summary(m: mapfile.Map) -> dict[str, Any]:
                performance_name=meta.get("performance"), grid=_grid_doc(m.grid), param_dim=int(m.params.shape[1]),
                package_version=meta.get("package_version"), resumable=m.state is not None,
                engine=meta.get("engine"), variation=(meta.get("variation") or {}).get("operator"),
-               variation_settings=_saved_settings(meta.get("variation") or {}))
+               variation_settings=_saved_settings(meta.get("variation") or {}), code=meta.get("code"))
     if _is_endpoint_map(m):
         doc["sparseness_cm"] = 100.0 * sparseness(m.descriptors)
         doc["orientation_error_deg"] = mean_orientation_error(m.descriptors, m.extras["yaw"])
@@ -193,8 +193,8 @@ def _grid_doc(grid: dict[str, Any]) -> dict[str, Any]:
 def _summary_text(doc: dict[str, Any]) -> str:
     keys = ["task", "evaluations", "cells", "filled", "coverage", "qd_score", "best", "mean",
             "sparseness_cm", "orientation_error_deg", "grid", "controller", "variation", "engine", "seed", "complete",
-            "evaluated_on"]
-    shown = {"grid": grid_text, "engine": _engine_text, "complete": lambda _: _complete_text(doc),
+            "code", "evaluated_on"]
+    shown = {"grid": grid_text, "engine": _engine_text, "complete": lambda _: _complete_text(doc), "code": _code_text,
              "variation": lambda name: _variation_text(name, doc.get("variation_settings"))}
     rows = [[k, shown.get(k, _fmt)(doc[k])] for k in keys if k in doc]
     if "timing" in doc:
@@ -217,6 +217,17 @@ def _complete_text(doc: dict[str, Any]) -> str:
         return "yes" if doc["complete"] else "no"
     progress = f"{doc['evaluations']:,} of {target:,} evaluations"
     return f"yes ({progress})" if doc["complete"] else f"no: {progress} (a checkpoint: resuming its run continues it)"
+
+
+def _code_text(history: list[dict[str, Any]] | None) -> str:
+    """``3bc561a (0 to 50,000), 8778707 (50,000 to 100,200)``: the commits that built the map, and what each did
+    (``-`` for a map that does not say)."""
+    if not history:
+        return "-"
+    parts = [f"not recorded (0 to {history[0]['from']:,})"] if history[0]["from"] else []
+    parts += [f"{h['commit']}{' with uncommitted code' if h['changes'] else ''} ({h['from']:,} to {h['to']:,})"
+              for h in history]
+    return ", ".join(parts)
 
 
 def _engine_text(engine: dict[str, Any] | None) -> str:

@@ -291,21 +291,32 @@ def markdown_table(headers: list[str], rows: list[list[str]]) -> str:
 def run_provenance() -> dict[str, Any]:
     """What a stored experiment ran on: the commit (and whether the tree had uncommitted code), the MuJoCo
     version, the learning simulator's and the real robot's physics."""
-    import subprocess
     from dataclasses import asdict
-    from pathlib import Path
 
     import mujoco
 
     from sim.physics import FAST, REFERENCE
 
-    def git(*argv: str) -> str:
-        done = subprocess.run(["git", *argv], cwd=Path(__file__).resolve().parent, capture_output=True, text=True)
-        return done.stdout.strip()
-
-    return {"commit": git("rev-parse", "--short", "HEAD") or "unknown",
-            "changes": bool(git("status", "--porcelain", "--", "*.py")), "mujoco": mujoco.__version__,
+    return {**(code_version() or {"commit": "unknown", "changes": False}), "mujoco": mujoco.__version__,
             "learning_physics": asdict(FAST), "real_robot_physics": asdict(REFERENCE)}
+
+
+def code_version() -> dict[str, Any] | None:
+    """The commit of the code that runs and whether its tree has uncommitted Python code; None where the
+    code is not a git checkout (an installed package: its version says it) or git is missing."""
+    import subprocess
+    from pathlib import Path
+
+    def git(*argv: str) -> str:
+        try:
+            done = subprocess.run(["git", *argv], cwd=Path(__file__).resolve().parent, capture_output=True,
+                                  text=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            return ""
+        return done.stdout.strip() if done.returncode == 0 else ""
+
+    commit = git("rev-parse", "--short", "HEAD")
+    return {"commit": commit, "changes": bool(git("status", "--porcelain", "--", "*.py"))} if commit else None
 
 
 def commit_text(p: dict[str, Any]) -> str:

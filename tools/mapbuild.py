@@ -22,6 +22,7 @@ from learning.evaluation import DaskOptions, make_evaluator
 from learning.map_elites import Checkpoint, MapElites, MetricsLog, run_metadata
 from learning.tasks import Task
 from learning.variation import Variation, named, settings_of
+from tools.common import code_version
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,9 @@ def build_map(out: Path, run: MapRun, make_task: Callable[[], Task]) -> Built:
                                batch_size=run.batch or task.batch_size, initial=task.initial_batch)
         default_workers = 1 if run.engine == "warp" else (os.cpu_count() or 1)  # the device is the parallelism
         workers = run.workers if run.workers is not None else default_workers
-        checkpoint = Checkpoint(out, run.checkpoint_every, lambda d: run_metadata(task, d, run.evaluations))
+        code = _code_history(resumed[0].metadata if resumed is not None else {}, driver.evaluations)
+        checkpoint = Checkpoint(out, run.checkpoint_every,
+                                lambda d: {**run_metadata(task, d, run.evaluations), **code(d.evaluations)})
         callbacks: list[Any] = [checkpoint]
         if run.metrics:
             callbacks.insert(0, MetricsLog(run.checkpoint_every, task.qd_offset, run.metrics))
@@ -89,6 +92,19 @@ def build_map(out: Path, run: MapRun, make_task: Callable[[], Task]) -> Built:
             used = evaluator.workers
         checkpoint.save(driver)
     return Built(driver, task, where, used)
+
+
+def _code_history(saved: dict[str, Any], start: int) -> Callable[[int], dict[str, Any]]:
+    """A map's ``code`` record: the commits its run was built on, each with the evaluations it did
+    (``from``, ``to``), the saved map's then this build's (an installed package records none: its
+    ``package_version`` says it)."""
+    history = list(saved.get("code", []))
+    here = code_version()
+    if here is None:
+        return lambda _: {"code": history} if history else {}
+    if history and all(history[-1].get(k) == v for k, v in here.items()):
+        start = history.pop()["from"]  # the same code again: one stretch
+    return lambda evaluations: {"code": [*history, {**here, "from": start, "to": evaluations}]}
 
 
 def new_operator(name: str, task: Task, settings: dict[str, Any] | None = None) -> Variation:

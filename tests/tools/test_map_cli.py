@@ -61,6 +61,43 @@ def test_info_on_a_checkpoint_says_how_far_its_run_has_to_go(capsys, tmp_path):
     assert code == 0 and "no: 60,200 of 100,200 evaluations (a checkpoint: resuming its run continues it)" in text
 
 
+def test_a_map_records_the_commits_that_built_it_and_what_each_did(fake_sim, capsys, tmp_path, monkeypatch):
+    from tools import mapbuild
+
+    path, commit = tmp_path / "arm.npz", {"commit": "aaaaaaa", "changes": False}
+    monkeypatch.setattr(mapbuild, "code_version", lambda: dict(commit))
+    _new(capsys, path, "arm", 1200)
+    _new(capsys, path, "arm", 1600, "--resume")  # the same code: one stretch
+    assert mapfile.load(path).metadata["code"] == [{**commit, "from": 0, "to": 1600}]
+    commit.update(commit="bbbbbbb", changes=True)
+    _new(capsys, path, "arm", 2000, "--resume")
+    assert [(c["commit"], c["from"], c["to"]) for c in mapfile.load(path).metadata["code"]] == [
+        ("aaaaaaa", 0, 1600), ("bbbbbbb", 1600, 2000)]
+    code, text, _ = _run(capsys, "map", "info", str(path))
+    assert "aaaaaaa (0 to 1,600), bbbbbbb with uncommitted code (1,600 to 2,000)" in text
+    monkeypatch.setattr(mapbuild, "code_version", lambda: None)  # an installed package: the record stays
+    _new(capsys, path, "arm", 2400, "--resume")
+    assert len(mapfile.load(path).metadata["code"]) == 2
+    old = tmp_path / "old.npz"  # made before maps recorded their code, then resumed
+    _new(capsys, old, "arm", 1200)
+    monkeypatch.setattr(mapbuild, "code_version", lambda: dict(commit))
+    _new(capsys, old, "arm", 1600, "--resume")
+    assert "not recorded (0 to 1,200), bbbbbbb with uncommitted code (1,200 to 1,600)" in _run(
+        capsys, "map", "info", str(old))[1]
+
+
+def test_a_checkout_knows_its_commit():
+    from pathlib import Path
+
+    from tools.common import code_version
+
+    repo = Path(cmd_map.__file__).resolve().parents[1]
+    if not (repo / ".git").exists():
+        pytest.skip("not a git checkout")
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=repo, capture_output=True, text=True)
+    assert code_version()["commit"] == head.stdout.strip()
+
+
 def test_the_real_arm_builds_a_map_and_logs_its_measures(capsys, tmp_path):
     path, log = tmp_path / "arm.npz", tmp_path / "arm.jsonl"
     code, doc, err = _run(capsys, "map", "new", "--task", "arm", "--evals", "4000", "--out", str(path),
