@@ -388,9 +388,9 @@ def plot_optimum(doc: dict[str, Any], path: Any) -> None:
     save(fig, path, dpi=110)
 
 
-def emitters_page(docs: list[dict[str, Any]]) -> str:
+def emitters_page(docs: list[dict[str, Any]], figure_name: str | None = None) -> str:
     """The page of stored ``emitters`` runs: a table per budget, what each setting's tests say, and how a
-    setting tried at several budgets moves against the default."""
+    setting tried at several budgets moves against the default (and ``figure_name``, each map's measures)."""
     from tools.common import markdown_table
 
     docs = sorted(docs, key=lambda d: d["evaluations"])
@@ -402,7 +402,9 @@ def emitters_page(docs: list[dict[str, Any]]) -> str:
             "percentile] over the maps; ratio: the setting's median over the default's; p: one-sided Mann-Whitney "
             "tests, higher then lower, each at 0.05 uncorrected (with n maps against m, none can be below "
             "1 / C(n + m, n)). `python bench/bench_map_elites.py emitters --from-json FILE [FILE...] --page PAGE` "
-            "rewrites this page."]
+            "rewrites this page" + (" and its figure." if figure_name else ".")]
+    if figure_name:
+        text += ["", f"![each map's coverage, QD-score and best elite, by setting and budget]({figure_name})"]
     for doc in docs:
         tried = "; ".join(e["setting"] for e in doc["summary"] if "p" in e)
         text += ["", f"## {doc['evaluations']:,} evaluations: {tried}", "", _emitters_source(doc), "",
@@ -413,6 +415,33 @@ def emitters_page(docs: list[dict[str, Any]]) -> str:
                  for entry in doc["summary"] if "p" in entry]
     text += _emitters_budgets(docs)
     return "\n".join(text) + "\n"
+
+
+def plot_emitters(docs: list[dict[str, Any]], path: Any) -> None:
+    """Each map of each stored run as a dot, the median as a bar: a column per budget, a row per measure, so
+    that a setting's spread and its drift against the default between budgets show at a glance."""
+    from tools.plots import figure, save
+
+    docs = sorted(docs, key=lambda d: d["evaluations"])
+    fig, axes = figure(len(docs), 3.6, 2.6, nrows=len(MEASURES))
+    scale = {"coverage": 100.0}  # stored as a fraction, read as a percentage
+    for column, doc in enumerate(docs):
+        names = [e["setting"] for e in doc["summary"]]
+        for row, (key, label) in enumerate(MEASURES.items()):
+            ax = axes[row * len(docs) + column]
+            for x, name in enumerate(names):
+                values = np.array([r[key] for r in doc["rows"] if r["setting"] == name]) * scale.get(key, 1.0)
+                offsets = np.linspace(-0.12, 0.12, len(values)) if len(values) > 1 else np.zeros(1)
+                ax.plot(x + offsets, values, "o", ms=4, color="C0" if name == "default" else "C1", alpha=0.8)
+                ax.plot([x - 0.25, x + 0.25], [np.median(values)] * 2, color="black", lw=1.5)
+            ax.set_xticks(range(len(names)), names if row == len(MEASURES) - 1 else [""] * len(names),
+                          rotation=35, ha="right", fontsize=7)
+            ax.grid(alpha=0.3, axis="y")
+            if column == 0:
+                ax.set_ylabel(label + (" %" if key in scale else " (m)" if key == "best" else ""))
+            if row == 0:
+                ax.set_title(f"{doc['evaluations']:,} evaluations", fontsize=9)
+    save(fig, path, dpi=100)
 
 
 def _emitters_source(doc: dict[str, Any]) -> str:
@@ -593,14 +622,17 @@ def main() -> None:
                         help="emitters: keep the maps here, checkpointed every 10,000 evaluations, so that a study "
                              "cut off continues the map it was building (with --rows, the finished ones are skipped)")
     parser.add_argument("--from-json", nargs="+", default=None, metavar="FILE",
-                        help="emitters, optimum: run nothing, write --page from stored runs (emitters: one per budget)")
+                        help="emitters, optimum: run nothing, write --page and its figure (PAGE.png) from stored "
+                             "runs (emitters: one per budget)")
     parser.add_argument("--page", default=None, metavar="PAGE", help="emitters, optimum: the page --from-json writes")
     args = parser.parse_args()
     if args.what == "emitters" and args.from_json:
         from pathlib import Path
 
-        page = emitters_page([json.loads(Path(f).read_text()) for f in args.from_json])
-        Path(args.page or "docs/cmame-settings-hexapod.md").write_text(page)
+        docs = [json.loads(Path(f).read_text()) for f in args.from_json]
+        page = Path(args.page or "docs/cmame-settings-hexapod.md")
+        page.write_text(emitters_page(docs, page.with_suffix(".png").name))
+        plot_emitters(docs, page.with_suffix(".png"))
         return
     if args.what == "emitters":
         seeds = tuple(int(s) for s in args.seeds.split(","))

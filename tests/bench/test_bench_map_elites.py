@@ -100,9 +100,12 @@ def test_the_emitters_bench_measures_a_longer_run_on_its_curve_at_the_budget(tmp
         bench_map_elites.bench_emitters(1000, "arm", seeds=(1,), settings=(), baseline=long)
 
 
-def test_the_emitters_page_says_what_each_test_found_and_follows_a_setting_across_budgets():
+def test_the_emitters_page_says_what_each_test_found_and_follows_a_setting_across_budgets(tmp_path):
     runs = [bench_map_elites.bench_emitters(evals, "arm", seeds=(1, 2), settings=({"emitters": 3},)) for evals in (1200, 800)]
-    page = bench_map_elites.emitters_page(runs)
+    page = bench_map_elites.emitters_page(runs, "settings.png")
+    assert "![each map's coverage, QD-score and best elite, by setting and budget](settings.png)" in page
+    bench_map_elites.plot_emitters(runs, tmp_path / "settings.png")
+    assert (tmp_path / "settings.png").read_bytes()[:4] == b"\x89PNG"
     assert page.index("## 800 evaluations: emitters 3") < page.index("## 1,200 evaluations: emitters 3") < page.index("## Across")
     assert "--evals 800 --seeds 1,2 --settings 'emitters=3'" in page and "built by the same run" in page
     across = page[page.index("## Across budgets"):]
@@ -122,7 +125,9 @@ def test_the_committed_emitters_page_is_what_from_json_writes():
 
     docs = Path(__file__).resolve().parents[2] / "docs"
     runs = [json.loads(path.read_text()) for path in sorted(docs.glob("cmame-settings-hexapod*.json"))]
-    assert (docs / "cmame-settings-hexapod.md").read_text() == bench_map_elites.emitters_page(runs)
+    assert (docs / "cmame-settings-hexapod.md").read_text() == bench_map_elites.emitters_page(
+        runs, "cmame-settings-hexapod.png")
+    assert (docs / "cmame-settings-hexapod.png").exists()
 
 
 def test_the_optimum_bench_never_ends_below_its_start_and_repeats_with_its_seed(tmp_path):
