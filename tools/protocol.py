@@ -589,12 +589,14 @@ def _run_all(pool: cf.Executor | None, jobs: Sequence[tuple[Callable[..., Any], 
     progress bar in a terminal; elsewhere (a log file) one line per job with the time left."""
     bar = progress_bar(len(jobs), desc, "run", 0, show)
     log = ProgressLog(len(jobs), desc, "done", every=0) if bar.disable else None
+    count = [0]  # a hidden bar counts nothing
 
     def finish(i: int, result: Any) -> None:
         done(i, result)
         bar.update(1)
+        count[0] += 1
         if log is not None:
-            log.update(bar.n)
+            log.update(count[0])
 
     try:
         if pool is None:

@@ -68,3 +68,4 @@ def test_a_map_built_where_nobody_watches_logs_its_progress_unless_told_not_to(m
     task, driver = _arm_driver(initial=400, batch_size=300)
     driver.run(1000, Evaluator(task), progress=False)
     assert capsys.readouterr().err == ""
+

@@ -665,3 +665,11 @@ def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config
     write_report(protocols.load(f"bench/protocol/{config}", copy))
     assert (copy / "report.md").read_text() == (shipped / "report.md").read_text()
     assert json.loads((copy / "report.json").read_text()) == json.loads((shipped / "report.json").read_text())
+
+
+def test_the_protocol_logs_a_line_per_job_where_nobody_watches(capsys):
+    results = []
+    protocols._run_all(None, [(pow, (2, k)) for k in range(3)], lambda i, r: results.append(r), "sweeps", None)
+    lines = capsys.readouterr().err.splitlines()
+    assert results == [1, 2, 4]
+    assert [line.split(" done")[0] for line in lines] == ["sweeps: 1 of 3", "sweeps: 2 of 3", "sweeps: 3 of 3"]
