@@ -674,4 +674,10 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from hal.signals import Terminated, terminate_as_interrupt
+
+    try:
+        with terminate_as_interrupt():  # kill, timeout, SLURM's SIGTERM save the map being built, as Ctrl-C does
+            main()
+    except Terminated as stop:
+        sys.exit(stop.exit_code)

@@ -155,3 +155,33 @@ def test_the_committed_optimum_page_is_what_from_json_writes():
     docs = Path(__file__).resolve().parents[2] / "docs"
     doc = json.loads((docs / "gait-optimum-hexapod.json").read_text())
     assert (docs / "gait-optimum-hexapod.md").read_text() == bench_map_elites.optimum_page(doc, "gait-optimum-hexapod.png")
+
+
+def test_sigterm_saves_the_map_a_study_is_building(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from learning import mapfile
+
+    repo = Path(__file__).resolve().parents[2]
+    maps, rows = tmp_path / "maps", tmp_path / "rows.jsonl"
+    argv = [sys.executable, "bench/bench_map_elites.py", "emitters", "--task", "arm", "--evals", "2000000",
+            "--seeds", "1", "--settings", "emitters=3", "--maps", str(maps), "--rows", str(rows)]
+    study = subprocess.Popen(argv, cwd=repo, env=dict(os.environ, PYTHONPATH=str(repo)), stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True)
+    lock = maps / ".arm-cmame-default-seed1.npz.lock"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and time.monotonic() < deadline:  # the first map is being built
+        assert study.poll() is None, study.stderr.read()
+        time.sleep(0.1)
+    time.sleep(2.0)
+    study.send_signal(signal.SIGTERM)
+    assert study.wait(timeout=60) == 128 + signal.SIGTERM
+    saved = mapfile.load(maps / "arm-cmame-default-seed1.npz")
+    assert 0 < saved.evaluations < 2_000_000 and not saved.metadata["complete"]
+    assert f"saved {saved.evaluations} evaluations" in study.stderr.read()
+    assert not rows.exists()  # no map finished
