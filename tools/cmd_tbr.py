@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from hal.errors import AdaptError
-from learning.progress import progress_bar
+from learning.progress import ProgressLog, progress_bar
 from learning.repertoire import Repertoire
 from learning.t_resilience import SELECTIONS, TResilience, TResilienceConfig, TResilienceResult
 from learning.tasks import ENDPOINT_SECONDS
@@ -102,7 +102,7 @@ def _robot_arguments(p: argparse.ArgumentParser, damage: bool = True) -> None:
     p.add_argument("--no-reality-gap", action="store_true", help="the robot is the nominal model")
     p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--nthread", type=integer(1, 1024), default=None, help="simulation threads (default: all cores)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar in a terminal, nor the line every 5 min that a log gets")
     if damage:
         p.set_defaults(damage=None, leg=[])
 
@@ -111,10 +111,14 @@ def _robot_arguments(p: argparse.ArgumentParser, damage: bool = True) -> None:
 
 
 def _progress(args: argparse.Namespace, total: int, unit: str) -> tuple[Callable[[int, dict[str, Any]], None], Any]:
-    """A progress bar in a terminal or a notebook (off with --no-progress)."""
+    """A progress bar in a terminal or a notebook, a line every few minutes in a log (off with --no-progress)."""
     bar = progress_bar(total, unit=unit, show=False if args.no_progress else None)
+    log = ProgressLog(total, args.command, unit) if bar.disable and not args.no_progress else None
 
     def update(done: int, info: dict[str, Any]) -> None:
+        if log is not None:
+            log.update(done, ", ".join(f"{k} {v}" for k, v in info.items()))
+            return
         bar.n = done
         bar.set_postfix(info, refresh=False)
         bar.refresh()
@@ -150,7 +154,7 @@ def cmd_tbr(args: argparse.Namespace) -> Result:
     robot = _transfer_robot(args, ENDPOINT_SECONDS) if config.transferability else None
     algo = TBREvolution(_simulator(ENDPOINT_SECONDS, args.nthread, kind=args.robot), config, robot,
                         make_model(args.model))
-    update, bar = _progress(args, args.generations, "gen")
+    update, bar = _progress(args, args.generations, "generations")
     with trial_log(args, "tbr") as log:
         try:
             res = algo.run(update)
@@ -217,7 +221,7 @@ def cmd_t_resilience(args: argparse.Namespace) -> Result:
         args.leg = list(scenarios.default_legs(args.robot, args.damage)) or args.leg
     self_model = _simulator(args.duration, args.nthread, kind=args.robot)  # the intact robot, never updated
     robot = _transfer_robot(args, args.duration)
-    update, bar = _progress(args, args.generations, "gen")
+    update, bar = _progress(args, args.generations, "generations")
     rows: list[list[Any]] = []
 
     def on_test(t: Any) -> None:

@@ -37,8 +37,11 @@ def test_tbr_writes_a_repertoire_and_plots(tmp_path, capsys, fakes):
                "--transfer-every", "4", "--out", str(out), "--transferability-map", str(tmp_path / "t.png"),
                "--json"])
     assert rc == 0
-    doc = json.loads(capsys.readouterr().out)
+    out_text, err = capsys.readouterr()
+    doc = json.loads(out_text)
     assert doc["transfers"] == 3 == fakes["robot"].runs
+    # nobody watches under pytest: no bar, but the log's line (always the last one)
+    assert "tbr: 12 of 12 generations (100%), archive " in err and ", transfers 3, evaluations 130" in err
     assert doc["evaluations"] == 130 == fakes["sim"].evaluations
     assert fakes["args"].reality_gap == 3
     rep = Repertoire.load(out)
@@ -53,10 +56,12 @@ def test_simulation_only_variants_need_no_robot(tmp_path, capsys, fakes):
         rc = main(["tbr", "--variant", variant, "--generations", "3", "--pop-size", "8",
                    "--out", str(tmp_path / f"{variant}.npz")])
         assert rc == 0
+    capsys.readouterr()
     rc = main(["tbr", "--no-transferability", "--generations", "3", "--pop-size", "8",
-               "--out", str(tmp_path / "sim.npz")])
+               "--out", str(tmp_path / "sim.npz"), "--no-progress"])
     assert rc == 0 and "robot" not in fakes
-    assert "controllers" in capsys.readouterr().out
+    out, err = capsys.readouterr()
+    assert "controllers" in out and "generations" not in err
     assert Repertoire.load(tmp_path / "sim.npz").metadata["variant"] == "tbr-sim"
 
 
