@@ -230,8 +230,9 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
     import tempfile
     from pathlib import Path
 
+    from learning import mapfile
     from learning.stats import compare, describe
-    from tools.common import run_provenance
+    from tools.common import commit_text, run_provenance
 
     provenance = run_provenance()  # the code that builds the maps, not the tree hours later
     task = _task(task_name)
@@ -257,8 +258,10 @@ def bench_emitters(evals: int, task_name: str = "hexapod-duty", seeds: tuple[int
                 run = MapRun(task_name, evals, seed=seed, variation="cmame", settings=setting or None,
                              resume=path.exists(), checkpoint_every=checkpoint_every, workers=workers)
                 built = build_map(path, run, lambda: task)
+                code = mapfile.load(path).metadata.get("code")
                 rows.append({"setting": name, "seed": seed,
-                             **_measures(archive_summary(built.driver.archive, task.qd_offset))})
+                             **_measures(archive_summary(built.driver.archive, task.qd_offset)),
+                             **({"built_on": [commit_text(c) for c in code]} if code else {})})
                 print(json.dumps(rows[-1]), file=sys.stderr, flush=True)  # a long run shows each map it finishes
                 if rows_file is not None:
                     with open(rows_file, "a") as out:
@@ -454,7 +457,21 @@ def _emitters_source(doc: dict[str, Any]) -> str:
                f"--settings '{settings}'" + (f" --baseline '{doc['baseline']}'" if doc.get("baseline") else ""))
     ran = (f"run on {provenance_text(doc['provenance'])}" if "provenance" in doc
            else "run before the bench recorded its provenance")
-    return f"`{command}` ({ran}{'' if doc.get('baseline') else '; the default maps built by the same run'})."
+    return (f"`{command}` ({ran}{_built_on(doc)}"
+            f"{'' if doc.get('baseline') else '; the default maps built by the same run'}).")
+
+
+def _built_on(doc: dict[str, Any]) -> str:
+    """``; its maps built on 8778707 (5 maps), not recorded (4 maps)``: the code of each map the run built (a study
+    resumed over sessions spans commits), where its rows say; nothing for a run whose rows never did."""
+    built = [r for r in doc["rows"] if not (doc.get("baseline") and r["setting"] == "default")]
+    if not any("built_on" in r for r in built):
+        return ""
+    counts: dict[str, int] = {}
+    for r in built:
+        key = " then ".join(r.get("built_on", ["not recorded"]))
+        counts[key] = counts.get(key, 0) + 1
+    return "; its maps built on " + ", ".join(f"{k} ({v} map{'s' * (v > 1)})" for k, v in counts.items())
 
 
 def _emitters_row(doc: dict[str, Any], entry: dict[str, Any]) -> list[str]:
@@ -564,7 +581,8 @@ def _finished_rows(path: Any, task_name: str, evals: int) -> dict[tuple[str, int
         if (row.get("task"), row.get("evaluations")) != (task_name, evals):
             raise SystemExit(f"{path}:{number}: a map of {row.get('task')} at {row.get('evaluations')} evaluations, "
                              f"where this run builds {task_name} at {evals}: give this run another --rows file")
-        finished[row["setting"], row["seed"]] = {k: row[k] for k in ("setting", "seed", *MEASURES)}
+        finished[row["setting"], row["seed"]] = {k: row[k] for k in ("setting", "seed", *MEASURES, "built_on")
+                                                 if k in row}
     return finished
 
 

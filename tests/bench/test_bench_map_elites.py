@@ -24,7 +24,10 @@ def test_the_emitters_bench_builds_maps_as_the_command_line_does_and_tests_each_
     built = bench_map_elites.bench_emitters(1200, "arm", seeds=(1, 2), settings=({"emitters": 3},))
     read = bench_map_elites.bench_emitters(1200, "arm", seeds=(1, 2), settings=({"emitters": 3},),
                                            baseline=str(tmp_path / "arm-seed{seed}.npz"))
-    assert built["rows"] == read["rows"]  # the default's maps, built here, are the command line's maps
+    def measured(rows):  # what the maps hold (the rows read from a baseline do not say which code built them)
+        return [{k: v for k, v in r.items() if k != "built_on"} for r in rows]
+
+    assert measured(built["rows"]) == measured(read["rows"])  # the default's maps, built here, are the command line's
     assert [r["setting"] for r in read["rows"]] == ["default", "default", "emitters 3", "emitters 3"]
     other = read["summary"][1]
     assert other["setting"] == "emitters 3" and set(other["p"]) == {"coverage", "qd_score", "best"}
@@ -100,14 +103,19 @@ def test_the_emitters_bench_measures_a_longer_run_on_its_curve_at_the_budget(tmp
         bench_map_elites.bench_emitters(1000, "arm", seeds=(1,), settings=(), baseline=long)
 
 
-def test_the_emitters_page_says_what_each_test_found_and_follows_a_setting_across_budgets(tmp_path):
+def test_the_emitters_page_says_what_each_test_found_and_follows_a_setting_across_budgets(tmp_path, monkeypatch):
+    from tools import mapbuild
+
+    monkeypatch.setattr(mapbuild, "code_version", lambda: {"commit": "abc1234", "changes": False})
     runs = [bench_map_elites.bench_emitters(evals, "arm", seeds=(1, 2), settings=({"emitters": 3},)) for evals in (1200, 800)]
+    assert all(r["built_on"] == ["abc1234"] for run in runs for r in run["rows"])
     page = bench_map_elites.emitters_page(runs, "settings.png")
     assert "![each map's coverage, QD-score and best elite, by setting and budget](settings.png)" in page
     bench_map_elites.plot_emitters(runs, tmp_path / "settings.png")
     assert (tmp_path / "settings.png").read_bytes()[:4] == b"\x89PNG"
     assert page.index("## 800 evaluations: emitters 3") < page.index("## 1,200 evaluations: emitters 3") < page.index("## Across")
     assert "--evals 800 --seeds 1,2 --settings 'emitters=3'" in page and "built by the same run" in page
+    assert page.count("; its maps built on abc1234 (4 maps); the default maps built by the same run") == 2
     across = page[page.index("## Across budgets"):]
     assert across.count("- `emitters 3` against the default") == 1
     for run in runs:
@@ -183,5 +191,6 @@ def test_sigterm_saves_the_map_a_study_is_building(tmp_path):
     assert study.wait(timeout=60) == 128 + signal.SIGTERM
     saved = mapfile.load(maps / "arm-cmame-default-seed1.npz")
     assert 0 < saved.evaluations < 2_000_000 and not saved.metadata["complete"]
-    assert f"saved {saved.evaluations} evaluations" in study.stderr.read()
+    err = study.stderr.read()  # stopped between batches: saved there; in the middle of one: its last checkpoint
+    assert f"saved {saved.evaluations} evaluations" in err or ("saved" not in err and saved.evaluations % 10_000 == 0)
     assert not rows.exists()  # no map finished
