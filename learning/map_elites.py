@@ -70,7 +70,9 @@ class MapElites:
     invalid: int = 0
     rng: np.random.Generator = field(init=False, repr=False)
     consistent: bool = field(init=False, default=True, repr=False)
-    """False only while :meth:`tell` is updating the archive and counters (do not save then)."""
+    """False from :meth:`ask` until :meth:`tell` has taken the batch in (do not save then: the generator and
+    the operator have moved past a batch the archive has not seen, so a resume would not ask it again).
+    :meth:`run` stopped by an exception before its :meth:`tell` takes the ask back, so it is True again."""
     timing: Timing = field(default_factory=Timing, repr=False)
 
     def __post_init__(self) -> None:
@@ -90,6 +92,7 @@ class MapElites:
     def ask(self, n: int | None = None) -> np.ndarray:
         """The next ``n`` candidates (default :meth:`next_size`), shape (n, param_dim)."""
         n = self.next_size() if n is None else int(n)
+        self.consistent = False
         if self.evaluations < self.initial or self.archive.filled_count == 0:
             batch = self.variation.sample(self.rng, n, self.param_dim)
         else:
@@ -134,9 +137,14 @@ class MapElites:
             while self.evaluations < evaluations:
                 start = time.perf_counter()
                 n = min(self.next_size(), evaluations - self.evaluations)
-                params = self.ask(n)
-                before = time.perf_counter()
-                evaluation = evaluate(params)
+                position = self._position()
+                try:
+                    params = self.ask(n)
+                    before = time.perf_counter()
+                    evaluation = evaluate(params)
+                except BaseException:  # Ctrl-C, SIGTERM, a lost worker: as if this batch had never been asked
+                    self._rewind(position)
+                    raise
                 self.timing.evaluate += time.perf_counter() - before
                 result = self.tell(params, evaluation)
                 for callback in callbacks:
@@ -150,6 +158,17 @@ class MapElites:
         finally:
             bar.close()
         return self.archive
+
+    def _position(self) -> tuple[dict[str, Any], Any]:
+        """Where the generator and the operator stand between batches (what :meth:`ask` moves on)."""
+        return self.rng.bit_generator.state, self.variation.state() if self.variation.observes else None
+
+    def _rewind(self, position: tuple[dict[str, Any], Any]) -> None:
+        rng_state, learnt = position
+        self.rng.bit_generator.state = rng_state
+        if self.variation.observes:
+            self.variation.restore(learnt, self.param_dim)
+        self.consistent = True
 
     def _best(self) -> float:
         perf = self.archive.performance[self.archive.filled]

@@ -247,6 +247,39 @@ def test_a_run_killed_with_sigkill_resumes_to_the_uninterrupted_map(tmp_path):
     assert _same(resumed.archive(), whole.archive)
 
 
+@pytest.mark.parametrize("operator", ["thesis", "cmame"])
+def test_a_run_stopped_while_a_batch_is_evaluated_saves_a_state_that_resumes_to_the_uninterrupted_map(tmp_path,
+                                                                                                    operator):
+    from learning.variation import named
+
+    task = ArmTask(FakeArm(), bins=40)
+
+    def driver() -> MapElites:
+        return MapElites(task.archive(), named(operator, task.variation(), {"optimizing": 2} if operator == "cmame"
+                                               else None), seed=21, initial=400, batch_size=400)
+
+    whole = driver()
+    whole.run(4000, Evaluator(task), progress=False)
+    stopped, evaluate, calls = driver(), Evaluator(task), []
+
+    def interrupted(params):  # Ctrl-C (or SIGTERM) in the middle of the fifth batch's evaluation
+        calls.append(len(params))
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return evaluate(params)
+
+    with pytest.raises(KeyboardInterrupt):
+        stopped.run(4000, interrupted, progress=False)
+    assert stopped.evaluations == 1600 and stopped.consistent  # the asked batch taken back: safe to save
+    path = mapfile.save(tmp_path / "stopped.npz", stopped.archive, run_metadata(task, stopped, 4000), stopped.state())
+    resumed = MapElites.from_map(mapfile.load(path))
+    resumed.run(4000, Evaluator(task), progress=False)
+    assert _same(resumed.archive, whole.archive)
+    asked = driver()
+    asked.ask(10)
+    assert not asked.consistent  # asked and not told: a save now would skip that batch on resume
+
+
 def test_map_elites_beats_random_sampling_at_the_same_budget():
     # the thesis control, scaled down to the arm: random sampling is the same driver with every
     # evaluation in its random phase (seeds 0-4 give +0.04 coverage and +17% QD-score)
