@@ -191,6 +191,6 @@ def test_sigterm_saves_the_map_a_study_is_building(tmp_path):
     assert study.wait(timeout=60) == 128 + signal.SIGTERM
     saved = mapfile.load(maps / "arm-cmame-default-seed1.npz")
     assert 0 < saved.evaluations < 2_000_000 and not saved.metadata["complete"]
-    err = study.stderr.read()  # stopped between batches: saved there; in the middle of one: its last checkpoint
+    err = study.stderr.read()  # saved as of its last whole batch; stopped while taking one in: its last checkpoint
     assert f"saved {saved.evaluations} evaluations" in err or ("saved" not in err and saved.evaluations % 10_000 == 0)
     assert not rows.exists()  # no map finished
