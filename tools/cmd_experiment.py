@@ -79,6 +79,9 @@ def cmd_status(args: argparse.Namespace) -> Result:
         for m in doc["maps"]]
     if doc["maps_eta_s"] > 0 and not math.isnan(doc["maps_eta_s"]):
         rows.append(["time left (maps)", f"{duration_text(doc['maps_eta_s'])} at each map's latest speed"])
+    if doc["sweeps"]:  # before the first of the units that need them
+        rows.append(["damaged-simulator sweeps", f"{doc['sweeps_done']} / {doc['sweeps']} (every elite, per map "
+                     "and damage)"])
     rows.append(["adaptation units", f"{doc['done']} / {doc['units']}"])
     if not math.isnan(doc["eta_s"]):
         rows.append(["time left (adaptation)", f"{duration_text(doc['eta_s'])} at {doc['unit_wall_s']:.0f} s per unit"

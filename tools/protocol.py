@@ -683,11 +683,10 @@ def sweep_all(protocol: Protocol, todo: Sequence[Unit], pool: cf.Executor | None
             tables[(map_file, condition)] = _intact_outcomes(_map(map_file, evaluations))
             continue
         path = protocol.sweep_path(Path(map_file), condition)
-        if path.exists():
+        if _sweep_is_current(path, evaluations):
             with np.load(path) as saved:
-                if int(saved["map_evaluations"]) == evaluations:
-                    tables[(map_file, condition)] = saved["scores"]
-                    continue
+                tables[(map_file, condition)] = saved["scores"]
+            continue
         jobs.append((sweep, (map_file, evaluations, condition)))
         targets.append((map_file, evaluations, condition, path))
 
@@ -702,6 +701,21 @@ def sweep_all(protocol: Protocol, todo: Sequence[Unit], pool: cf.Executor | None
 
     _run_all(pool, jobs, keep, "damaged simulator", progress)
     return tables
+
+
+def _sweep_is_current(path: Path, evaluations: int) -> bool:
+    """Whether ``path`` holds the sweep of its map at ``evaluations`` (not of a map since grown)."""
+    if not path.exists():
+        return False
+    with np.load(path) as saved:
+        return int(saved["map_evaluations"]) == evaluations
+
+
+def _sweeps(protocol: Protocol, todo: Sequence[Unit]) -> tuple[int, int]:
+    """How many of the damaged simulator's sweeps the pending units need are done, and how many they need."""
+    needed = {(u.map, u.map_evaluations, u.condition) for u in todo if u.condition != "C1"}
+    done = sum(_sweep_is_current(protocol.sweep_path(Path(m), c), e) for m, e, c in needed)
+    return done, len(needed)
 
 
 def run(protocol: Protocol, workers: int = 1, dask: DaskOptions | str | None = None, progress: bool | None = None,
@@ -785,13 +799,16 @@ def status(protocol: Protocol) -> dict[str, Any]:
     for m in (m for m in maps if m["target"] > m["evaluations"]):
         speed = fallback if math.isnan(m["evaluations_per_s"]) else m["evaluations_per_s"]
         maps_left += (m["target"] - m["evaluations"]) / speed
-    current = {u.key for u in units(protocol)}
-    done = [d for d in finished(protocol).values() if d["key"] in current]  # in the order they finished
+    every = units(protocol)
+    finished_units = finished(protocol)
+    done = [d for d in finished_units.values() if d["key"] in {u.key for u in every}]  # in the order they finished
     recent = [d["wall_s"] for d in done[-RECENT_UNITS:]]
     per_unit = float(np.median(recent)) if recent else math.nan
     expected = sum(len(s.conditions) * len(s.seeds) for s in protocol.sources) * protocol.adaptation.runs
+    swept, sweeps = _sweeps(protocol, [u for u in every if u.key not in finished_units])
     return {"protocol": protocol.name, "maps": maps, "maps_eta_s": maps_left, "units": expected,
-            "done": len(done), "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(done))}
+            "done": len(done), "unit_wall_s": per_unit, "eta_s": per_unit * (expected - len(done)),
+            "sweeps": sweeps, "sweeps_done": swept}
 
 
 def curve_points(path: Path) -> dict[int, dict[str, Any]]:

@@ -204,6 +204,18 @@ def test_status_times_the_units_left_by_the_latest_finished_ones(smoke, tmp_path
     assert doc["maps_eta_s"] == 6.0
 
 
+def test_status_counts_the_sweeps_the_units_left_need(smoke, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(smoke, out)
+    kept = [d for d in _lines(out) if d["condition"] == "C1"]  # the C4:2 units left, on both maps
+    (out / "runs.jsonl").write_text("".join(json.dumps(d) + "\n" for d in kept))
+    doc = protocols.status(protocols.load(SMOKE, out))
+    assert (doc["sweeps_done"], doc["sweeps"]) == (2, 2)
+    sorted((out / "sweeps").iterdir())[0].unlink()
+    assert protocols.status(protocols.load(SMOKE, out))["sweeps_done"] == 1
+    assert protocols.status(protocols.load(SMOKE, smoke))["sweeps"] == 0  # no unit left: no sweep needed
+
+
 def test_status_counts_the_units_and_a_changed_setting_makes_them_new(smoke, tmp_path, capsys):
     code, doc, _ = _run(capsys, "experiment", "status", str(SMOKE), "--out", str(smoke))
     assert code == 0 and doc["done"] == doc["units"] == 6 and doc["eta_s"] == 0
