@@ -74,15 +74,18 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="how offspring are made: thesis (the thesis' operator), isoline (Iso+LineDD, "
                         "Vassiliades & Mouret 2018), cmame (CMA-ME's improvement emitters, Fontaine et al. 2020: "
                         "CMA-ES searches that learn which directions still fill or improve cells) or random "
-                        "(every offspring a fresh random individual: the random-sampling control); default: the task's, cmame for "
-                        "hexapod-duty (it beat isoline and the thesis' operator on coverage and QD-score: "
-                        "docs/protocol/report.md), thesis elsewhere")
+                        "(every offspring a fresh random individual: the random-sampling control); default: the task's, cmame with "
+                        "sigma0=0.2,optimizing=2 for hexapod-duty (CMA-ME beat isoline and the thesis' operator on "
+                        "coverage and QD-score: docs/protocol/report.md; with those settings IT&E adapts further "
+                        "from its maps: docs/protocol-tuned/report.md), thesis elsewhere; naming cmame gives its "
+                        "own defaults")
     p.add_argument("--variation-settings", type=_settings, default=None, metavar="K=V[,K=V...]",
                    help="change the operator's settings from their defaults, e.g. 'sigma0=0.2,optimizing=2' for "
                         "cmame (emitters: its CMA-ES searches; sigma0: their first step, a fraction of the range; "
                         "optimizing: how many of them climb on performance alone) or 'sigma_line=0.1' for isoline; "
-                        "a wrong name lists the operator's settings; the map records them and a resumed run keeps "
-                        "them (docs/cmame-settings-hexapod.md measures cmame's)")
+                        "a wrong name lists the operator's settings; without --variation they change the task's "
+                        "default's; the map records them and a resumed run keeps them "
+                        "(docs/cmame-settings-hexapod.md measures cmame's)")
     p.add_argument("--resume", action="store_true", help="continue the run saved in --out")
     p.add_argument("--force", action="store_true", help="overwrite an existing --out instead of refusing")
     p.add_argument("--checkpoint-every", type=integer(1), default=10_000, metavar="K",

@@ -116,10 +116,13 @@ def new_operator(name: str, task: Task, settings: dict[str, Any] | None = None) 
 
 
 def _operator(run: MapRun, task: Task) -> Variation:
-    """The operator a new run names, with its settings, tried before any evaluation."""
-    name = run.variation or task.default_variation
+    """The operator a new run names, with its settings, tried before any evaluation; a run that names none
+    gets the task's default operator with the task's settings for it, under those the run gives."""
+    name, settings = run.variation, run.settings
+    if name is None:
+        name, settings = task.default_variation, {**task.default_variation_settings, **(settings or {})}
     try:
-        operator = new_operator(name, task, run.settings)
+        operator = new_operator(name, task, settings)
     except ValueError as exc:
         raise AdaptError(f"--variation {name}: {exc}", "give --variation-settings only settings the operator "
                          "has, with values it accepts") from None

@@ -206,6 +206,19 @@ def test_operator_settings_change_the_run_are_recorded_and_kept_on_resume(fake_s
     assert mapfile.load(path).evaluations == 1000
 
 
+def test_a_hexapod_duty_map_that_names_no_operator_gets_the_measured_settings(fake_sim, capsys, tmp_path):
+    def settings(name, *extra):
+        _new(capsys, tmp_path / name, "hexapod-duty", 400, "--batch", "200", *extra)
+        saved = mapfile.load(tmp_path / name).state["variation"]
+        return saved["operator"], saved["sigma0"], saved["optimizing"]
+
+    assert settings("default.npz") == ("CMAImprovement", 0.2, 2)
+    assert settings("named.npz", "--variation", "cmame") == ("CMAImprovement", 0.1, 0)  # the operator's own
+    assert settings("changed.npz", "--variation-settings", "optimizing=0") == ("CMAImprovement", 0.2, 0)
+    _new(capsys, tmp_path / "default.npz", "hexapod-duty", 600, "--resume")  # resumes with what it began with
+    assert mapfile.load(tmp_path / "default.npz").state["variation"]["sigma0"] == 0.2
+
+
 def test_a_setting_the_operator_lacks_is_refused_before_any_evaluation(fake_sim, capsys, tmp_path):
     path = tmp_path / "bad.npz"
     code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "400", "--out", str(path),
