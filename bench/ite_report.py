@@ -252,7 +252,7 @@ def map_info(args: argparse.Namespace, full: Any) -> dict[str, Any]:
             "episode_s": hexapod_task(meta).duration,
             "replicates": args.replicates, "elites": args.elites, "hal": args.hal, "arm_runs": args.arm_runs,
             "arm_hal": args.arm_hal, "seed": args.seed, "bench_line": args.bench_line,
-            "provenance": run_provenance()}
+            "provenance": args.provenance}
 
 
 def _n(x: float) -> str:
@@ -496,6 +496,7 @@ def main() -> None:
         args.replicates, args.elites, args.arm_runs, args.arm_hal = 1, 40, 2, 1
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
+    args.provenance = run_provenance()  # the code the run starts on: commits made while it runs are not its
     args.bench_line = subprocess.run([sys.executable, str(ROOT / "bench" / "bench_mboa.py")], capture_output=True,
                                      text=True, check=True).stdout.strip()
     hexapod_map = load(args.map)  # once: a map still being built is replaced on disk as it grows

@@ -320,17 +320,27 @@ def plot_part_b(b: dict[str, Any], where: Path) -> None:
 def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
     """T-Resilience, IT&E and the self-model's best gait, ``--runs`` times per condition: run r is one real
     robot (the reality gap of seed ``100 * seed + r + 1``, the same in every condition) and seeds the methods.
-    Each finished run is saved at once; a rerun with the same settings continues after the last one."""
+    Each finished run is saved at once; a rerun with the same settings continues after the last one. A rerun
+    with another ``--duty-map`` and the same T-Resilience settings keeps each run's T-Resilience (it does not
+    read the map: hours of the part's time) and runs IT&E again from the new map; until then such runs wait
+    in ``stale_runs``."""
     duty_map = Path(args.duty_map)
     loaded = mapfile.load(duty_map)
     ite_rep = Elites.of(loaded)
-    settings = {"budget": args.budget, "generations": args.tres_generations, "pop_size": args.tres_pop,
-                "seed": args.seed, "severity": args.severity, "duty_map": str(duty_map),
-                "duty_map_elites": len(ite_rep), "duty_map_evaluations": loaded.evaluations}
+    search = {"budget": args.budget, "generations": args.tres_generations, "pop_size": args.tres_pop,
+              "seed": args.seed, "severity": args.severity}
+    settings = {**search, "duty_map": str(duty_map), "duty_map_elites": len(ite_rep),
+                "duty_map_evaluations": loaded.evaluations}
     old = results.get("C", {})
-    kept = old.get("runs", []) if {k: old.get(k) for k in settings} == settings else []
+    same_search = {k: old.get(k) for k in search} == search
+    same_map = same_search and {k: old.get(k) for k in settings} == settings
+    kept = old.get("runs", []) if same_map else []
+    stale = [*old.get("stale_runs", []), *([] if same_map else old.get("runs", []))] if same_search else []
+    for r in stale:  # where a reused T-Resilience ran, once its own run's provenance is overwritten
+        r.setdefault("t_resilience_provenance", old.get("provenance"))
+    waiting = {(r["condition"], r["run"]): r for r in stale}
     done = {(r["condition"], r["run"]) for r in kept}
-    out: dict[str, Any] = {**settings, "runs": kept, "conditions": {}}
+    out: dict[str, Any] = {**settings, "runs": kept, "stale_runs": stale, "conditions": {}}
     results["C"] = out
     for cond in args.conditions:
         out["conditions"][cond] = {"legs": list(DEFAULT_LEGS.get(cond, ()))}
@@ -340,40 +350,58 @@ def part_c(args: argparse.Namespace, results: dict[str, Any]) -> None:
             if (cond, run) in done:
                 continue
             legs = out["conditions"][cond]["legs"]
-            log(f"C: {cond} (legs {legs}), run {run} (robot {gap}): T-Resilience, budget {args.budget}")
+            damage = parse_damage(cond, legs=legs)
             start = time.perf_counter()
-            row = _part_c_run(args, parse_damage(cond, legs=legs), gap, args.seed + run, ite_rep)
-            out["runs"].append({"condition": cond, "run": run, "gap": gap, **row,
-                                "wall_s": time.perf_counter() - start})
+            if (reused := waiting.get((cond, run))) is not None:
+                log(f"C: {cond}, run {run} (robot {gap}): IT&E from {duty_map} (T-Resilience kept)")
+                row = {**reused, **_part_c_ite(damage, gap, args.seed + run, ite_rep)}
+                row["wall_s"] = reused["wall_s"] - reused.get("ite_wall_s", 0.0) + row["ite_wall_s"]
+                stale.remove(reused)
+            else:
+                log(f"C: {cond} (legs {legs}), run {run} (robot {gap}): T-Resilience, budget {args.budget}")
+                row = {"condition": cond, "run": run, "gap": gap, **_part_c_run(args, damage, gap, args.seed + run),
+                       **_part_c_ite(damage, gap, args.seed + run, ite_rep)}
+                row["wall_s"] = time.perf_counter() - start
+            out["runs"].append(row)
             save_results(results, args)
+    if not stale:
+        del out["stale_runs"]
     plot_part_c(out, Path(args.out))
 
 
-def _part_c_run(args: argparse.Namespace, damage: Any, gap: str | None, seed: int, ite_rep: Elites) -> dict[str, Any]:
-    def robot(duration: float = ENDPOINT_SECONDS) -> RobotEpisodes:
-        return RobotEpisodes(lambda: sim.make_robot("hexapod", damage=damage, reality_gap=gap), Hexapod24,
-                             duration=duration)
-
+def _part_c_run(args: argparse.Namespace, damage: Any, gap: str | None, seed: int) -> dict[str, Any]:
+    """T-Resilience on the damaged robot, and its self-model's fastest gait tested once."""
     def search(budget: int) -> Any:
         cfg = TResilienceConfig(budget=budget, pop_size=args.tres_pop, generations=args.tres_generations, seed=seed)
-        return TResilience(simulator(args.nthread), robot(), cfg).run()
+        return TResilience(simulator(args.nthread), _robot(damage, gap), cfg).run()
 
     tres = search(args.budget)
     # what the same search gives without learning from tests: one test, at its end, of the self-model's
     # fastest gait (T^ is constant before any data)
     ref = search(1)
-    with sim.make_robot("hexapod", damage=damage, reality_gap=gap) as damaged:
-        rec = recover_on_robot(damaged, ite_rep, Walk(), seed=seed)
     return {"t_resilience": {"tests": len(tres.tests), "best_3s_m": tres.best_measured,
-                             "best_5s_m": robot(5.0)(tres.best_params).forward,
+                             "best_5s_m": _robot(damage, gap, 5.0)(tres.best_params).forward,
                              "first_test_3s_m": tres.tests[0].measured, "robot_seconds": tres.robot_seconds,
                              "best_found_at_test": tres.best_test.index + 1, "curve_3s_m": tres.best_so_far(),
                              "self_model_evaluations": tres.evaluations},
             "self_model_best": {"simulated_3s_m": ref.tests[0].simulated, "measured_3s_m": ref.best_measured,
-                                "measured_5s_m": robot(5.0)(ref.best_params).forward},
-            "ite": {"trials": rec.count, "best_5s_m": rec.best, "stopped": rec.stopped,
+                                "measured_5s_m": _robot(damage, gap, 5.0)(ref.best_params).forward}}
+
+
+def _part_c_ite(damage: Any, gap: str | None, seed: int, ite_rep: Elites) -> dict[str, Any]:
+    """IT&E from the duty-factor map on the same damaged robot, with its wall time."""
+    start = time.perf_counter()
+    with sim.make_robot("hexapod", damage=damage, reality_gap=gap) as damaged:
+        rec = recover_on_robot(damaged, ite_rep, Walk(), seed=seed)
+    return {"ite": {"trials": rec.count, "best_5s_m": rec.best, "stopped": rec.stopped,
                     "first_trial_5s_m": rec.trials[0].measured if rec.trials else None,
-                    "robot_seconds": float(sum(t.elapsed for t in rec.trials))}}
+                    "robot_seconds": float(sum(t.elapsed for t in rec.trials))},
+            "ite_wall_s": time.perf_counter() - start}
+
+
+def _robot(damage: Any, gap: str | None, duration: float = ENDPOINT_SECONDS) -> RobotEpisodes:
+    return RobotEpisodes(lambda: sim.make_robot("hexapod", damage=damage, reality_gap=gap), Hexapod24,
+                         duration=duration)
 
 
 def plot_part_c(c: dict[str, Any], where: Path) -> None:
