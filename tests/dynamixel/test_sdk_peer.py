@@ -20,13 +20,20 @@ def eventually(predicate, timeout=2.0):
 
 
 def with_retries(call, *args, tries=3):
-    """The SDK's own reply timeout is ~34 ms; a descheduled emulator thread on a busy CI machine can miss
-    it once. Retry as an SDK user would, so the test checks the bytes, not the scheduler."""
+    """A descheduled emulator thread can still miss the SDK's reply timeout once: retry as an SDK user would."""
     for _ in range(tries):
         reply = call(*args)
         if reply[-2] == OK:
             break
     return reply
+
+
+@pytest.fixture(autouse=True)
+def patient_sdk(monkeypatch):
+    """The SDK waits for a reply twice its adapter latency timer (16 ms, an FTDI's default) plus the packet's
+    bytes; an emulator thread descheduled on a busy machine can take longer, which a real adapter never
+    does. A 100 ms timer keeps the SDK's reply handling and checks the bytes, not the scheduler."""
+    monkeypatch.setattr(sdk.port_handler, "LATENCY_TIMER", 100)
 
 
 @pytest.fixture(params=[2.0, 1.0], ids=["protocol2", "protocol1"])
