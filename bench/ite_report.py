@@ -491,7 +491,8 @@ def main() -> None:
         print(f"wrote {write_report(saved, out)}")
         return
     if args.map_label is None:
-        args.map_label = "sim/maps/hexapod-duty.npz" if Path(args.map) == HEXAPOD_MAP else Path(args.map).name
+        args.map_label = ("sim/maps/hexapod-duty.npz" if Path(args.map).resolve() == HEXAPOD_MAP.resolve()
+                          else Path(args.map).name)
     if args.quick:
         args.replicates, args.elites, args.arm_runs, args.arm_hal = 1, 40, 2, 1
     out.mkdir(parents=True, exist_ok=True)
