@@ -510,7 +510,8 @@ def _provenance_text(results: dict[str, Any]) -> str:
             parts.append(f"part {part} ran on " + "; ".join(f"{text} ({', '.join(labels)})"
                                                          for text, labels in runs.items()))
         elif isinstance(p, dict):
-            kept = dict.fromkeys(provenance_text(r["t_resilience_provenance"]) for r in results[part]["runs"]
+            kept = dict.fromkeys(provenance_text(r["t_resilience_provenance"]) for r in
+                                 (results[part]["runs"] if part == "C" else [])
                                  if isinstance(r.get("t_resilience_provenance"), dict))
             parts.append(f"part {part} ran on {provenance_text(p)}" + (
                 f" (its T-Resilience runs, kept when the duty-factor map changed, on {'; '.join(kept)})" if kept else ""))

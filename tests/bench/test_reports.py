@@ -9,6 +9,7 @@ import re
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from bench import ite_report
@@ -84,7 +85,9 @@ def test_ite_findings_follow_the_rows() -> None:
     data = _load("ite-report.json")
     arm = data["arm"]
     text = _ite(data)
-    assert "Median 3 trials over C2-C5" in text and "fewer than the thesis' 8 [3; 16]" in text
+    trials = float(np.median([r["trials"] for r in data["hexapod"] if r["condition"] in ite_report.DAMAGED]))
+    assert trials < 8 and f"Median {ite_report._n(trials)} trials over C2-C5" in text
+    assert "fewer than the thesis' 8 [3; 16]" in text
     assert f"{sum(not r['oracle_success'] for r in arm)} of the {len(arm)} targets cannot be reached" in text
     assert f"{data['info']['map_elites']:,} elites" in text and data["info"]["bench_line"] in text
 
