@@ -215,6 +215,10 @@ def test_a_hexapod_duty_map_that_names_no_operator_gets_the_measured_settings(fa
     assert settings("default.npz") == ("CMAImprovement", 0.2, 2)
     assert settings("named.npz", "--variation", "cmame") == ("CMAImprovement", 0.1, 0)  # the operator's own
     assert settings("changed.npz", "--variation-settings", "optimizing=0") == ("CMAImprovement", 0.2, 0)
+    settings("spelt.npz", "--variation", "cmame", "--variation-settings", "sigma0=0.2,optimizing=2")
+    default, spelt = mapfile.load(tmp_path / "default.npz"), mapfile.load(tmp_path / "spelt.npz")
+    untimed = [{k: v for k, v in m.state.items() if k != "timing"} for m in (default, spelt)]
+    assert np.array_equal(default.params, spelt.params) and untimed[0] == untimed[1]  # one run, two spellings
     _new(capsys, tmp_path / "default.npz", "hexapod-duty", 600, "--resume")  # resumes with what it began with
     assert mapfile.load(tmp_path / "default.npz").state["variation"]["sigma0"] == 0.2
 
