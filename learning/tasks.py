@@ -109,9 +109,10 @@ class Task:
     """The operator a new map of this task uses unless told (one of ``learning.variation.CHOICES``):
     the thesis' own, unless a measured comparison at equal budget found a better one."""
 
-    default_variation_settings: dict[str, Any] = {}
-    """Settings of ``default_variation`` a new map of this task uses unless ``--variation`` names an operator
-    (empty: the operator's own defaults); only a measured comparison changes them."""
+    default_variation_settings: dict[str, dict[str, Any]] = {}
+    """By operator name: the settings ``default_variation`` gets in a new map of this task unless ``--variation``
+    names an operator (none: the operator's own defaults), so that a task that inherits them but defaults to
+    another operator does not pass them on; only a measured comparison changes them."""
 
     def variation(self) -> Variation:
         """The thesis' variation operator of this task's map (its range is the parameters')."""
@@ -259,7 +260,7 @@ class HexapodDutyTask(_HexapodTask):
     default_variation = "cmame"
     """CMA-ME's emitters beat Iso+LineDD, which beat the thesis' operator, on coverage and QD-score over 5 seeds
     at 15,000 evaluations (docs/protocol/report.md); ``--variation thesis`` builds the thesis' maps."""
-    default_variation_settings = {"sigma0": 0.2, "optimizing": 2}
+    default_variation_settings = {"cmame": {"sigma0": 0.2, "optimizing": 2}}
     """At 100,200 evaluations these maps' best elites walk further than the default CMA-ME's, with coverage not
     detectably different, and IT&E adapts further from them on C1-C6 (docs/protocol-tuned/report.md);
     ``--variation cmame`` alone builds CMA-ME with its own defaults."""

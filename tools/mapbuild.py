@@ -120,7 +120,8 @@ def _operator(run: MapRun, task: Task) -> Variation:
     gets the task's default operator with the task's settings for it, under those the run gives."""
     name, settings = run.variation, run.settings
     if name is None:
-        name, settings = task.default_variation, {**task.default_variation_settings, **(settings or {})}
+        name = task.default_variation
+        settings = {**task.default_variation_settings.get(name, {}), **(settings or {})}
     try:
         operator = new_operator(name, task, settings)
     except ValueError as exc:

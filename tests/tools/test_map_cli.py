@@ -11,13 +11,14 @@ import pytest
 
 from learning import mapfile
 from learning.archive import GridArchive
-from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask
+from learning.tasks import ArmTask, HexapodDutyTask, HexapodEndpointTask, HexapodOrientationTask
 from tests.learning.test_tasks import FakeArm, FakeHexapod
 from tools import cli, cmd_map
 
 FAKES = {
     "arm": lambda: ArmTask(FakeArm(), bins=30),
     "hexapod-duty": lambda: HexapodDutyTask(FakeHexapod("36")),
+    "hexapod-orientation": lambda: HexapodOrientationTask(FakeHexapod("36")),
     "hexapod-endpoint": lambda: HexapodEndpointTask(FakeHexapod("24"), contact_steps=FakeHexapod.steps),
 }
 
@@ -221,6 +222,9 @@ def test_a_hexapod_duty_map_that_names_no_operator_gets_the_measured_settings(fa
     assert np.array_equal(default.params, spelt.params) and untimed[0] == untimed[1]  # one run, two spellings
     _new(capsys, tmp_path / "default.npz", "hexapod-duty", 600, "--resume")  # resumes with what it began with
     assert mapfile.load(tmp_path / "default.npz").state["variation"]["sigma0"] == 0.2
+    # a task that inherits the duty map's defaults but its own operator does not get cmame's settings
+    _new(capsys, tmp_path / "orientation.npz", "hexapod-orientation", 400, "--batch", "200")
+    assert mapfile.load(tmp_path / "orientation.npz").state["variation"]["operator"] == "DiscreteResample"
 
 
 def test_a_setting_the_operator_lacks_is_refused_before_any_evaluation(fake_sim, capsys, tmp_path):
