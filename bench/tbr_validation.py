@@ -373,19 +373,19 @@ def _part_c_run(args: argparse.Namespace, damage: Any, gap: str | None, seed: in
     """T-Resilience on the damaged robot, and its self-model's fastest gait tested once."""
     def search(budget: int) -> Any:
         cfg = TResilienceConfig(budget=budget, pop_size=args.tres_pop, generations=args.tres_generations, seed=seed)
-        return TResilience(simulator(args.nthread), _robot(damage, gap), cfg).run()
+        return TResilience(simulator(args.nthread), _c_robot(damage, gap), cfg).run()
 
     tres = search(args.budget)
     # what the same search gives without learning from tests: one test, at its end, of the self-model's
     # fastest gait (T^ is constant before any data)
     ref = search(1)
     return {"t_resilience": {"tests": len(tres.tests), "best_3s_m": tres.best_measured,
-                             "best_5s_m": _robot(damage, gap, 5.0)(tres.best_params).forward,
+                             "best_5s_m": _c_robot(damage, gap, 5.0)(tres.best_params).forward,
                              "first_test_3s_m": tres.tests[0].measured, "robot_seconds": tres.robot_seconds,
                              "best_found_at_test": tres.best_test.index + 1, "curve_3s_m": tres.best_so_far(),
                              "self_model_evaluations": tres.evaluations},
             "self_model_best": {"simulated_3s_m": ref.tests[0].simulated, "measured_3s_m": ref.best_measured,
-                                "measured_5s_m": _robot(damage, gap, 5.0)(ref.best_params).forward}}
+                                "measured_5s_m": _c_robot(damage, gap, 5.0)(ref.best_params).forward}}
 
 
 def _part_c_ite(damage: Any, gap: str | None, seed: int, ite_rep: Elites) -> dict[str, Any]:
@@ -399,7 +399,8 @@ def _part_c_ite(damage: Any, gap: str | None, seed: int, ite_rep: Elites) -> dic
             "ite_wall_s": time.perf_counter() - start}
 
 
-def _robot(damage: Any, gap: str | None, duration: float = ENDPOINT_SECONDS) -> RobotEpisodes:
+def _c_robot(damage: Any, gap: str | None, duration: float = ENDPOINT_SECONDS) -> RobotEpisodes:
+    """Part C's real robot: damaged, with the reality gap ``gap`` (none at severity 0)."""
     return RobotEpisodes(lambda: sim.make_robot("hexapod", damage=damage, reality_gap=gap), Hexapod24,
                          duration=duration)
 
