@@ -119,13 +119,15 @@ def _operator(run: MapRun, task: Task) -> Variation:
     """The operator a new run names, with its settings, tried before any evaluation; a run that names none
     gets the task's default operator with the task's settings for it, under those the run gives."""
     name, settings = run.variation, run.settings
+    named_as = f"--variation {name}"
     if name is None:
         name = task.default_variation
         settings = {**task.default_variation_settings.get(name, {}), **(settings or {})}
+        named_as = f"{run.task}'s default operator {name} (no --variation given)"
     try:
         operator = new_operator(name, task, settings)
     except ValueError as exc:
-        raise AdaptError(f"--variation {name}: {exc}", "give --variation-settings only settings the operator "
+        raise AdaptError(f"{named_as}: {exc}", "give --variation-settings only settings the operator "
                          "has, with values it accepts") from None
     return operator
 

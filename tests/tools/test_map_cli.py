@@ -239,6 +239,10 @@ def test_a_setting_the_operator_lacks_is_refused_before_any_evaluation(fake_sim,
     code, _, err = _run(capsys, "map", "new", "--task", "arm", "--evals", "400", "--out", str(path),
                         "--variation-settings", "rate")
     assert code == 2 and "--variation-settings: 'rate' is not KEY=VALUE" in err and not path.exists()
+    code, _, err = _run(capsys, "map", "new", "--task", "hexapod-duty", "--evals", "400", "--out", str(path),
+                        "--variation-settings", "sigma_iso=0.2")  # names the default it was given to
+    assert code == 2 and "hexapod-duty's default operator cmame (no --variation given)" in err
+    assert "--variation cmame" not in err and not path.exists()
 
 
 def test_the_operator_is_chosen_recorded_and_kept_on_resume(fake_sim, capsys, tmp_path):
