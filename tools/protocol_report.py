@@ -466,7 +466,14 @@ def _operator_verdict(variation: str, reference: str, tests: dict[str, Any]) -> 
                f"beats `{reference}` on {better}" if better else
                f"is worse than `{reference}` on {worse}" if worse else
                f"shows no significant difference from `{reference}`")
-    return f"Operator `{variation}` {verdict} (Mann-Whitney over seeds)."
+    floor = [(MEASURES[k], side, t[side]) for k, t in tests.items() for side in ("greater", "less")
+             if not t[side]["significant"] and t[side]["p"] <= 1.0001 / math.comb(2 * t[side]["n"], t[side]["n"])]
+    apart = " and ".join(f"{'above' if side == 'greater' else 'below'} every map of `{reference}` on "
+                         + ", ".join(name for name, s, _ in floor if s == side)
+                         for side in dict.fromkeys(side for _, side, _ in floor))
+    why = (f", though every map of `{variation}` is {apart}: with {floor[0][2]['n']} seeds each the smallest p a rank test can give is "
+           f"{floor[0][2]['p']:.2g}, so more seeds would be needed to call it significant" if floor else "")
+    return f"Operator `{variation}` {verdict} (Mann-Whitney over seeds){why}."
 
 
 def _reach_discussion(doc: dict[str, Any]) -> list[str]:

@@ -685,3 +685,25 @@ def test_the_protocol_logs_a_line_per_job_where_nobody_watches(capsys):
     lines = capsys.readouterr().err.splitlines()
     assert results == [1, 2, 4]
     assert [line.split(" done")[0] for line in lines] == ["sweeps: 1 of 3", "sweeps: 2 of 3", "sweeps: 3 of 3"]
+
+
+def test_maps_apart_on_every_seed_are_said_to_be_so_when_too_few_seeds_cannot_be_significant():
+    from tools.protocol_analysis import _operator_tests
+    from tools.protocol_report import _operator_verdict
+
+    def maps(coverage: list[float], best: list[float]) -> list[dict]:
+        return [{"coverage": c, "qd_score": 100 * c, "best": b} for c, b in zip(coverage, best, strict=True)]
+
+    few = _operator_tests({"a": maps([0.5, 0.52, 0.55], [1.0, 1.2, 0.9]),
+                           "b": maps([0.3, 0.32, 0.35], [1.1, 0.95, 1.05])}, "a", [])
+    line = _operator_verdict("b", "a", few["b"])
+    assert "shows no significant difference from `a`" in line  # 3 against 3 cannot go below p = 0.05
+    assert "every map of `b` is below every map of `a` on coverage, QD-score:" in line and "best" not in line
+    assert "smallest p a rank test can give is 0.05" in line
+    more = _operator_tests({"a": maps([0.5, 0.52, 0.55, 0.51, 0.53], [1.0] * 5),
+                            "b": maps([0.3, 0.32, 0.35, 0.31, 0.33], [1.0] * 5)}, "a", [])
+    line = _operator_verdict("b", "a", more["b"])
+    assert line == "Operator `b` is worse than `a` on coverage, QD-score (Mann-Whitney over seeds)."
+    mixed = _operator_tests({"a": maps([0.5, 0.52, 0.55], [1.0, 1.0, 1.0]),
+                             "b": maps([0.3, 0.6, 0.35], [1.0, 1.0, 1.0])}, "a", [])
+    assert "though" not in _operator_verdict("b", "a", mixed["b"])  # overlapping seeds: nothing to add
