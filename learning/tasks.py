@@ -262,7 +262,8 @@ class HexapodDutyTask(_HexapodTask):
     at 15,000 evaluations (docs/protocol/report.md); ``--variation thesis`` builds the thesis' maps."""
     default_variation_settings = {"cmame": {"sigma0": 0.2, "optimizing": 2}}
     """At 100,200 evaluations these maps' best elites walk further than the default CMA-ME's, with coverage not
-    detectably different, and IT&E adapts further from them on C1-C6 (docs/protocol-tuned/report.md);
+    detectably different, and IT&E adapts further from them on C1-C6 than from CMA-ME's or the thesis'
+    operator's maps of the same budget (docs/protocol-tuned/report.md);
     ``--variation cmame`` alone builds CMA-ME with its own defaults."""
 
     def _descriptors(self, episodes: Any) -> np.ndarray:
