@@ -435,8 +435,13 @@ def discussion(doc: dict[str, Any]) -> list[str]:
                    f"{THESIS_MAPS['evaluations']:,}: the budget is {THESIS_MAPS['evaluations'] / max(evaluations, 1):,.0f}x "
                    "smaller.")
     against = doc["maps"].get("against", {"operator": None, "tests": {}})
-    out += [_operator_verdict(variation, reference, tests) for variation, tests in doc["maps"]["tests"].items()]
-    out += [_operator_verdict(variation, against["operator"], tests) for variation, tests in against["tests"].items()]
+    def sizes(variation: str, other: str) -> tuple[int, int]:
+        return maps[variation]["evaluations"]["n"], maps[other]["evaluations"]["n"]
+
+    out += [_operator_verdict(variation, reference, tests, sizes(variation, reference))
+            for variation, tests in doc["maps"]["tests"].items()]
+    out += [_operator_verdict(variation, against["operator"], tests, sizes(variation, against["operator"]))
+            for variation, tests in against["tests"].items()]
     out += _budgets_discussion(doc)
     out += _reach_discussion(doc) if doc["protocol"]["reaches"] else _walk_discussion(doc)
     return out + _sources_discussion(doc) + _base_discussion(doc)
@@ -459,21 +464,33 @@ def _budgets_discussion(doc: dict[str, Any]) -> list[str]:
     return out
 
 
-def _operator_verdict(variation: str, reference: str, tests: dict[str, Any]) -> str:
+def _operator_verdict(variation: str, reference: str, tests: dict[str, Any], sizes: tuple[int, int]) -> str:
+    """What the maps' rank tests say of ``variation`` against ``reference`` (``sizes``: their maps); where the
+    samples are too small for a difference to be significant, it says that every map lies on one side."""
     better = ", ".join(MEASURES[k] for k, t in tests.items() if t["greater"]["significant"])
     worse = ", ".join(MEASURES[k] for k, t in tests.items() if t["less"]["significant"])
     verdict = (f"beats `{reference}` on {better} and is worse on {worse}" if better and worse else
                f"beats `{reference}` on {better}" if better else
                f"is worse than `{reference}` on {worse}" if worse else
                f"shows no significant difference from `{reference}`")
-    floor = [(MEASURES[k], side, t[side]) for k, t in tests.items() for side in ("greater", "less")
-             if not t[side]["significant"] and t[side]["p"] <= 1.0001 / math.comb(2 * t[side]["n"], t[side]["n"])]
-    apart = " and ".join(f"{'above' if side == 'greater' else 'below'} every map of `{reference}` on "
-                         + ", ".join(name for name, s, _ in floor if s == side)
-                         for side in dict.fromkeys(side for _, side, _ in floor))
-    why = (f", though every map of `{variation}` is {apart}: with {floor[0][2]['n']} seeds each the smallest p a rank test can give is "
-           f"{floor[0][2]['p']:.2g}, so more seeds would be needed to call it significant" if floor else "")
-    return f"Operator `{variation}` {verdict} (Mann-Whitney over seeds){why}."
+    return f"Operator `{variation}` {verdict} (Mann-Whitney over seeds){_apart(variation, reference, tests, sizes)}."
+
+
+def _apart(variation: str, reference: str, tests: dict[str, Any], sizes: tuple[int, int]) -> str:
+    """``, though every map of X is below every map of Y on ...`` for the measures whose maps do not overlap but
+    whose test cannot be significant at these sample sizes (the U statistic is 0 or n1 n2: no overlap)."""
+    floor = 1 / math.comb(sum(sizes), sizes[0]) if all(sizes) else 1.0
+    if floor < SIGNIFICANCE:
+        return ""
+    def apart_on(side: str, statistic: float) -> list[str]:
+        return [name for k, name in MEASURES.items() if k in tests and not tests[k][side]["significant"]
+                and tests[k][side]["statistic"] == statistic]
+
+    sides = {"above": apart_on("greater", sizes[0] * sizes[1]), "below": apart_on("less", 0)}
+    apart = " and ".join(f"{side} every map of `{reference}` on {', '.join(names)}" for side, names in sides.items() if names)
+    seeds = f"{sizes[0]} seeds each" if sizes[0] == sizes[1] else f"{sizes[0]} and {sizes[1]} seeds"
+    return (f", though every map of `{variation}` is {apart}: with {seeds} the smallest p a rank test can give is "
+            f"{floor:.2g}, so more seeds would be needed to call it significant") if apart else ""
 
 
 def _reach_discussion(doc: dict[str, Any]) -> list[str]:

@@ -691,19 +691,20 @@ def test_maps_apart_on_every_seed_are_said_to_be_so_when_too_few_seeds_cannot_be
     from tools.protocol_analysis import _operator_tests
     from tools.protocol_report import _operator_verdict
 
-    def maps(coverage: list[float], best: list[float]) -> list[dict]:
-        return [{"coverage": c, "qd_score": 100 * c, "best": b} for c, b in zip(coverage, best, strict=True)]
+    def verdict(a: list[float], b: list[float], best_b: list[float] | None = None) -> str:
+        def maps(coverage: list[float], best: list[float]) -> list[dict]:
+            return [{"coverage": c, "qd_score": 100 * c, "best": x} for c, x in zip(coverage, best, strict=True)]
+        best_a = [1.0 + 0.01 * i for i in range(len(a))]  # no ties: the exact test
+        tests = _operator_tests({"a": maps(a, best_a), "b": maps(b, best_b or best_a[:len(b)])}, "a", [])
+        return _operator_verdict("b", "a", tests["b"], (len(b), len(a)))
 
-    few = _operator_tests({"a": maps([0.5, 0.52, 0.55], [1.0, 1.2, 0.9]),
-                           "b": maps([0.3, 0.32, 0.35], [1.1, 0.95, 1.05])}, "a", [])
-    line = _operator_verdict("b", "a", few["b"])
-    assert "shows no significant difference from `a`" in line  # 3 against 3 cannot go below p = 0.05
-    assert "every map of `b` is below every map of `a` on coverage, QD-score:" in line and "best" not in line
-    assert "smallest p a rank test can give is 0.05" in line
-    more = _operator_tests({"a": maps([0.5, 0.52, 0.55, 0.51, 0.53], [1.0] * 5),
-                            "b": maps([0.3, 0.32, 0.35, 0.31, 0.33], [1.0] * 5)}, "a", [])
-    line = _operator_verdict("b", "a", more["b"])
-    assert line == "Operator `b` is worse than `a` on coverage, QD-score (Mann-Whitney over seeds)."
-    mixed = _operator_tests({"a": maps([0.5, 0.52, 0.55], [1.0, 1.0, 1.0]),
-                             "b": maps([0.3, 0.6, 0.35], [1.0, 1.0, 1.0])}, "a", [])
-    assert "though" not in _operator_verdict("b", "a", mixed["b"])  # overlapping seeds: nothing to add
+    line = verdict([0.5, 0.52, 0.55], [0.3, 0.32, 0.35], best_b=[1.1, 1.2, 1.3])
+    assert line.startswith("Operator `b` shows no significant difference from `a`")  # 3 against 3: p >= 0.05
+    assert ("though every map of `b` is above every map of `a` on best elite and below every map of `a` on "
+            "coverage, QD-score: with 3 seeds each the smallest p a rank test can give is 0.05") in line
+    assert verdict([0.5, 0.52, 0.55, 0.51, 0.53], [0.3, 0.32, 0.35, 0.31, 0.33]) == (
+        "Operator `b` is worse than `a` on coverage, QD-score (Mann-Whitney over seeds).")  # 5 against 5 can be
+    assert "though" not in verdict([0.5, 0.52, 0.55], [0.3, 0.6, 0.35])  # overlapping seeds: nothing to add
+    assert "though" not in verdict([0.5, 0.52, 0.55, 0.6], [0.3, 0.51])  # 2 against 4, overlapping by one
+    assert "with 2 and 4 seeds the smallest p a rank test can give is 0.067" in verdict([0.5, 0.52, 0.55, 0.6],
+                                                                                          [0.3, 0.4])
