@@ -91,6 +91,12 @@ def compare(a: Sequence[float | None], b: Sequence[float | None], paired: bool,
     return Test("mann-whitney", alternative, n, float(result.statistic), float(result.pvalue))
 
 
+def smallest_rank_p(n1: int, n2: int) -> float:
+    """The smallest p a one-sided Mann-Whitney test of samples of ``n1`` and ``n2`` can give (no overlap, no
+    ties): below ``SIGNIFICANCE`` only from about 3 against 4, so a report can say when seeds are too few."""
+    return 1 / math.comb(n1 + n2, n1) if n1 and n2 else 1.0
+
+
 def describe(values: Sequence[float | None], seed: int = 0) -> dict[str, Any]:
     """What a report's cell needs: n, median, 5th and 95th percentiles, and the median's 95% interval."""
     med, p5, p95 = spread(values)

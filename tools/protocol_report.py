@@ -8,10 +8,9 @@ lies inside this project's interval.
 from __future__ import annotations
 
 import json
-import math
 from typing import Any
 
-from learning.stats import SIGNIFICANCE
+from learning.stats import SIGNIFICANCE, smallest_rank_p
 from learning.variation import settings_text
 from tools.common import commit_text, markdown_table, physics_text, to_jsonable
 from tools.protocol import BUILD_KEYS, METHODS, Protocol, results
@@ -163,7 +162,7 @@ def _maps_part(doc: dict[str, Any]) -> list[str]:
     smallest = min((d["evaluations"]["n"] for d in maps["operators"].values()), default=0)
     if smallest and smallest <= 3:
         lines += ["", f"With {_count(smallest, 'finished map')} per operator a one-sided Mann-Whitney test cannot go below "
-                  f"p = {1 / math.comb(2 * smallest, smallest):.2g}: a difference between operators needs more seeds "
+                  f"p = {smallest_rank_p(smallest, smallest):.2g}: a difference between operators needs more seeds "
                   "to be shown."]
     lines += _budgets_part(doc)
     lines += ["", f"![coverage, QD-score and best elite against evaluations]({CURVES_FIGURE})", ""]
@@ -479,7 +478,7 @@ def _operator_verdict(variation: str, reference: str, tests: dict[str, Any], siz
 def _apart(variation: str, reference: str, tests: dict[str, Any], sizes: tuple[int, int]) -> str:
     """``, though every map of X is below every map of Y on ...`` for the measures whose maps do not overlap but
     whose test cannot be significant at these sample sizes (the U statistic is 0 or n1 n2: no overlap)."""
-    floor = 1 / math.comb(sum(sizes), sizes[0]) if all(sizes) else 1.0
+    floor = smallest_rank_p(*sizes)
     if floor < SIGNIFICANCE:
         return ""
     def apart_on(side: str, statistic: float) -> list[str]:

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from learning.stats import compare, describe, median_ci, spread
+from learning.stats import compare, describe, median_ci, smallest_rank_p, spread
 
 
 def test_spread_is_the_median_and_numpys_5th_and_95th_percentiles():
@@ -75,3 +75,10 @@ def test_clopper_pearson_interval_matches_its_closed_form_at_the_edges():
     lo, hi = proportion_ci(10, 10)
     assert hi == 1.0 and lo == pytest.approx(0.025 ** (1 / 10))
     assert all(math.isnan(x) for x in proportion_ci(0, 0))
+
+
+@pytest.mark.parametrize("n1, n2", [(2, 2), (3, 3), (2, 4), (3, 4), (5, 5)])
+def test_the_smallest_rank_p_is_what_samples_apart_give(n1, n2):
+    low, high = np.arange(n1, dtype=float), 10.0 + np.arange(n2)
+    assert smallest_rank_p(n1, n2) == pytest.approx(compare(low, high, paired=False, alternative="less").p)
+    assert smallest_rank_p(0, 3) == 1.0
