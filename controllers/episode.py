@@ -109,6 +109,7 @@ class Trial:
     neutral: np.ndarray | None = None
     duration: float = math.nan
     period: float = DEFAULT_PERIOD
+    righted: bool = False  # the robot lay turned over and was set back on its feet before this trial
 
 
 Episode = Callable[[Robot, Callable[[float], np.ndarray], float, float], Any]
@@ -129,10 +130,17 @@ def observing(observer: TrialObserver) -> Iterator[None]:
 
 def run_trial(robot: Robot, controller: Callable[[float], np.ndarray], duration: float,
               period: float = DEFAULT_PERIOD, settle: float = 1.0, neutral: np.ndarray | None = None,
-              episode: Episode | None = None) -> Trial:
+              episode: Episode | None = None, right: bool = True) -> Trial:
     """The one way a controller is tried on a robot, by IT&E as by transfers: hold the neutral pose for
     ``settle`` s so that the trial starts from rest, then run the episode (its odometry reset at the start).
-    ``episode(robot, controller, duration, period)`` defaults to ``run_episode``."""
+    ``episode(robot, controller, duration, period)`` defaults to ``run_episode``.
+
+    A robot that can tell it lies turned over (a simulated one: ``capsized()``) is first set back on its
+    feet (``right()``), as an experimenter does with the physical robot; otherwise one gait that flips it
+    would leave every later trial of the session scoring about nothing. ``right=False`` leaves it lying."""
+    righted = right and _capsized(robot)
+    if righted:
+        robot.right()  # type: ignore[attr-defined]
     clock = robot.clock
     start, wall = clock.now(), time.perf_counter()
     pose = np.zeros(len(robot.joint_names)) if neutral is None else np.asarray(neutral, dtype=float)
@@ -140,7 +148,15 @@ def run_trial(robot: Robot, controller: Callable[[float], np.ndarray], duration:
     if robot.odometry is not None:  # whatever the episode function does, the trial is measured from here
         robot.odometry.reset()
     trajectory = (episode or run_episode)(robot, controller, duration, period)
-    trial = Trial(trajectory, clock.now() - start, time.perf_counter() - wall, start, settle, pose, duration, period)
+    trial = Trial(trajectory, clock.now() - start, time.perf_counter() - wall, start, settle, pose, duration, period,
+                  righted)
     for observer in tuple(_observers):
         observer(robot, controller, trial)
     return trial
+
+
+def _capsized(robot: Robot) -> bool:
+    """Whether the robot says it lies turned over; one that cannot tell (hardware without an attitude
+    sensor) is taken to stand."""
+    probe = getattr(robot, "capsized", None)
+    return bool(probe()) if callable(probe) else False

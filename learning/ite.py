@@ -40,6 +40,7 @@ class TrialResult:
     robot_seconds: float
     wall_seconds: float
     outcome: np.ndarray | None = None  # the measured state of a state-based task (e.g. end-effector position)
+    righted: bool = False  # the robot lay turned over and was set back on its feet first (``run_trial``)
 
 
 class RobotTrials:
@@ -48,11 +49,12 @@ class RobotTrials:
     Each trial is ``controllers.run_trial``: ``settle`` robot seconds at ``neutral`` (zeros: the calibrated
     neutral pose), then the task's episode with the odometry reset at its start, so the score is measured in
     the robot's current frame. ``episode(robot, controller, duration, period)`` defaults to
-    ``controllers.run_episode`` and returns a trajectory the task scores.
+    ``controllers.run_episode`` and returns a trajectory the task scores. A simulated robot that turned over
+    is set back on its feet before the next trial unless ``right_capsized`` is False.
     """
 
     def __init__(self, robot: Robot, elites: Elites, task: Task, settle: float = 1.0,
-                 neutral: np.ndarray | None = None, episode: Episode | None = None):
+                 neutral: np.ndarray | None = None, episode: Episode | None = None, right_capsized: bool = True):
         task.check_robot(robot)
         self.robot = robot
         self.elites = elites
@@ -60,14 +62,15 @@ class RobotTrials:
         self.settle = settle
         self.neutral = neutral
         self._episode = episode
+        self.right_capsized = right_capsized
         self.results: list[TrialResult] = []
 
     def __call__(self, cell: int) -> TrialResult:
         controller = self.task.controller(self.elites.params[cell])
         trial = run_trial(self.robot, controller, self.task.duration, self.task.period, self.settle, self.neutral,
-                          self._episode)
+                          self._episode, self.right_capsized)
         result = TrialResult(self.task.score(trial.trajectory), trial.robot_seconds, trial.wall_seconds,
-                             self.task.outcome(trial.trajectory))
+                             self.task.outcome(trial.trajectory), trial.righted)
         self.results.append(result)
         return result
 

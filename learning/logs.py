@@ -4,7 +4,8 @@ A log is a zip archive in numpy's ``.npz`` layout (so ``np.load(path)`` opens it
 
     log.json                     format, version, command, its options, when it was written
     trials/0003/info.json        how trial 3 ran: robot, joints, robot clock at its start, settle at the
-                                 neutral pose, episode length and period, wall time, controller parameters
+                                 neutral pose, episode length and period, wall time, whether the robot was
+                                 set back on its feet first, controller parameters
     trials/0003/<array>.npy      command_times, commands (what the safety layer sent), timestamps (s from the
                                  episode's start), joint_positions, poses (x, y, yaw), sensed.<reading>
     trials/0003/scores-0.json    what the command measured of it (score, cell, prediction, ...)
@@ -101,7 +102,7 @@ class LogWriter:
         info = {"index": index, "robot": robot.name, "kind": robot.kind, "joints": list(robot.joint_names),
                 "started": trial.started, "settle": trial.settle, "neutral": trial.neutral,
                 "duration": trial.duration, "period": trial.period, "robot_seconds": trial.robot_seconds,
-                "wall_seconds": trial.wall_seconds, "controller": type(controller).__name__,
+                "wall_seconds": trial.wall_seconds, "righted": trial.righted, "controller": type(controller).__name__,
                 "params": np.asarray(params, dtype=float) if params is not None else None}
         with self._open() as archive:
             base = f"trials/{index:04d}/"

@@ -145,6 +145,14 @@ class SimRobot(Robot):
         """Simulation-only readings (foot contacts, attitude, validity); see ``SimWorld.sense``."""
         return self.world.sense()
 
+    def capsized(self) -> bool:
+        """Whether the robot lies turned over (``SimWorld.capsized``): a hexapod on its back cannot walk."""
+        return self.world.capsized()
+
+    def right(self) -> None:
+        """Back on its feet at the settled start pose, the clock running on (``SimWorld.right``)."""
+        self.world.right()
+
     def reset(self) -> None:
         """Back to the settled start pose at time 0, commands accepted, odometry re-zeroed."""
         self.world.reset()

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from sim import hexapod
-from sim.descriptors import planar_displacement, quat_relative, quat_to_rpy, upright
+from sim.descriptors import FLIPPED, planar_displacement, quat_relative, quat_to_rpy, upright
 from sim.model import SimModel, reset_data
 
 _STEP_EPS = 1e-9
@@ -91,6 +91,23 @@ class SimWorld:
         root = self._root
         self._start_pos = self.data.qpos[root: root + 3].copy() if root >= 0 else np.zeros(3)
         self._start_quat = self.data.qpos[root + 3: root + 7].copy() if root >= 0 else np.array([1.0, 0, 0, 0])
+
+    def capsized(self) -> bool:
+        """Whether the body has turned over (tilted past 90 degrees, as ``sim.descriptors.alive`` counts it);
+        a robot without a free-floating body never has."""
+        return self._root >= 0 and float(upright(self.body_pose()[1])) <= FLIPPED
+
+    def right(self) -> None:
+        """What an experimenter's hands do to a robot that turned over: set it back on its feet in the settled
+        start state. Unlike ``reset`` the clock runs on and the servos keep their torque, targets and the
+        commands still on their way, so the robot's time and the trials' order stay those of one session."""
+        steps, ctrl = self._steps, self.data.ctrl.copy()
+        reset_data(self.sim, self.data)
+        self.data.ctrl[:] = ctrl
+        self.data.time = steps * self.timestep
+        mujoco.mj_forward(self.model, self.data)
+        self._torso_touched = False
+        self._legs_touched = False
 
     def close(self) -> None:
         for renderer in self._renderers.values():

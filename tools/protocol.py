@@ -111,6 +111,7 @@ class AdaptationPlan:
     max_trials: int | None = None  # None: the task's M-BOA setting (thesis)
     settle: float = 1.0
     noise: float = 0.0  # the GP's noise variance for IT&E and zero-prior BO (0: the task's, thesis 0.001)
+    right_capsized: bool = True  # a robot that turned over is set back on its feet before its next trial
 
 
 @dataclass(frozen=True)
@@ -434,6 +435,8 @@ def units(protocol: Protocol) -> list[Unit]:
                 "max_trials": a.max_trials, "settle": a.settle}
     if a.noise:
         settings["noise"] = a.noise  # only when set, so that the units of the task's noise keep their keys
+    if a.right_capsized:  # only when set: the units run before trials righted a robot (false) keep their keys
+        settings["right_capsized"] = True
     order: list[str] = []  # every condition once, those of [adaptation] first (their index is in the seed)
     for source in protocol.sources:
         order += [c for c in (condition_name(kind, text) for text in source.conditions) if c not in order]
@@ -519,8 +522,10 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
     def on_robot(method: Callable[[RobotTrials], Recovery]) -> dict[str, Any]:
         with make(unit.seed) as robot:
             robot.enable()
-            result = method(RobotTrials(robot, elites, task, settle=s["settle"]))
-        return _recovery_doc(result)
+            trials = RobotTrials(robot, elites, task, settle=s["settle"], right_capsized=s.get("right_capsized", False))
+            doc = _recovery_doc(method(trials))
+        righted = sum(r.righted for r in trials.results)
+        return {**doc, "righted": righted} if righted else doc
 
     budget = s["baseline_trials"]
     best_cell = int(np.argmax(task.prior(elites)))  # the hexapod's best elite; the arm's nearest to the target

@@ -229,7 +229,8 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
         row["tests"] = {method: _both_ways(ite, [method_best(r, method) for r in group], paired=True)
                         for method in METHODS if method != "ite"}
         rows[name] = row
-    return {"order": list(rows), "conditions": rows, "runs": len(runs)}
+    righted = {method: sum(bool(r["methods"][method].get("righted")) for r in runs) for method in METHODS}
+    return {"order": list(rows), "conditions": rows, "runs": len(runs), "righted": righted}
 
 
 def _distance_cm(run: dict[str, Any], method: str) -> float | None:

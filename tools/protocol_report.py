@@ -231,7 +231,8 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
              "and run, damaged in each condition). "
              + (f"The GP's noise variance is {plan['noise']:g} (the thesis': 0.001). " if plan.get("noise") else "")
              + "Trials are 5-s episodes through the HAL after "
-             f"{plan['settle']:g} s at the neutral pose. The oracle is estimated: the {plan['oracle_top']} elites the "
+             f"{plan['settle']:g} s at the neutral pose. {_righting(plan, a)} "
+             f"The oracle is estimated: the {plan['oracle_top']} elites the "
              "damaged learning simulator ranks first, measured on the run's real robot. "
              f"{DAMAGED} pools the damaged conditions, the thesis' five. A condition names its legs (C4:0: leg 0 "
              "missing; C5:0,3: legs 0 and 3); the thesis' text does not say which legs it damaged.", "",
@@ -249,6 +250,17 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
                             + [f"p vs {METHOD_NAMES[m]}" for m in METHODS if m != "ite"], rows_b),
              "", f"![performance per condition and method]({PERFORMANCE_FIGURE})", ""]
     return lines
+
+
+def _righting(plan: dict[str, Any], a: dict[str, Any]) -> str:
+    """What happened to a robot that turned over, and how often it did."""
+    if not plan["right_capsized"]:
+        return ("A robot that turned over stays on its back for the run's remaining trials, which then score "
+                "about 0 m (`right_capsized = false`, as these runs were made).")
+    counts = [f"{METHOD_NAMES[m]} {a['righted'][m]}" for m in METHODS if a["righted"][m]]
+    return ("A robot that turned over is set back on its feet at its start pose before its next trial, as an "
+            f"experimenter would do (runs that needed it, of {a['runs']} per method: "
+            f"{'; '.join(counts) if counts else 'none'}).")
 
 
 def _adapted_maps(doc: dict[str, Any]) -> str:

@@ -14,6 +14,7 @@ from learning.archive import Elites
 from learning.experiments import recover_on_robot
 from learning.ite import RobotTrials
 from learning.mapfile import load
+from tests.sim.capsize import turn_over
 from tools.scenarios import Reach, Walk
 
 ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
@@ -31,6 +32,17 @@ def test_hexapod_trial_matches_the_batched_simulator() -> None:
         # odometry noise is 1 cm per reading in the reality gap; the batched episode reports ground truth
         assert first.score == pytest.approx(float(batch.forward[0]), abs=0.05)
         assert first.robot_seconds == pytest.approx(6.0, abs=0.031)
+
+
+@pytest.mark.parametrize("right", [True, False])
+def test_a_robot_that_turned_over_is_set_back_on_its_feet_unless_told_not_to(right: bool) -> None:
+    rep = Elites(np.zeros((1, 6)), np.zeros(1), TRIPOD_PARAMS[None])
+    with sim.make_robot("hexapod") as robot:
+        trials = RobotTrials(robot, rep, Walk(), settle=0.2, right_capsized=right)
+        turn_over(robot)
+        result = trials(0)
+    assert result.righted == right and trials.results == [result]
+    assert result.score > 0.5 if right else abs(result.score) < 0.05  # the tripod walks only on its feet
 
 
 @pytest.mark.parametrize(("damage", "gap", "target"), [("stuck3", None, (0.3, 0.3)),

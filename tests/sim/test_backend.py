@@ -8,6 +8,7 @@ import sim
 from hal.errors import RobotStopped
 from hal.layouts import ARM_JOINTS, HEXAPOD_JOINTS
 from sim.markers import ARM_MARKER_ID, HEXAPOD_MARKER_ID
+from tests.sim.capsize import turn_over
 
 
 @pytest.fixture
@@ -90,3 +91,42 @@ def test_camera_sees_the_marker(kind, marker):
     _, ids, _ = detector.detectMarkers(cv2.cvtColor(frame.image, cv2.COLOR_RGB2GRAY))
     assert ids is not None and marker in ids.ravel()
     r.close()
+
+
+
+def test_a_robot_set_back_on_its_feet_stands_where_it_started_and_its_clock_runs_on(robot):
+    robot.clock.sleep_until(0.5)
+    start_height = robot.world.body_pose()[0][2]
+    assert not robot.capsized()
+    robot.write_positions(np.full(18, 0.2))
+    turn_over(robot)
+    assert robot.capsized() and robot.sense()["upright"] < -0.9
+    now, ctrl = robot.clock.now(), robot.world.data.ctrl.copy()
+    robot.right()
+    assert not robot.capsized() and robot.clock.now() == now  # the session's time goes on
+    np.testing.assert_array_equal(robot.world.data.ctrl, ctrl)  # the servos keep their targets
+    assert not robot.sense()["torso_touched"]
+    robot.write_positions(np.zeros(18))
+    robot.clock.sleep(1.0)
+    assert robot.sense()["upright"] > 0.99
+    assert robot.world.body_pose()[0][2] == pytest.approx(start_height, abs=0.01)
+
+
+def test_a_fixed_base_arm_never_lies_capsized():
+    with sim.make_robot("arm") as arm:
+        assert not arm.capsized()
+
+
+@pytest.mark.parametrize("right", [True, False])
+def test_a_trial_sets_a_capsized_robot_back_on_its_feet_before_the_gait_runs(robot, right):
+    """A hexapod on its back scores about nothing with any gait: without righting, one gait that flips the
+    robot spoils every later trial of the session (IT&E's and the baselines' alike)."""
+    from controllers import TRIPOD_PARAMS, Hexapod36
+    from controllers.episode import run_trial
+
+    turn_over(robot)
+    trial = run_trial(robot, Hexapod36(TRIPOD_PARAMS), 3.0, right=right)
+    forward = trial.trajectory.final_pose[0]
+    assert trial.righted == right and robot.capsized() != right
+    assert forward > 0.3 if right else abs(forward) < 0.05
+    assert not run_trial(robot, Hexapod36(TRIPOD_PARAMS), 0.3, right=right).righted  # standing: nothing to do

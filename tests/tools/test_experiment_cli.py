@@ -24,7 +24,7 @@ from tools.protocol_analysis import (
     maps_against_budget,
     maps_at_common_budget,
 )
-from tools.protocol_report import _adapted_maps, _multiplicity, discussion, write_report
+from tools.protocol_report import _adapted_maps, _multiplicity, _righting, discussion, write_report
 
 SMOKE = Path(__file__).resolve().parents[2] / "bench" / "protocol" / "smoke.toml"
 SHIPPED = SMOKE.with_name("hexapod.toml")
@@ -226,6 +226,9 @@ def test_status_counts_the_units_and_a_changed_setting_makes_them_new(smoke, tmp
     assert protocols.results(protocols.load(noisier, smoke)) == []
     explicit_default = _config(tmp_path, SMOKE.read_text().replace("settle = 0.2", "settle = 0.2\nnoise = 0.0"))
     assert len(protocols.results(protocols.load(explicit_default, smoke))) == 6
+    lying = _config(tmp_path, SMOKE.read_text().replace("settle = 0.2", "settle = 0.2\nright_capsized = false"))
+    assert protocols.results(protocols.load(lying, smoke)) == []  # trials that leave a capsized robot lying
+    assert "right_capsized" not in protocols.units(protocols.load(lying, smoke))[0].settings  # keys as before
 
 
 def test_the_report_is_written_from_the_data_and_regenerates_identically(smoke, capsys):
@@ -514,6 +517,15 @@ def test_a_baseline_is_beaten_only_with_a_significant_test():
     beaten = [_unit("C4:0", r, 0.3 + 0.01 * r, 0.6) for r in range(8)]
     doc["adaptation"] = _adaptation_section(beaten, ["C4:0"])
     assert any(line.startswith("C4:0: IT&E does worse than best elite") for line in discussion(_json(doc)))
+
+
+def test_the_report_says_how_often_a_robot_that_turned_over_was_set_back_on_its_feet():
+    runs = [_unit("C1", r, 1.0, 0.5) for r in range(4)]
+    runs[1]["methods"]["random"] = {**runs[1]["methods"]["random"], "righted": 2}
+    section = _adaptation_section(runs, ["C1"])
+    assert section["righted"] == {"ite": 0, "best": 0, "random": 1, "zero_prior": 0}  # runs, not trials
+    assert _righting({"right_capsized": True}, section).endswith("(runs that needed it, of 4 per method: random search 1).")
+    assert "stays on its back" in _righting({"right_capsized": False}, section)
 
 
 def test_every_operator_is_tested_against_the_thesis_and_against_the_one_compared_in_adaptation():
