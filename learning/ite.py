@@ -89,6 +89,7 @@ class TrialRecord:
     measured: float | None
     elapsed: float  # robot seconds of this trial (episode + return to neutral + settle)
     wall: float  # wall-clock seconds
+    righted: bool = False  # the robot lay turned over and was set back on its feet first
 
 
 @dataclass
@@ -133,7 +134,7 @@ def measure(evaluate: Evaluate, cell: int, episode_seconds: float | None = None)
 
 def _log(result: Recovery, step: Step, trial: TrialResult, on_trial: OnTrial | None) -> None:
     record = TrialRecord(len(result.trials) + 1, step.cell, step.predicted, step.std, step.measured,
-                         trial.robot_seconds, trial.wall_seconds)
+                         trial.robot_seconds, trial.wall_seconds, trial.righted)
     result.trials.append(record)
     if on_trial is not None:
         on_trial(record)

@@ -189,7 +189,8 @@ def trial_printer(stream: Any = None) -> Callable[[int, Any], None]:
     def show(run: int, rec: Any) -> None:
         measured = "no data" if rec.measured is None else f"{rec.measured:.4f}"
         print(f"{run:>10}  {rec.trial:>10}  {rec.cell:>10}  {rec.predicted:>10.4f}  {measured:>10}  "
-              f"{rec.elapsed:>10.1f}", file=out, flush=True)
+              f"{rec.elapsed:>10.1f}" + ("  (set back on its feet first)" if rec.righted else ""),
+              file=out, flush=True)
 
     return show
 

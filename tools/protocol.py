@@ -522,10 +522,9 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
     def on_robot(method: Callable[[RobotTrials], Recovery]) -> dict[str, Any]:
         with make(unit.seed) as robot:
             robot.enable()
-            trials = RobotTrials(robot, elites, task, settle=s["settle"], right_capsized=s.get("right_capsized", False))
-            doc = _recovery_doc(method(trials))
-        righted = sum(r.righted for r in trials.results)
-        return {**doc, "righted": righted} if righted else doc
+            result = method(RobotTrials(robot, elites, task, settle=s["settle"],
+                                        right_capsized=s.get("right_capsized", False)))
+        return _recovery_doc(result)
 
     budget = s["baseline_trials"]
     best_cell = int(np.argmax(task.prior(elites)))  # the hexapod's best elite; the arm's nearest to the target
@@ -560,9 +559,10 @@ def run_unit(unit: Unit, ranking: np.ndarray) -> dict[str, Any]:
 
 def _recovery_doc(result: Recovery) -> dict[str, Any]:
     """A method's run as the report needs it: its result and its trials (cell, measured, robot seconds)."""
+    righted = sum(t.righted for t in result.trials)  # trials that began by setting a capsized robot back up
     return {"trials": result.count, "best": result.best if math.isfinite(result.best) else None,
             "best_cell": result.best_cell, "robot_seconds": result.robot_seconds, "stopped": result.stopped,
-            "log": [[t.cell, t.measured, t.elapsed] for t in result.trials]}
+            "log": [[t.cell, t.measured, t.elapsed] for t in result.trials], **({"righted": righted} if righted else {})}
 
 
 # --- running --------------------------------------------------------------------------------------

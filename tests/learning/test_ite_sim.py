@@ -12,9 +12,10 @@ import sim
 from controllers import TRIPOD_PARAMS
 from learning.archive import Elites
 from learning.experiments import recover_on_robot
-from learning.ite import RobotTrials
+from learning.ite import RobotTrials, try_cells
 from learning.mapfile import load
 from tests.sim.capsize import turn_over
+from tools.protocol import _recovery_doc
 from tools.scenarios import Reach, Walk
 
 ARM_MAP = Path(__file__).resolve().parents[2] / "sim" / "maps" / "arm.npz"
@@ -40,9 +41,12 @@ def test_a_robot_that_turned_over_is_set_back_on_its_feet_unless_told_not_to(rig
     with sim.make_robot("hexapod") as robot:
         trials = RobotTrials(robot, rep, Walk(), settle=0.2, right_capsized=right)
         turn_over(robot)
-        result = trials(0)
-    assert result.righted == right and trials.results == [result]
-    assert result.score > 0.5 if right else abs(result.score) < 0.05  # the tripod walks only on its feet
+        recovery = try_cells(trials, [0, 0], "best")
+    first, second = trials.results
+    assert first.righted == right and not second.righted  # a robot on its feet is left alone
+    assert first.score > 0.5 if right else abs(first.score) < 0.05  # the tripod walks only on its feet
+    assert [t.righted for t in recovery.trials] == [right, False]
+    assert _recovery_doc(recovery).get("righted", 0) == right  # what the protocol's runs.jsonl records
 
 
 @pytest.mark.parametrize(("damage", "gap", "target"), [("stuck3", None, (0.3, 0.3)),

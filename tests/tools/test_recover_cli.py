@@ -160,3 +160,17 @@ def test_recover_fails_when_the_odometry_never_saw_the_robot(capsys: pytest.Capt
                                "--settle", "0", "--json")
     assert code == 2
     assert err.count("\n") == 1 and "marker 0 not visible" in err
+
+
+def test_the_live_table_says_when_a_trial_began_by_setting_the_robot_back_on_its_feet():
+    import io
+
+    from learning.ite import TrialRecord
+    from tools.common import trial_printer
+
+    out = io.StringIO()
+    show = trial_printer(out)
+    show(0, TrialRecord(1, 7, 0.5, 0.1, 0.4, 6.0, 1.0))
+    show(0, TrialRecord(2, 9, 0.5, 0.1, 0.3, 6.0, 1.0, righted=True))
+    header, standing, righted = out.getvalue().splitlines()
+    assert "set back on its feet" not in standing and righted.endswith("(set back on its feet first)")
