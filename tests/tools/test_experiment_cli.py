@@ -678,7 +678,8 @@ def _json(doc: dict) -> dict:
 
 @pytest.mark.parametrize("config, folder", [("hexapod.toml", "protocol"), ("arm.toml", "protocol-arm"),
                                             ("hexapod-severity.toml", "protocol-severity"), ("hexapod-noise.toml", "protocol-noise"),
-                                            ("arm-20m.toml", "protocol-arm-20m"), ("hexapod-tuned.toml", "protocol-tuned")])
+                                            ("arm-20m.toml", "protocol-arm-20m"), ("hexapod-tuned.toml", "protocol-tuned"),
+                                            ("hexapod-tuned-lying.toml", "protocol-tuned-lying")])
 def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config, folder):
     """docs/protocol*/report.md regenerates from its folder's data with today's report code."""
     repo = SHIPPED.parents[2]
