@@ -111,6 +111,16 @@ class EmulatedRobot(Robot):
         with self._lock:
             return self.world.sense()
 
+    def capsized(self) -> bool:
+        """Whether the robot lies turned over, as ``SimRobot.capsized``."""
+        with self._lock:
+            return self.world.capsized()
+
+    def right(self) -> None:
+        """Back on its feet, as ``SimRobot.right``: the servos' control tables are left as they are."""
+        with self._lock:
+            self.world.right()
+
     def close(self) -> None:
         try:
             super().close()

@@ -19,10 +19,12 @@ import pytest
 
 import sim
 from controllers import TRIPOD_PARAMS, run_episode, tripod
+from controllers.episode import run_trial
 from learning.archive import Elites
 from learning.experiments import recover_on_robot
 from learning.mapfile import load
 from sim.emulated import make_emulated_robot
+from tests.sim.capsize import turn_over
 from tools.scenarios import Reach, Walk
 
 TICK = 2 * np.pi / 4096
@@ -48,6 +50,15 @@ def test_emulated_hexapod_is_the_simulated_one_at_servo_resolution() -> None:
             runs.append(run_episode(robot, controller, 1.0))
     np.testing.assert_allclose(runs[1].poses, runs[0].poses, rtol=0, atol=1e-12)
     np.testing.assert_allclose(runs[1].joint_positions, runs[0].joint_positions, rtol=0, atol=TICK / 2 + 1e-12)
+
+
+def test_a_capsized_emulated_hexapod_is_set_back_on_its_feet_before_a_trial() -> None:
+    with make_emulated_robot("hexapod", seed=0) as robot:
+        robot.enable()
+        turn_over(robot)
+        assert robot.capsized()
+        trial = run_trial(robot, tripod(), 2.0, settle=0.2)
+    assert trial.righted and trial.trajectory.final_pose[0] > 0.2  # it walks: on its back it would not
 
 
 def test_emulated_servos_boot_limp_and_answer_on_the_pty() -> None:
