@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 
 import sim
+from controllers import TRIPOD_PARAMS, Hexapod36
+from controllers.episode import run_trial
 from hal.errors import RobotStopped
 from hal.layouts import ARM_JOINTS, HEXAPOD_JOINTS
 from sim.markers import ARM_MARKER_ID, HEXAPOD_MARKER_ID
@@ -93,7 +95,6 @@ def test_camera_sees_the_marker(kind, marker):
     r.close()
 
 
-
 def test_a_robot_set_back_on_its_feet_stands_where_it_started_and_its_clock_runs_on(robot):
     robot.clock.sleep_until(0.5)
     start_height = robot.world.body_pose()[0][2]
@@ -121,12 +122,10 @@ def test_a_fixed_base_arm_never_lies_capsized():
 def test_a_trial_sets_a_capsized_robot_back_on_its_feet_before_the_gait_runs(robot, right):
     """A hexapod on its back scores about nothing with any gait: without righting, one gait that flips the
     robot spoils every later trial of the session (IT&E's and the baselines' alike)."""
-    from controllers import TRIPOD_PARAMS, Hexapod36
-    from controllers.episode import run_trial
-
     turn_over(robot)
     trial = run_trial(robot, Hexapod36(TRIPOD_PARAMS), 3.0, right=right)
     forward = trial.trajectory.final_pose[0]
     assert trial.righted == right and robot.capsized() != right
     assert forward > 0.3 if right else abs(forward) < 0.05
-    assert not run_trial(robot, Hexapod36(TRIPOD_PARAMS), 0.3, right=right).righted  # standing: nothing to do
+    if right:  # standing now: nothing to do
+        assert not run_trial(robot, Hexapod36(TRIPOD_PARAMS), 0.3).righted
