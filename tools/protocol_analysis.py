@@ -346,6 +346,15 @@ def _base_maps(protocol: Protocol, base: Protocol) -> dict[str, Any]:
     return out
 
 
+RESOLVED_DIGITS = 6  # a run and its rerun on other code or another MuJoCo differ by ~1e-7 m: noise, not an effect
+
+
+def _resolved(value: float | None) -> float | None:
+    """A measure to the digits a paired test may read: below them the same run on other code differs by
+    numerical noise alone, which a signed-rank test would otherwise call a consistent difference."""
+    return None if value is None else round(value, RESOLVED_DIGITS)
+
+
 def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, Any]:
     """A variant against its base, run by run on the same robots (the same source, map seed, run and
     condition): per source and condition IT&E's performance, share of its oracle and trials, and the best
@@ -380,8 +389,8 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
                                    "same_trials": sum(t is not None and _cells(r) == _cells(t)
                                                       for r, t in zip(group, pairs, strict=True))}
             for key, value in measures.items():
-                here = [value(r) for r in group]
-                there = [None if t is None else value(t) for t in pairs]
+                here = [_resolved(value(r)) for r in group]
+                there = [None if t is None else _resolved(value(t)) for t in pairs]
                 row[key] = {"here": describe(here), "base": describe(there),
                             "tests": _both_ways(here, there, paired=True)}
             if reaching:

@@ -646,6 +646,18 @@ def test_with_three_operators_the_others_are_also_compared_with_the_second(tmp_p
                                "`hexapod-duty/random`") for line in lines)
 
 
+def test_a_rerun_that_differs_from_its_base_by_numerical_noise_alone_is_not_called_different():
+    from tools.protocol_analysis import _both_ways, _resolved
+
+    base = [0.3 + 0.01 * r for r in range(20)]
+    rerun = [v + 3e-7 for v in base]  # the same runs on other code: the last digits move, all one way
+    assert _both_ways(rerun, base, paired=True)["greater"]["significant"]  # what the raw values would say
+    resolved = _both_ways([_resolved(v) for v in rerun], [_resolved(v) for v in base], paired=True)
+    assert not resolved["greater"]["significant"] and not resolved["less"]["significant"]
+    shifted = [_resolved(v + 1e-3) for v in base]  # a millimetre is an effect
+    assert _both_ways(shifted, [_resolved(v) for v in base], paired=True)["greater"]["significant"]
+
+
 def test_a_variant_walks_less_far_than_its_base_only_with_a_significant_paired_test():
     from learning.stats import describe
     from tools.protocol_analysis import _both_ways
@@ -679,7 +691,8 @@ def _json(doc: dict) -> dict:
 @pytest.mark.parametrize("config, folder", [("hexapod.toml", "protocol"), ("arm.toml", "protocol-arm"),
                                             ("hexapod-severity.toml", "protocol-severity"), ("hexapod-noise.toml", "protocol-noise"),
                                             ("arm-20m.toml", "protocol-arm-20m"), ("hexapod-tuned.toml", "protocol-tuned"),
-                                            ("hexapod-tuned-lying.toml", "protocol-tuned-lying")])
+                                            ("hexapod-tuned-lying.toml", "protocol-tuned-lying"),
+                                            ("hexapod-righted.toml", "protocol-righted")])
 def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config, folder):
     """docs/protocol*/report.md regenerates from its folder's data with today's report code."""
     repo = SHIPPED.parents[2]
