@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 from learning import mapfile
@@ -229,7 +229,7 @@ def _adaptation_section(runs: list[dict[str, Any]], conditions: Sequence[str]) -
         row["tests"] = {method: _both_ways(ite, [method_best(r, method) for r in group], paired=True)
                         for method in METHODS if method != "ite"}
         rows[name] = row
-    righted = {method: sum(bool(r["methods"][method].get("righted")) for r in runs) for method in METHODS}
+    righted = {method: _righted_runs(runs, method) for method in METHODS}
     return {"order": list(rows), "conditions": rows, "runs": len(runs), "righted": righted}
 
 
@@ -307,6 +307,7 @@ def _sources_section(protocol: Protocol, runs: list[dict[str, Any]], second: boo
             trials = [r["methods"]["ite"]["trials"] for r in group]
             trials_ref = [None if t is None else t["methods"]["ite"]["trials"] for t in theirs]
             rows[name] = {"runs": len(group), "paired": sum(t is not None for t in theirs),
+                          "righted": _righted_runs(group), "reference_righted": _righted_runs(t for t in theirs if t),
                           "trials": describe(trials), "reference_trials": describe(trials_ref),
                           "ite": describe(walked), "reference_ite": describe(walked_ref),
                           "vs_oracle": describe([ratio(v, r["oracle"]["best"]) for v, r in
@@ -318,6 +319,11 @@ def _sources_section(protocol: Protocol, runs: list[dict[str, Any]], second: boo
             "task": source.task, "variation": source.variation, "conditions": rows, "order": list(rows),
             "maps": {key: describe([m[key] for m in maps]) for key in ("coverage", "best", "evaluations")}}
     return out
+
+
+def _righted_runs(runs: Iterable[dict[str, Any]], method: str = "ite") -> int:
+    """How many of ``runs`` set ``method``'s robot back on its feet at least once."""
+    return sum(bool(r["methods"][method].get("righted")) for r in runs)
 
 
 def base_runs(protocol: Protocol) -> list[dict[str, Any]]:

@@ -344,7 +344,17 @@ def _sources_table(sources: dict[str, Any], heading: str, who: str, what: str, f
             markdown_table(["source", "maps (coverage, best)", "condition", "runs (paired)", "trials",
                             f"trials from `{reference}`", "IT&E (m)", f"IT&E from `{reference}` (m)", "% of oracle",
                             "p further, less far", "p fewer, more trials"], rows),
-            "", *([f"![IT&E per condition and source]({SOURCES_FIGURE})", ""] if figure else [])]
+            "", *_righted_sources(sources), *([f"![IT&E per condition and source]({SOURCES_FIGURE})", ""] if figure else [])]
+
+
+def _righted_sources(sources: dict[str, Any]) -> list[str]:
+    """Where IT&E's robot turned over and was set back on its feet, per source and condition (the pooled rows
+    left out): a source whose elites flip the damaged robot spends trials on it."""
+    reference = sources["reference"]
+    found = [f"`{name}` {condition} {r['righted']} of {r['runs']} (from `{reference}`: {r['reference_righted']})"
+             for name, src in sources["sources"].items() for condition in src["order"] if condition not in (DAMAGED, ALL)
+             for r in (src["conditions"][condition],) if r.get("righted") or r.get("reference_righted")]
+    return [f"Runs in which IT&E's robot turned over and was set back on its feet: {'; '.join(found)}.", ""] if found else []
 
 
 def _settings_text(changed: dict[str, list[Any]]) -> str:

@@ -626,6 +626,26 @@ def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_pa
     assert len(tied) == 2 and all("no significant difference" in line for line in tied)
 
 
+def test_the_sources_table_says_where_itandes_robot_was_set_back_on_its_feet(tmp_path):
+    from tools.protocol_report import _righted_sources
+
+    config = _config(tmp_path, SMOKE.read_text().replace('conditions = ["C4:2"]', 'conditions = ["C1", "C4:2"]'))
+    plan = protocols.load(config, tmp_path)
+    runs = [{**_unit(condition, r, 0.5, 0.2), "source": source, "robot": r}
+            for source in ("hexapod-duty/thesis", "hexapod-orientation/thesis") for r in range(4)
+            for condition in ("C1", "C4:2")]
+    assert _righted_sources(_sources_section(plan, runs)) == []  # nobody turned over: nothing to say
+    for r in runs:
+        if r["condition"] == "C4:2" and r["robot"] < (3 if "orientation" in r["source"] else 1):
+            r["methods"]["ite"] = {**r["methods"]["ite"], "righted": 2}  # twice in one run: one run
+    runs[0]["methods"]["random"] = {**runs[0]["methods"]["random"], "righted": 1}  # not IT&E's: not counted
+    section = _sources_section(plan, runs)
+    assert section["sources"]["hexapod-orientation/thesis"]["conditions"]["C4:2"]["righted"] == 3
+    assert _righted_sources(section) == [
+        "Runs in which IT&E's robot turned over and was set back on its feet: `hexapod-orientation/thesis` C4:2 "
+        "3 of 4 (from `hexapod-duty/thesis`: 1).", ""]
+
+
 def test_with_three_operators_the_others_are_also_compared_with_the_second(tmp_path):
     text = SMOKE.read_text().replace('variations = ["thesis", "random"]', 'variations = ["thesis", "random", "isoline"]')
     plan = protocols.load(_config(tmp_path, text.replace('variations = ["thesis"]',
