@@ -263,8 +263,10 @@ class HexapodDutyTask(_HexapodTask):
     default_variation_settings = {"cmame": {"sigma0": 0.2, "optimizing": 2}}
     """At 100,200 evaluations these maps' best elites walk further than the default CMA-ME's, with coverage not
     detectably different, and IT&E adapts further from them on C1-C6 than from CMA-ME's or the thesis'
-    operator's maps of the same budget (docs/protocol-tuned/report.md);
-    ``--variation cmame`` alone builds CMA-ME with its own defaults."""
+    operator's maps of the same budget (docs/protocol-tuned/report.md). ``optimizing 2`` without the wider step
+    adapts further still on every condition but C5 (two legs lost), where its elites flip the robot more often and IT&E
+    walks less far than from either CMA-ME's (the same page); ``--variation cmame`` alone builds CMA-ME with its
+    own defaults."""
 
     def _descriptors(self, episodes: Any) -> np.ndarray:
         return np.round(np.asarray(episodes.duty_factor, dtype=float), 2)
