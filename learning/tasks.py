@@ -264,7 +264,7 @@ class HexapodDutyTask(_HexapodTask):
     """At 100,200 evaluations these maps' best elites walk further than the default CMA-ME's, with coverage not
     detectably different, and IT&E adapts further from them on C1-C6 than from CMA-ME's or the thesis'
     operator's maps of the same budget (docs/protocol-tuned/report.md). ``optimizing 2`` without the wider step
-    adapts further still on every condition but C5 (two legs lost), where its elites flip the robot more often and IT&E
+    adapts further still on every condition but C5 (two legs lost), where its maps hold fewer good gaits and IT&E
     walks less far than from either CMA-ME's (the same page); ``--variation cmame`` alone builds CMA-ME with its
     own defaults."""
 
