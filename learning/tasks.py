@@ -288,7 +288,11 @@ class HexapodOrientationTask(HexapodDutyTask):
 
     name = "hexapod-orientation"
     descriptor_names = ("roll+", "roll-", "pitch+", "pitch-", "yaw+", "yaw-")
-    default_variation = "thesis"  # the comparison was made on the duty-factor map only
+    default_variation = "cmame"
+    """With the duty map's settings (sigma0 0.2, optimizing 2), inherited: at 15,000 evaluations, 4 seeds each,
+    its orientation maps fill more cells with further best elites than the thesis' operator's, and IT&E walks
+    further from them on C1 and C3 (docs/protocol-orientation/report.md); ``--variation thesis`` builds the
+    thesis' maps."""
 
     def _descriptors(self, episodes: Any) -> np.ndarray:
         return np.round(np.asarray(episodes.orientation, dtype=float), 2)

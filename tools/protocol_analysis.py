@@ -267,26 +267,35 @@ def _reach_section(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return {"order": list(rows), "conditions": rows, "runs": len(runs)}
 
 
+DAMAGE_CONDITIONS = ("C2", "C3", "C4", "C5", "C6")
+
+
 def _damaged(name: str) -> bool:
-    return name.split(":")[0] in ("C2", "C3", "C4", "C5", "C6")
+    return name.split(":")[0] in DAMAGE_CONDITIONS
 
 
-def _by_condition(runs: list[dict[str, Any]], pool_from: int = 1, pool: str = DAMAGED,
-                  member: Callable[[str], bool] = _damaged) -> dict[str, list[dict[str, Any]]]:
-    """The runs per condition in their order, and the ``member`` conditions pooled as ``pool`` when there
-    are ``pool_from`` or more of them."""
+def _all_five(conditions: list[str]) -> bool:
+    """Whether ``conditions`` are the thesis' five damage conditions, each once: only then is their pool the
+    ``C2-C6`` that the thesis' figures describe (one damaged condition pooled alone would be read as five)."""
+    return sorted(c.split(":")[0] for c in conditions) == list(DAMAGE_CONDITIONS)
+
+
+def _by_condition(runs: list[dict[str, Any]], pool: str = DAMAGED, member: Callable[[str], bool] = _damaged,
+                  complete: Callable[[list[str]], bool] = _all_five) -> dict[str, list[dict[str, Any]]]:
+    """The runs per condition in their order, and the ``member`` conditions pooled as ``pool`` when they are
+    ``complete``."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for r in runs:
         groups.setdefault(r["condition"], []).append(r)
     pooled = [c for c in groups if member(c)]
-    if len(pooled) >= pool_from:
+    if complete(pooled):
         groups[pool] = [r for c in pooled for r in groups[c]]
     return groups
 
 
 def _reach_groups(runs: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
-    """A reaching robot's runs per condition, and all of them together as ``all``."""
-    return _by_condition(runs, 2, ALL, lambda _: True)
+    """A reaching robot's runs per condition, and all of them together as ``all`` when there are two or more."""
+    return _by_condition(runs, ALL, lambda _: True, lambda conditions: len(conditions) >= 2)
 
 
 def _sources_section(protocol: Protocol, runs: list[dict[str, Any]], second: bool = False) -> dict[str, Any]:
@@ -300,7 +309,7 @@ def _sources_section(protocol: Protocol, runs: list[dict[str, Any]], second: boo
     for source in others:
         mine = [r for r in runs if r["source"] == source.name]
         rows = {}
-        for name, group in _by_condition(mine, pool_from=2).items():
+        for name, group in _by_condition(mine).items():
             theirs = [paired.get((r["robot"], r["condition"])) for r in group]
             walked = [method_best(r, "ite") for r in group]
             walked_ref = [None if t is None else method_best(t, "ite") for t in theirs]
@@ -388,7 +397,7 @@ def _base_section(protocol: Protocol, runs: list[dict[str, Any]]) -> dict[str, A
     for source in protocol.sources:
         rows = {}
         mine = [r for r in runs if r["source"] == source.name]
-        groups = _reach_groups(mine) if reaching else _by_condition(mine, pool_from=2)
+        groups = _reach_groups(mine) if reaching else _by_condition(mine)
         for name, group in groups.items():
             pairs = [theirs.get((r["source"], r["robot"], r["condition"])) for r in group]
             row: dict[str, Any] = {"runs": len(group), "paired": sum(t is not None for t in pairs),

@@ -234,7 +234,8 @@ def _adaptation_part(doc: dict[str, Any]) -> list[str]:
              f"{plan['settle']:g} s at the neutral pose. {_righting(plan, a)} "
              f"The oracle is estimated: the {plan['oracle_top']} elites the "
              "damaged learning simulator ranks first, measured on the run's real robot. "
-             f"{DAMAGED} pools the damaged conditions, the thesis' five. A condition names its legs (C4:0: leg 0 "
+             + (f"{DAMAGED} pools the damaged conditions, the thesis' five. " if DAMAGED in a["conditions"] else "")
+             + "A condition names its legs (C4:0: leg 0 "
              "missing; C5:0,3: legs 0 and 3); the thesis' text does not say which legs it damaged.", "",
              "### Trials and robot time (IT&E)", "",
              markdown_table(["condition", "runs", "trials", "CI", "thesis trials", "robot s", "thesis robot s"], rows_t),

@@ -238,7 +238,7 @@ def test_the_report_is_written_from_the_data_and_regenerates_identically(smoke, 
     assert {"report.json", "report.md", "maps-curves.png", "trials.png", "performance.png", "sources.png"} <= names
     first = (smoke / "report.md").read_text()
     report = json.loads((smoke / "report.json").read_text())
-    assert report["adaptation"]["runs"] == 4 and report["adaptation"]["order"] == ["C1", "C4:2", DAMAGED]
+    assert report["adaptation"]["runs"] == 4 and report["adaptation"]["order"] == ["C1", "C4:2"]  # one of five: no pool
     orientation = report["sources"]["sources"]["hexapod-orientation/thesis"]
     assert orientation["order"] == ["C4:2"] and orientation["conditions"]["C4:2"]["paired"] == 2
     assert orientation["maps"]["evaluations"]["n"] == 1
@@ -498,9 +498,22 @@ def _unit(condition: str, run: int, ite: float, others: float, oracle: float = 1
                         "zero_prior": method}}
 
 
+FIVE = ("C2:0", "C3:0", "C4:0", "C5:0,3", "C6:0")  # the thesis' five damage conditions
+
+
+def test_damaged_conditions_are_pooled_as_the_thesis_five_only_when_all_five_ran():
+    def order(conditions: tuple[str, ...]) -> list[str]:
+        return _adaptation_section([_unit(c, r, 0.5, 0.3) for c in conditions for r in range(3)], conditions)["order"]
+
+    assert order(("C1", *FIVE)) == ["C1", *FIVE, DAMAGED]
+    assert order(("C1", "C3:0")) == ["C1", "C3:0"]  # C3 alone is not the thesis' C2-C6 (8 trials)
+    assert order(FIVE[:4]) == list(FIVE[:4])
+    assert order(("C2:0", "C3:0", "C4:0", "C4:2", "C5:0,3", "C6:0"))[-1] != DAMAGED  # C4 twice: not the five
+
+
 def test_a_baseline_is_beaten_only_with_a_significant_test():
-    clear = [_unit("C1", r, 1.0, 0.5) for r in range(8)] + [_unit("C4:0", r, 0.8 + 0.01 * r, 0.3) for r in range(8)]
-    section = _adaptation_section(clear, ["C1", "C4:0"])
+    clear = [_unit("C1", r, 1.0, 0.5) for r in range(8)] + [_unit(c, r, 0.8 + 0.01 * r, 0.3) for c in FIVE for r in range(8)]
+    section = _adaptation_section(clear, ["C1", *FIVE])
     damaged = section["conditions"][DAMAGED]
     assert all(t["greater"]["significant"] and not t["less"]["significant"] for t in damaged["tests"].values())
     assert damaged["ite"]["vs_intact"]["median"] == pytest.approx(0.835)
@@ -712,7 +725,8 @@ def _json(doc: dict) -> dict:
                                             ("hexapod-severity.toml", "protocol-severity"), ("hexapod-noise.toml", "protocol-noise"),
                                             ("arm-20m.toml", "protocol-arm-20m"), ("hexapod-tuned.toml", "protocol-tuned"),
                                             ("hexapod-tuned-lying.toml", "protocol-tuned-lying"),
-                                            ("hexapod-righted.toml", "protocol-righted")])
+                                            ("hexapod-righted.toml", "protocol-righted"),
+                                            ("hexapod-orientation.toml", "protocol-orientation")])
 def test_the_shipped_report_is_what_its_data_gives(tmp_path, monkeypatch, config, folder):
     """docs/protocol*/report.md regenerates from its folder's data with today's report code."""
     repo = SHIPPED.parents[2]

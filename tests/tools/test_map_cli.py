@@ -222,9 +222,19 @@ def test_a_hexapod_duty_map_that_names_no_operator_gets_the_measured_settings(fa
     assert np.array_equal(default.params, spelt.params) and untimed[0] == untimed[1]  # one run, two spellings
     _new(capsys, tmp_path / "default.npz", "hexapod-duty", 600, "--resume")  # resumes with what it began with
     assert mapfile.load(tmp_path / "default.npz").state["variation"]["sigma0"] == 0.2
-    # a task that inherits the duty map's defaults but its own operator does not get cmame's settings
-    _new(capsys, tmp_path / "orientation.npz", "hexapod-orientation", 400, "--batch", "200")
-    assert mapfile.load(tmp_path / "orientation.npz").state["variation"]["operator"] == "DiscreteResample"
+    _new(capsys, tmp_path / "orientation.npz", "hexapod-orientation", 400, "--batch", "200")  # measured too
+    saved = mapfile.load(tmp_path / "orientation.npz").state["variation"]
+    assert (saved["operator"], saved["sigma0"], saved["optimizing"]) == ("CMAImprovement", 0.2, 2)
+
+
+def test_a_task_with_an_operator_of_its_own_does_not_get_the_duty_maps_settings():
+    from tools.mapbuild import MapRun, _operator
+
+    class OwnOperator(HexapodDutyTask):  # as a legged robot's duty map: the hexapod's settings, the thesis' operator
+        default_variation = "thesis"
+
+    operator = _operator(MapRun("own", 400), OwnOperator(FakeHexapod("36")))
+    assert type(operator).__name__ == "DiscreteResample"
 
 
 def test_a_setting_the_operator_lacks_is_refused_before_any_evaluation(fake_sim, capsys, tmp_path):
