@@ -639,7 +639,7 @@ def test_another_source_walks_further_only_with_a_significant_paired_test(tmp_pa
     assert len(tied) == 2 and all("no significant difference" in line for line in tied)
 
 
-def test_the_sources_table_says_where_itandes_robot_was_set_back_on_its_feet(tmp_path):
+def test_the_sources_table_says_where_the_robot_was_set_back_on_its_feet(tmp_path):
     from tools.protocol_report import _righted_sources
 
     config = _config(tmp_path, SMOKE.read_text().replace('conditions = ["C4:2"]', 'conditions = ["C1", "C4:2"]'))
