@@ -267,7 +267,7 @@ def _reach_section(runs: list[dict[str, Any]]) -> dict[str, Any]:
     return {"order": list(rows), "conditions": rows, "runs": len(runs)}
 
 
-DAMAGE_CONDITIONS = ("C2", "C3", "C4", "C5", "C6")
+DAMAGE_CONDITIONS = ("C2", "C3", "C4", "C5", "C6")  # sim.damage.HEXAPOD_CONDITIONS[1:]; importing sim loads MuJoCo
 
 
 def _damaged(name: str) -> bool:

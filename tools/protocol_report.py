@@ -351,10 +351,13 @@ def _sources_table(sources: dict[str, Any], heading: str, who: str, what: str, f
 def _righted_sources(sources: dict[str, Any]) -> list[str]:
     """Where IT&E's robot turned over and was set back on its feet, per source and condition (the pooled rows
     left out): a source whose elites flip the damaged robot spends trials on it."""
-    reference = sources["reference"]
-    found = [f"`{name}` {condition} {r['righted']} of {r['runs']} (from `{reference}`: {r['reference_righted']})"
-             for name, src in sources["sources"].items() for condition in src["order"] if condition not in (DAMAGED, ALL)
-             for r in (src["conditions"][condition],) if r.get("righted") or r.get("reference_righted")]
+    found = []
+    for name, src in sources["sources"].items():
+        for condition in src["order"]:
+            r = src["conditions"][condition]
+            if condition not in (DAMAGED, ALL) and (r["righted"] or r["reference_righted"]):
+                found.append(f"`{name}` {condition} {r['righted']} of {r['runs']} "
+                             f"(from `{sources['reference']}`: {r['reference_righted']})")
     return [f"Runs in which IT&E's robot turned over and was set back on its feet: {'; '.join(found)}.", ""] if found else []
 
 
